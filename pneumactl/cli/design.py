@@ -1,0 +1,150 @@
+"""`pneumactl design`: hopper, oscillator and impedance calculators."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from ..errors import UsageError
+from .common import console, fmt, handle_errors, print_json, table, warn_lines
+
+app = typer.Typer(help="Design calculators: hopper (ch. IV §3), oscillator (ch. IV A1), impedance (ch. III A2).",
+                  no_args_is_help=True)
+
+JSON_OPT = Annotated[bool, typer.Option("--json", help="One JSON object on stdout (keys documented in docs/json.md).")]
+
+
+def _results_table(title: str, rows: list[tuple[str, float, str, str]]):
+    t = table(title, ["quantity", "value", "unit", "from"])
+    for name, value, unit, how in rows:
+        t.add_row(name, fmt(value), unit, how)
+    return t
+
+
+@app.command("hop")
+@handle_errors
+def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping period T_hop [s].")],
+        tair: Annotated[float, typer.Option("--tair", help="Desired flight time T_air [s].")],
+        rig: Annotated[str, typer.Option(help="Hopper rig name or recipe path.")] = "bimba-hopper",
+        as_json: JSON_OPT = False):
+    """Hopper parameters from a desired hop period and flight time (ch. IV, Eq. 15-35)."""
+    from ..design.hopper import HopperInputs, design_hopper
+    from ..rig.recipe import load_rig
+
+    r = load_rig(rig)
+    if r.load.foot_mass_kg is None:
+        raise UsageError(f"rig {r.name} has no load.foot_mass: it is not a hopper")
+    c = r.cylinder
+    inp = HopperInputs(
+        m_housing_kg=r.load.total_mass_kg, m_piston_kg=r.load.foot_mass_kg, a_a_m2=c.a_a_m2, a_b_m2=c.a_b_m2,
+        v_mid_a_m3=c.v_mid_a_m3, v_mid_b_m3=c.v_mid_b_m3, gamma=r.air.heat_capacity_ratio,
+        p_atm_pa=r.air.p_atm_pa, p_supply_pa=r.air.p_supply_pa, g_m_s2=r.gravity_m_s2,
+        t_hop_s=thop, t_air_s=tair, half_stroke_m=c.stroke_m / 2.0)
+    d = design_hopper(inp)
+    if as_json:
+        out = d.to_json()
+        out["rig"] = r.name
+        print_json(out)
+        return
+    rows = [
+        ("T2, compression period", d.t2_s, "s", "root of Eq. (34)"),
+        ("T1, launch period", d.t1_s, "s", "Eq. (33)"),
+        ("K_stiff", d.k_stiff_n_m, "N/m", "Eq. (26)"),
+        ("x(t1), lift-off position", d.x_t1_m * 1e3, "mm", "Eq. (27)"),
+        ("x'(t1), launch velocity", d.xdot_t1_m_s, "m/s", "Eq. (29)"),
+        ("h, hop height", d.h_m * 1e3, "mm", "Eq. (30)"),
+        ("P_a0", d.pa0_pa / 1e3, "kPa abs", "Eq. (15)"),
+        ("P_b0", d.pb0_pa / 1e3, "kPa abs", "Eq. (8)"),
+        ("E_d, desired energy", d.e_d_j, "J", "Eq. (35)"),
+    ]
+    con = console()
+    con.print(_results_table(f"Hopper design for T_hop = {thop:g} s, T_air = {tair:g} s on {r.name} "
+                             "(ch. IV §3)", rows))
+    con.print(f"M = {inp.m_housing_kg:g} kg, m = {inp.m_piston_kg:g} kg, V_mida = {inp.v_mid_a_m3 * 1e6:.3f} cm3, "
+              f"V_midb = {inp.v_mid_b_m3 * 1e6:.3f} cm3, supply {inp.p_supply_pa / 1e3:.1f} kPa abs")
+    if d.warnings:
+        warn_lines(d.warnings)
+    else:
+        con.print("[green]feasible:[/green] pressures within atmosphere..supply, motion within the stroke")
+
+
+@app.command("oscillator")
+@handle_errors
+def oscillator(pa0: Annotated[float, typer.Option("--pa0", help="Equilibrium pressure of chamber a, P_a0 [Pa abs].")],
+               xmax: Annotated[float, typer.Option("--xmax", help="Desired amplitude x_max [m].")],
+               rig: Annotated[str, typer.Option(help="Oscillator rig name or recipe path.")] = "bimba-oscillator",
+               as_json: JSON_OPT = False):
+    """Desired energy E_d (Eq. 77), stiffness and natural frequency of the horizontal oscillator."""
+    from ..design.oscillator import OscillatorInputs, design_oscillator
+    from ..rig.recipe import load_rig
+
+    r = load_rig(rig)
+    c = r.cylinder
+    inp = OscillatorInputs(r.load.total_mass_kg, c.a_a_m2, c.a_b_m2, c.v_mid_a_m3, c.v_mid_b_m3,
+                           r.air.heat_capacity_ratio, r.air.p_atm_pa, r.air.p_supply_pa, pa0, xmax, c.stroke_m / 2.0)
+    d = design_oscillator(inp)
+    if as_json:
+        out = d.to_json()
+        out["rig"] = r.name
+        print_json(out)
+        return
+    rows = [
+        ("P_b0", d.pb0_pa / 1e3, "kPa abs", "static balance, Eq. (74)"),
+        ("E_d, desired energy", d.e_d_j, "J", "Eq. (77)"),
+        ("K_stiff", d.k_stiff_n_m, "N/m", "Eq. (13), g = 0"),
+        ("natural frequency", d.natural_frequency_hz, "Hz", "sqrt(K_stiff/M)/2pi, Eq. (14)"),
+        ("period", 1.0 / d.natural_frequency_hz, "s", "linearised"),
+    ]
+    console().print(_results_table(f"Oscillator design for P_a0 = {pa0 / 1e3:g} kPa, x_max = {xmax * 1e3:g} mm "
+                                   f"on {r.name}, M = {inp.mass_kg:g} kg (ch. IV A1)", rows))
+    warn_lines(d.warnings)
+
+
+@app.command("impedance")
+@handle_errors
+def impedance(fd: Annotated[list[float], typer.Option("--fd", help="Desired actuator force F_d [N]; repeat for several.")] = [0.0, 20.0, 40.0],  # noqa: B006
+              psum: Annotated[float, typer.Option("--psum", help="Pressure sum P_a + P_b [Pa] (ch. III A3: 400 kPa).")] = 400e3,
+              zeta: Annotated[float, typer.Option(help="Target damping ratio (ch. III A3: 5).")] = 5.0,
+              wn: Annotated[float, typer.Option("--wn", help="Target natural frequency [rad/s] (ch. III A3: 40).")] = 40.0,
+              mass: Annotated[list[float], typer.Option("--mass", help="Target inertia m [kg]; repeat (ch. III A3: 0.5, 1, 2).")] = [0.5, 1.0, 2.0],  # noqa: B006
+              rig: Annotated[str, typer.Option(help="Rig name or recipe path.")] = "festo-slt20",
+              as_json: JSON_OPT = False):
+    """Chamber pressure set-points (Eq. 55-57) and target impedances (Eq. 52) for impedance control."""
+    from ..design.impedance import chamber_setpoints, impedance_target
+    from ..rig.recipe import load_rig
+
+    if zeta <= 0 or wn <= 0 or any(m <= 0 for m in mass):
+        raise UsageError("--zeta, --wn and every --mass must be positive")
+    if psum <= 0:
+        raise UsageError("--psum must be a positive absolute pressure sum")
+    r = load_rig(rig)
+    c = r.cylinder
+    points = [chamber_setpoints(f, psum, c.a_a_m2, c.a_b_m2, r.air.p_atm_pa) for f in fd]
+    targets = [impedance_target(m, wn, zeta) for m in mass]
+    warnings = []
+    for p in points:
+        for side, value in (("P_ad", p.p_ad_pa), ("P_bd", p.p_bd_pa)):
+            if value < r.air.p_atm_pa:
+                warnings.append(f"F_d = {p.f_d_n:g} N: {side} = {value / 1e3:.1f} kPa is below atmosphere; raise --psum")
+            elif value > r.air.p_supply_pa:
+                warnings.append(f"F_d = {p.f_d_n:g} N: {side} = {value / 1e3:.1f} kPa is above the supply; lower --psum")
+    if as_json:
+        print_json({"rig": r.name, "inputs": {"p_sum_pa": psum, "zeta": zeta, "omega_n_rad_s": wn,
+                                              "a_a_m2": c.a_a_m2, "a_b_m2": c.a_b_m2, "p_atm_pa": r.air.p_atm_pa},
+                    "setpoints": [p.to_json() for p in points],
+                    "targets": [{"m_kg": t.m_kg, "b_n_s_m": t.b_n_s_m, "k_n_m": t.k_n_m} for t in targets],
+                    "warnings": warnings})
+        return
+    con = console()
+    t = table(f"Chamber pressure set-points on {r.name}, P_sum = {psum / 1e3:g} kPa (Eq. 57, ch. III)",
+              ["F_d [N]", "P_ad [kPa]", "P_bd [kPa]"])
+    for p in points:
+        t.add_row(fmt(p.f_d_n), fmt(p.p_ad_pa / 1e3), fmt(p.p_bd_pa / 1e3))
+    con.print(t)
+    t = table(f"Target impedance for zeta = {zeta:g}, w_n = {wn:g} rad/s (Eq. 52, ch. III)",
+              ["m [kg]", "b [N s/m]", "k [N/m]"])
+    for tg in targets:
+        t.add_row(fmt(tg.m_kg), fmt(tg.b_n_s_m), fmt(tg.k_n_m))
+    con.print(t)
+    warn_lines(warnings)

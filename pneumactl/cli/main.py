@@ -1,0 +1,43 @@
+"""The `pneumactl` command: a thin shell over the library.
+
+Heavy imports (numpy, scipy, pandas, matplotlib) happen inside the commands that
+need them, so `pneumactl --help` starts fast.
+"""
+
+from __future__ import annotations
+
+import typer
+
+from .. import __version__
+from . import design, rigs, valve
+
+app = typer.Typer(
+    name="pneumactl",
+    help="Design, tune, simulate and run controllers on pneumatic servo rigs (Zhu's dissertation).",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+app.add_typer(rigs.app, name="rigs")
+app.add_typer(valve.app, name="valve")
+app.add_typer(design.app, name="design")
+
+
+def _version(value: bool):
+    if value:
+        typer.echo(f"pneumactl {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                      help="Print the version and exit.")):
+    """Design, tune, simulate and run controllers on pneumatic servo rigs."""
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Rig recipes: schema, loading, frozen parameters."""

@@ -1,0 +1,440 @@
+"""Rig and valve recipes: where they live, what they must say, and the frozen
+parameters built from them.
+
+A rig is named (``festo-slt16``) or given as a path to a user's own TOML file;
+both go through the same validation.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import RecipeError
+from ..physics.cylinder import CylinderGeometry
+from ..physics.valves import ProportionalValve, SolenoidState, SolenoidValve, TabulatedValve
+from .schema import (C, Entry, Field, I, N, S, Section, non_negative, positive, Q, read_recipe,
+                     read_toml)
+
+# --- where recipes live -------------------------------------------------------
+
+
+def recipes_dir() -> Path:
+    """The shipped recipes: inside the installed package, or the checkout's top level."""
+    here = Path(__file__).resolve().parent.parent
+    installed = here / "recipes"
+    if installed.is_dir():
+        return installed
+    return here.parent / "recipes"
+
+
+def _resolve(name_or_path: str | Path, kind: str) -> Path:
+    """A recipe name (``festo-slt16``) or a path to a TOML file."""
+    text = str(name_or_path)
+    candidate = Path(text).expanduser()
+    if text.endswith(".toml") or "/" in text or candidate.is_file():
+        return candidate
+    path = recipes_dir() / kind / f"{text}.toml"
+    if not path.is_file():
+        known = ", ".join(list_names(kind)) or "none"
+        raise RecipeError(text, "", f"no such {kind[:-1]} recipe (shipped: {known}; or give a path to a .toml file)")
+    return path
+
+
+def list_names(kind: str) -> list[str]:
+    folder = recipes_dir() / kind
+    return sorted(p.stem for p in folder.glob("*.toml")) if folder.is_dir() else []
+
+
+# --- schemas ------------------------------------------------------------------
+
+_PROPORTIONAL = Section((
+    S("model"), C("kind", ["proportional"]), S("source"),
+    positive("port_diameter", "length"),
+    I("port_count", check=lambda v: v >= 1, check_text="a positive"),
+    Q("null_voltage", "voltage"), Q("min_voltage", "voltage"), Q("max_voltage", "voltage"),
+    positive("spool_travel", "length"),
+    positive("nominal_flow", "volume_flow"),
+    positive("nominal_p_up", "pressure"), positive("nominal_p_down", "pressure"),
+    positive("nominal_temperature", "temperature"), positive("reference_density", "density"),
+    N("discharge_coefficient", required=False, check=lambda v: 0.0 < v <= 1.5, check_text="a positive"),
+    Q("spool_offset", "length", required=False),
+    non_negative("spool_time_constant", "time", required=False),
+))
+
+_SOLENOID = Section((
+    S("model"), C("kind", ["solenoid"]), S("source"),
+    positive("sonic_conductance", "sonic_conductance"),
+    N("critical_ratio", check=lambda v: 0.0 < v < 1.0, check_text="a (0, 1)"),
+    N("subsonic_index", check=lambda v: v > 0.0, check_text="a positive"),
+    non_negative("switching_time", "time"),
+))
+
+_SENSOR_DIMENSIONS = {"position": "length", "pressure": "pressure", "force": "force"}
+
+RIG_SCHEMA: dict[str, Section] = {
+    "rig": Section((
+        S("name"), S("title"), S("source"), C("orientation", ["vertical", "horizontal"]),
+        positive("control_rate", "frequency"),
+        N("polytropic_index", check=lambda v: v >= 1.0, check_text="a >= 1"),
+        S("chapter", required=False),
+    )),
+    "air": Section((
+        positive("supply_pressure", "pressure"), positive("atmosphere", "pressure"),
+        positive("temperature", "temperature"), positive("gas_constant", "gas_constant"),
+        N("heat_capacity_ratio", check=lambda v: v > 1.0, check_text="a > 1"),
+    )),
+    "cylinder": Section((
+        S("model"), positive("bore", "length"), positive("rod", "length"), positive("stroke", "length"),
+        non_negative("dead_volume_a", "volume"), non_negative("dead_volume_b", "volume"),
+    )),
+    "load": Section((
+        positive("moving_mass", "mass"), non_negative("payload_mass", "mass"),
+        positive("foot_mass", "mass", required=False),
+    )),
+    "friction": Section((
+        C("model", ["asymmetric", "stribeck", "none"]),
+        non_negative("viscous", "damping"),
+        non_negative("coulomb_pos", "force", required=False), non_negative("coulomb_neg", "force", required=False),
+        non_negative("coulomb", "force", required=False), non_negative("stribeck", "force", required=False),
+        positive("stribeck_velocity", "velocity", required=False),
+    )),
+    "end_stops": Section((positive("stiffness", "stiffness"), non_negative("damping", "damping"))),
+    "ground": Section((positive("stiffness", "stiffness"), non_negative("damping", "damping")), required=False),
+    "valve": Section((
+        S("name"), S("model"), C("connection", ["4-way", "3-way-a", "3-way-b"]), S("driver"),
+        S("channel", required=False), S("charge_line", required=False), S("exhaust_line", required=False),
+        Q("safe_voltage", "voltage", required=False),
+        C("safe_state", ["seal", "exhaust", "charge"], required=False),
+        S("lookup", required=False),
+    ), many="array"),
+    "sensors": Section((
+        C("quantity", list(_SENSOR_DIMENSIONS)), S("measures"), S("model"), S("driver"), S("channel"),
+        Q("volts_low", "voltage"), Q("volts_high", "voltage"),
+        Q("value_low", dimension_from="quantity"), Q("value_high", dimension_from="quantity"),
+        I("adc_bits", check=lambda v: 1 <= v <= 32, check_text="a 1-32"),
+        Q("adc_low", "voltage"), Q("adc_high", "voltage"),
+        non_negative("noise_rms", "voltage"),
+    ), many="named", dimension_map=_SENSOR_DIMENSIONS),
+    "daq": Section((
+        S("analog_input_driver"), S("analog_input_board"),
+        S("analog_output_driver", required=False), S("analog_output_board", required=False),
+        S("digital_output_driver", required=False), S("digital_output_board", required=False),
+    )),
+    "limits": Section((
+        Q("x_min", "length"), Q("x_max", "length"), positive("p_max", "pressure"),
+        positive("f_max", "force", required=False),
+        I("max_consecutive_late_cycles", check=lambda v: v >= 1, check_text="a positive"),
+    )),
+}
+
+# --- parameters ---------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class AirSupply:
+    p_supply_pa: float
+    p_atm_pa: float
+    temperature_k: float
+    gas_constant_j_kg_k: float
+    heat_capacity_ratio: float
+    polytropic_index: float  # 1 isothermal (ch. II, III) ... gamma adiabatic (ch. IV)
+
+
+@dataclass(frozen=True)
+class Load:
+    moving_mass_kg: float
+    payload_mass_kg: float
+    foot_mass_kg: float | None  # the hopper's piston, rod and foot (ch. IV: m)
+
+    @property
+    def total_mass_kg(self) -> float:
+        return self.moving_mass_kg + self.payload_mass_kg
+
+
+@dataclass(frozen=True)
+class Friction:
+    model: str  # "asymmetric" (Eq. 2, ch. II), "stribeck" (Eq. 1, ch. II) or "none"
+    viscous_n_s_m: float
+    coulomb_pos_n: float = 0.0
+    coulomb_neg_n: float = 0.0
+    coulomb_n: float = 0.0
+    stribeck_n: float = 0.0
+    stribeck_velocity_m_s: float = math.inf
+
+
+@dataclass(frozen=True)
+class Contact:
+    stiffness_n_m: float
+    damping_n_s_m: float
+
+
+@dataclass(frozen=True)
+class ValveBinding:
+    name: str
+    connection: str  # "4-way", "3-way-a", "3-way-b"
+    valve: ProportionalValve | TabulatedValve | SolenoidValve
+    driver: str
+    channel: str | None
+    charge_line: str | None
+    exhaust_line: str | None
+    safe_voltage_v: float | None
+    safe_state: SolenoidState | None
+    valve_entries: tuple[Entry, ...] = field(repr=False, default=())  # the valve recipe's values
+
+
+@dataclass(frozen=True)
+class Sensor:
+    name: str
+    quantity: str  # position | pressure | force
+    measures: str  # x, y, p_a, p_b, f_ext
+    model: str
+    driver: str
+    channel: str
+    volts_low_v: float
+    volts_high_v: float
+    value_low: float  # SI
+    value_high: float
+    adc_bits: int
+    adc_low_v: float
+    adc_high_v: float
+    noise_rms_v: float
+
+    @property
+    def si_per_volt(self) -> float:
+        return (self.value_high - self.value_low) / (self.volts_high_v - self.volts_low_v)
+
+    def to_si(self, volts):
+        return self.value_low + (volts - self.volts_low_v) * self.si_per_volt
+
+    def to_volts(self, value):
+        return self.volts_low_v + (value - self.value_low) / self.si_per_volt
+
+    @property
+    def lsb_v(self) -> float:
+        return (self.adc_high_v - self.adc_low_v) / 2**self.adc_bits
+
+
+@dataclass(frozen=True)
+class Limits:
+    x_min_m: float
+    x_max_m: float
+    p_max_pa: float
+    f_max_n: float | None
+    max_consecutive_late_cycles: int
+
+
+@dataclass(frozen=True)
+class Rig:
+    name: str
+    title: str
+    source: str
+    path: str
+    orientation: str
+    control_rate_hz: float
+    cylinder_model: str
+    cylinder: CylinderGeometry
+    air: AirSupply
+    load: Load
+    friction: Friction
+    end_stops: Contact
+    ground: Contact | None
+    valves: tuple[ValveBinding, ...]
+    sensors: dict[str, Sensor]
+    daq: dict[str, str]
+    limits: Limits
+    entries: tuple[Entry, ...] = field(repr=False, default=())
+
+    @property
+    def gravity_m_s2(self) -> float:
+        """Gravity along the axis: 9.81 for a vertical rig, 0 for a horizontal one."""
+        return 9.81 if self.orientation == "vertical" else 0.0
+
+
+@dataclass(frozen=True)
+class ValveRecipe:
+    valve: ProportionalValve | SolenoidValve
+    path: str
+    entries: tuple[Entry, ...]
+    nominal_flow_m3_s: float | None = None
+    nominal_p_up_pa: float | None = None
+    nominal_p_down_pa: float | None = None
+    nominal_temperature_k: float | None = None
+    reference_density_kg_m3: float | None = None
+
+
+def _values(entries, prefix: str) -> dict:
+    """Base name -> value for the entries directly under ``prefix``."""
+    n = len(prefix) + 1
+    return {e.key[n:]: e.value for e in entries if e.key.startswith(prefix + ".") and "." not in e.key[n:]}
+
+
+# --- loading ------------------------------------------------------------------
+
+
+def load_valve(name_or_path: str | Path) -> ValveRecipe:
+    from ..physics.orifice import discharge_coefficient_from_nominal
+
+    path = _resolve(name_or_path, "valves")
+    doc = read_toml(path)
+    kind = doc.get("valve", {}).get("kind") if hasattr(doc.get("valve", {}), "get") else None
+    schema = {"valve": _SOLENOID if kind == "solenoid" else _PROPORTIONAL}
+    if kind not in ("proportional", "solenoid"):
+        raise RecipeError(path, "valve.kind", f"expected 'proportional' or 'solenoid', got {kind!r}")
+    entries, _ = read_recipe(path, schema)
+    v = _values(entries, "valve")
+    if kind == "solenoid":
+        valve = SolenoidValve(v["model"], v["sonic_conductance"], v["critical_ratio"], v["subsonic_index"],
+                              v["switching_time"])
+        return ValveRecipe(valve, str(path), tuple(entries))
+    if not v["min_voltage"] < v["null_voltage"] < v["max_voltage"]:
+        raise RecipeError(path, "valve.null_voltage", "expected min_voltage < null_voltage < max_voltage")
+    if v["spool_travel"] > v["port_diameter"] * 1.0001:
+        raise RecipeError(path, "valve.spool_travel", "expected a travel no larger than the port diameter "
+                          "(the port is fully open at one diameter)")
+    if v["nominal_p_down"] >= v["nominal_p_up"]:
+        raise RecipeError(path, "valve.nominal_p_down", "expected a downstream pressure below nominal_p_up")
+    gain = v["spool_travel"] / (v["max_voltage"] - v["null_voltage"])
+    area_max = v["port_count"] * math.pi * v["port_diameter"] ** 2 / 4.0
+    cf = v.get("discharge_coefficient")
+    if cf is None:  # Eq. (36), ch. II from the catalogue's nominal point
+        cf = discharge_coefficient_from_nominal(v["nominal_flow"] * v["reference_density"], area_max,
+                                                v["nominal_p_up"], v["nominal_p_down"], v["nominal_temperature"])
+    valve = ProportionalValve(
+        model=v["model"], port_diameter_m=v["port_diameter"], port_count=v["port_count"],
+        null_voltage_v=v["null_voltage"], min_voltage_v=v["min_voltage"], max_voltage_v=v["max_voltage"],
+        spool_gain_m_v=gain, discharge_coefficient=cf, spool_offset_m=v.get("spool_offset", 0.0),
+        spool_time_constant_s=v.get("spool_time_constant", 0.0))
+    return ValveRecipe(valve, str(path), tuple(entries), v["nominal_flow"], v["nominal_p_up"],
+                       v["nominal_p_down"], v["nominal_temperature"], v["reference_density"])
+
+
+def load_lookup(path: Path, recipe_path: Path, key: str, model: str) -> TabulatedValve:
+    """A voltage -> area table written by ``pneumactl valve fit --export``."""
+    import numpy as np
+
+    from ..design.valve_fit import LOOKUP_HEADER
+
+    if not path.is_file():
+        raise RecipeError(recipe_path, key, f"lookup table {path} does not exist")
+    lines = path.read_text().splitlines()
+    if not lines or not lines[0].startswith(LOOKUP_HEADER):
+        raise RecipeError(recipe_path, key, f"{path} is not a pneumactl valve lookup (first line '{LOOKUP_HEADER}: ...')")
+    meta = dict(re.findall(r'(\w+)=("[^"]*"|\S+)', lines[0]))
+    try:
+        cf = float(meta["discharge_coefficient"])
+        data = np.loadtxt(path, delimiter=",", skiprows=2, ndmin=2)
+        u, area = data[:, 0], data[:, 2]
+    except (KeyError, ValueError, IndexError) as exc:
+        raise RecipeError(recipe_path, key, f"{path}: unreadable lookup table ({exc})") from None
+    if np.any(np.diff(u) <= 0) or np.any(np.diff(area) < 0):
+        raise RecipeError(recipe_path, key, f"{path}: voltage must increase and area must not decrease")
+    null = float(np.interp(0.0, area, u)) if area[0] < 0 < area[-1] else float(u[0])
+    return TabulatedValve(model, tuple(u), tuple(area), cf, null, str(path))
+
+
+def load_rig(name_or_path: str | Path) -> Rig:
+    path = _resolve(name_or_path, "rigs")
+    entries, _ = read_recipe(path, RIG_SCHEMA)
+    r, air, cyl = _values(entries, "rig"), _values(entries, "air"), _values(entries, "cylinder")
+    load, fr, stops = _values(entries, "load"), _values(entries, "friction"), _values(entries, "end_stops")
+    lim, daq = _values(entries, "limits"), _values(entries, "daq")
+
+    if cyl["rod"] >= cyl["bore"]:
+        raise RecipeError(path, "cylinder.rod", f"expected a rod smaller than the bore "
+                          f"({cyl['rod'] * 1e3:g} mm >= {cyl['bore'] * 1e3:g} mm)")
+    if air["supply_pressure"] <= air["atmosphere"]:
+        raise RecipeError(path, "air.supply_pressure", f"expected a supply above atmosphere "
+                          f"({air['supply_pressure']:g} Pa <= {air['atmosphere']:g} Pa absolute)")
+    if r["polytropic_index"] > air["heat_capacity_ratio"] + 1e-12:
+        raise RecipeError(path, "rig.polytropic_index", "expected 1 (isothermal) up to air.heat_capacity_ratio (adiabatic)")
+    if not lim["x_min"] < lim["x_max"]:
+        raise RecipeError(path, "limits.x_min", "expected x_min < x_max")
+    if lim["x_min"] < -cyl["stroke"] / 2 - 1e-12 or lim["x_max"] > cyl["stroke"] / 2 + 1e-12:
+        raise RecipeError(path, "limits.x_max", "expected position limits inside the stroke (x = 0 at mid-stroke)")
+
+    friction = Friction(fr["model"], fr["viscous"], fr.get("coulomb_pos", 0.0), fr.get("coulomb_neg", 0.0),
+                        fr.get("coulomb", 0.0), fr.get("stribeck", 0.0), fr.get("stribeck_velocity", math.inf))
+    if fr["model"] == "asymmetric" and ("coulomb_pos" not in fr or "coulomb_neg" not in fr):
+        raise RecipeError(path, "friction.coulomb_pos", "the asymmetric model (Eq. 2, ch. II) needs coulomb_pos and coulomb_neg")
+    if fr["model"] == "stribeck" and not {"coulomb", "stribeck", "stribeck_velocity"} <= set(fr):
+        raise RecipeError(path, "friction.stribeck", "the Stribeck model (Eq. 1, ch. II) needs coulomb, stribeck and stribeck_velocity")
+
+    valves = []
+    n_valves = sum(1 for e in entries if e.key.startswith("valve[") and e.key.endswith("].name"))
+    if n_valves == 0:
+        raise RecipeError(path, "[[valve]]", "missing: a rig needs at least one valve")
+    for i in range(n_valves):
+        vb = _values(entries, f"valve[{i}]")
+        key = f"valve[{i}]"
+        recipe = load_valve(vb["model"]) if "/" not in vb["model"] else load_valve(path.parent / vb["model"])
+        valve = recipe.valve
+        if "lookup" in vb:
+            valve = load_lookup((path.parent / vb["lookup"]).resolve(), path, f"{key}.lookup", valve.model)
+        if isinstance(valve, SolenoidValve):
+            if "charge_line" not in vb or "exhaust_line" not in vb or "safe_state" not in vb:
+                raise RecipeError(path, key, "a solenoid valve needs charge_line, exhaust_line and safe_state")
+            safe_state = SolenoidState[vb["safe_state"].upper()]
+            safe_v = None
+        else:
+            if "channel" not in vb or "safe_voltage" not in vb:
+                raise RecipeError(path, key, "a proportional valve needs channel and safe_voltage")
+            safe_v = vb["safe_voltage"]
+            if not valve.min_voltage_v <= safe_v <= valve.max_voltage_v:
+                raise RecipeError(path, f"{key}.safe_voltage", f"expected a voltage within the valve's "
+                                  f"{valve.min_voltage_v:g}-{valve.max_voltage_v:g} V")
+            safe_state = None
+        valves.append(ValveBinding(vb["name"], vb["connection"], valve, vb["driver"], vb.get("channel"),
+                                   vb.get("charge_line"), vb.get("exhaust_line"), safe_v, safe_state,
+                                   recipe.entries))
+
+    sensors = {}
+    names = sorted({e.key.split(".")[1] for e in entries if e.key.startswith("sensors.")})
+    for name in names:
+        s = _values(entries, f"sensors.{name}")
+        if s["volts_low"] == s["volts_high"]:
+            raise RecipeError(path, f"sensors.{name}.volts_high", "expected volts_high different from volts_low")
+        if not s["adc_low"] < s["adc_high"]:
+            raise RecipeError(path, f"sensors.{name}.adc_high", "expected adc_high above adc_low")
+        sensors[name] = Sensor(name, s["quantity"], s["measures"], s["model"], s["driver"], s["channel"],
+                               s["volts_low"], s["volts_high"], s["value_low"], s["value_high"], s["adc_bits"],
+                               s["adc_low"], s["adc_high"], s["noise_rms"])
+    geometry = CylinderGeometry(cyl["bore"], cyl["rod"], cyl["stroke"], cyl["dead_volume_a"], cyl["dead_volume_b"])
+    ground = None
+    if any(e.key.startswith("ground.") for e in entries):
+        g = _values(entries, "ground")
+        ground = Contact(g["stiffness"], g["damping"])
+    return Rig(
+        name=r["name"], title=r["title"], source=r["source"], path=str(path), orientation=r["orientation"],
+        control_rate_hz=r["control_rate"], cylinder_model=cyl["model"], cylinder=geometry,
+        air=AirSupply(air["supply_pressure"], air["atmosphere"], air["temperature"], air["gas_constant"],
+                      air["heat_capacity_ratio"], r["polytropic_index"]),
+        load=Load(load["moving_mass"], load["payload_mass"], load.get("foot_mass")),
+        friction=friction, end_stops=Contact(stops["stiffness"], stops["damping"]), ground=ground,
+        valves=tuple(valves), sensors=sensors, daq=dict(daq),
+        limits=Limits(lim["x_min"], lim["x_max"], lim["p_max"], lim.get("f_max"), lim["max_consecutive_late_cycles"]),
+        entries=tuple(entries))
+
+
+def derived_values(rig: Rig) -> list[tuple[str, float, str, str]]:
+    """Quantities computed from the recipe, shown by ``rigs show``: (key, SI value, unit, how)."""
+    c = rig.cylinder
+    rows = [
+        ("cylinder.a_a", c.a_a_m2, "m2", "pi/4 bore^2"),
+        ("cylinder.a_b", c.a_b_m2, "m2", "A_a - A_r (Eq. 3, ch. II)"),
+        ("cylinder.a_r", c.a_r_m2, "m2", "pi/4 rod^2"),
+        ("cylinder.v_mid_a", c.v_mid_a_m3, "m3", "A_a stroke/2 + dead volume a"),
+        ("cylinder.v_mid_b", c.v_mid_b_m3, "m3", "A_b stroke/2 + dead volume b"),
+        ("load.total_mass", rig.load.total_mass_kg, "kg", "moving + payload"),
+        ("rig.gravity", rig.gravity_m_s2, "m_s2", f"{rig.orientation} axis"),
+    ]
+    for vb in rig.valves:
+        v = vb.valve
+        if hasattr(v, "discharge_coefficient"):
+            rows.append((f"valve.{vb.name}.discharge_coefficient", v.discharge_coefficient, "",
+                         "Eq. (36), ch. II from the catalogue point" if not isinstance(v, TabulatedValve)
+                         else f"lookup {Path(v.source).name}"))
+            rows.append((f"valve.{vb.name}.max_area", v.max_area_m2, "m2", "all ports fully open"))
+    return rows

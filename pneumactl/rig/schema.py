@@ -1,0 +1,229 @@
+"""Strict TOML recipe reading: every key known, every quantity with its unit suffix.
+
+A schema is data: sections of fields.  Reading a recipe yields flat `Entry`s (SI
+value, dimension, the key as written, and the trailing comment, which is the
+value's source) or raises `RecipeError` naming the file, the key and what was
+expected.  Nothing here knows about rigs; `rig.recipe` builds parameters from it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from ..errors import RecipeError
+from ..units import SI_SUFFIX, UNITS, split_suffix, to_si, units_of
+
+
+@dataclass(frozen=True)
+class Field:
+    """One key of a section.
+
+    kind: "quantity" (number with unit suffix), "number" (dimensionless float),
+    "integer", "string", "choice", "strings" (list of strings).
+    """
+
+    name: str
+    kind: str
+    dimension: str | None = None  # for quantities; None with dimension_from
+    dimension_from: str | None = None  # name of a choice field that sets the dimension
+    required: bool = True
+    check: Callable[[float], bool] | None = None
+    check_text: str = ""  # "a positive", "a non-negative", ...
+    choices: tuple[str, ...] = ()
+
+
+def Q(name, dimension=None, required=True, check=None, check_text="", dimension_from=None) -> Field:
+    return Field(name, "quantity", dimension, dimension_from, required, check, check_text)
+
+
+def positive(name, dimension, required=True) -> Field:
+    return Q(name, dimension, required, lambda v: v > 0.0, "a positive")
+
+
+def non_negative(name, dimension, required=True) -> Field:
+    return Q(name, dimension, required, lambda v: v >= 0.0, "a non-negative")
+
+
+def S(name, required=True) -> Field:
+    return Field(name, "string", required=required)
+
+
+def C(name, choices, required=True) -> Field:
+    return Field(name, "choice", required=required, choices=tuple(choices))
+
+
+def N(name, required=True, check=None, check_text="") -> Field:
+    return Field(name, "number", required=required, check=check, check_text=check_text)
+
+
+def I(name, required=True, check=None, check_text="") -> Field:  # noqa: E743 - reads like the others
+    return Field(name, "integer", required=required, check=check, check_text=check_text)
+
+
+@dataclass(frozen=True)
+class Section:
+    fields: tuple[Field, ...]
+    required: bool = True
+    many: str = ""  # "" one table; "array" [[name]]; "named" [name.<sub>] tables
+    dimension_map: dict[str, str] = field(default_factory=dict)  # choice value -> dimension
+
+
+@dataclass(frozen=True)
+class Entry:
+    key: str  # dotted path with the base name: "cylinder.bore", "sensors.position.volts_low"
+    written: str  # the key as written, with its unit: "bore_mm"
+    value: Any  # SI float, int, str, or list
+    dimension: str | None
+    source: str  # the trailing comment, without "#"
+
+    @property
+    def si_suffix(self) -> str:
+        return SI_SUFFIX.get(self.dimension, "") if self.dimension else ""
+
+
+def _comment(item) -> str:
+    trivia = getattr(item, "trivia", None)
+    text = trivia.comment if trivia is not None else ""
+    return text.lstrip("#").strip()
+
+
+def _expected(f: Field, dimension: str | None) -> str:
+    if f.kind == "quantity":
+        units = ", ".join(units_of(dimension)) if dimension else "?"
+        what = f"{f.check_text} {dimension}" if f.check_text else f"a {dimension}"
+        return f"expected {what.strip()} as {f.name}_<unit> with unit one of {units}"
+    if f.kind == "choice":
+        return "expected one of " + ", ".join(repr(c) for c in f.choices)
+    if f.kind == "string":
+        return "expected a string"
+    if f.kind == "strings":
+        return "expected a list of strings"
+    if f.kind == "integer":
+        return f"expected {f.check_text or 'an'} integer".replace("  ", " ")
+    return f"expected {f.check_text or 'a'} number".replace("  ", " ")
+
+
+def read_toml(path: Path):
+    import tomlkit
+    from tomlkit.exceptions import TOMLKitError
+
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise RecipeError(path, "", "no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RecipeError(path, "", f"cannot read: {exc}") from None
+    try:
+        return tomlkit.parse(text)
+    except TOMLKitError as exc:
+        raise RecipeError(path, "", f"invalid TOML: {exc}") from None
+
+
+def _read_section(path: Path, prefix: str, table, section: Section) -> list[Entry]:
+    fields = {f.name: f for f in section.fields}
+    quantity_bases = {f.name for f in section.fields if f.kind == "quantity"}
+    entries: dict[str, Entry] = {}
+    raw_choice: dict[str, str] = {}
+    if not hasattr(table, "items") or isinstance(table, str):
+        raise RecipeError(path, prefix, "expected a table")
+    # choices first: a quantity's dimension may depend on one
+    items = list(table.items())
+    for key, item in items:
+        f = fields.get(key)
+        if f is not None and f.kind == "choice":
+            value = item.unwrap() if hasattr(item, "unwrap") else item
+            if not isinstance(value, str) or value not in f.choices:
+                raise RecipeError(path, f"{prefix}.{key}", _expected(f, None) + f", got {value!r}")
+            raw_choice[key] = value
+    for key, item in items:
+        full = f"{prefix}.{key}"
+        value = item.unwrap() if hasattr(item, "unwrap") else item
+        f = fields.get(key)
+        if f is not None and f.kind == "quantity":
+            raise RecipeError(path, full, f"a quantity needs its unit in the key; " + _expected(f, _dim(f, raw_choice, section)))
+        if f is None:
+            split = split_suffix(key, quantity_bases)
+            if split is None:
+                known = ", ".join(sorted(fields))
+                raise RecipeError(path, full, f"unknown key (known in [{prefix}]: {known})")
+            base, suffix = split
+            f = fields[base]
+            dim = _dim(f, raw_choice, section)
+            unit = UNITS.get(suffix)
+            if unit is None:
+                raise RecipeError(path, full, f"unknown unit '{suffix}'; " + _expected(f, dim))
+            if unit.dimension != dim:
+                raise RecipeError(path, full, f"wrong unit: '{suffix}' is a {unit.dimension} unit; " + _expected(f, dim))
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise RecipeError(path, full, _expected(f, dim) + f", got {value!r}")
+            si = to_si(float(value), suffix)
+            if f.check is not None and not f.check(si):
+                raise RecipeError(path, full, _expected(f, dim) + f", got {value!r}")
+            entry = Entry(f"{prefix}.{base}", key, si, dim, _comment(item))
+            name = base
+        else:
+            name = key
+            if f.kind == "choice":
+                entry = Entry(full, key, raw_choice[key], None, _comment(item))
+            elif f.kind == "string":
+                if not isinstance(value, str) or not value.strip():
+                    raise RecipeError(path, full, _expected(f, None) + f", got {value!r}")
+                entry = Entry(full, key, value, None, _comment(item))
+            elif f.kind == "strings":
+                if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+                    raise RecipeError(path, full, _expected(f, None) + f", got {value!r}")
+                entry = Entry(full, key, list(value), None, _comment(item))
+            else:
+                ok_type = isinstance(value, int) if f.kind == "integer" else isinstance(value, (int, float))
+                if isinstance(value, bool) or not ok_type or (f.kind == "number" and not math.isfinite(value)):
+                    raise RecipeError(path, full, _expected(f, None) + f", got {value!r}")
+                if f.check is not None and not f.check(value):
+                    raise RecipeError(path, full, _expected(f, None) + f", got {value!r}")
+                entry = Entry(full, key, int(value) if f.kind == "integer" else float(value), None, _comment(item))
+        if name in entries:
+            raise RecipeError(path, full, f"given twice (also as {entries[name].written})")
+        entries[name] = entry
+    for f in section.fields:
+        if f.required and f.name not in entries:
+            written = f"{f.name}_<unit>" if f.kind == "quantity" else f.name
+            raise RecipeError(path, f"{prefix}.{written}",
+                              "missing; " + _expected(f, _dim(f, raw_choice, section)))
+    return list(entries.values())
+
+
+def _dim(f: Field, raw_choice: dict[str, str], section: Section) -> str | None:
+    if f.dimension_from is None:
+        return f.dimension
+    choice = raw_choice.get(f.dimension_from)
+    return section.dimension_map.get(choice) if choice else None
+
+
+def read_recipe(path: Path, schema: dict[str, Section]) -> tuple[list[Entry], Any]:
+    """Validate a recipe against a schema; return its entries and the parsed document."""
+    doc = read_toml(path)
+    entries: list[Entry] = []
+    for name in doc:
+        if name not in schema:
+            raise RecipeError(path, f"[{name}]", "unknown section (known: " + ", ".join(schema) + ")")
+    for name, section in schema.items():
+        if name not in doc:
+            if section.required:
+                raise RecipeError(path, f"[{name}]", "missing section")
+            continue
+        node = doc[name]
+        if section.many == "array":
+            if not isinstance(node, list):
+                raise RecipeError(path, f"[[{name}]]", "expected an array of tables")
+            for i, table in enumerate(node):
+                entries += _read_section(path, f"{name}[{i}]", table, section)
+        elif section.many == "named":
+            if not hasattr(node, "items"):
+                raise RecipeError(path, f"[{name}]", "expected tables")
+            for sub, table in node.items():
+                entries += _read_section(path, f"{name}.{sub}", table, section)
+        else:
+            entries += _read_section(path, name, node, section)
+    return entries, doc

@@ -1,0 +1,29 @@
+import math
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def agrees_to_sig_figs(value: float, published: float, figures: int = 3) -> bool:
+    """True when ``value`` rounds to ``published`` at ``figures`` significant figures
+    (within half a unit of the last kept digit of the published number)."""
+    if published == 0.0:
+        return abs(value) < 1e-12
+    last_digit = 10.0 ** (math.floor(math.log10(abs(published))) - figures + 1)
+    return abs(value - published) <= 0.5 * last_digit
+
+
+@pytest.fixture
+def runner():
+    from typer.testing import CliRunner
+
+    return CliRunner()
+
+
+@pytest.fixture
+def app():
+    from pneumactl.cli.main import app
+
+    return app
