@@ -73,7 +73,7 @@ BAD = [
     ("supply-below-atm", "supply_pressure_barg = 6", "supply_pressure_barg = -0.5", "air.supply_pressure",
      "above atmosphere"),
     ("not-a-number", "bore_mm = 16", 'bore_mm = "sixteen"', "cylinder.bore_mm", "expected a positive length"),
-    ("bad-choice", 'orientation = "vertical"', 'orientation = "sideways"', "rig.orientation", "one of"),
+    ("bad-choice", 'orientation = "vertical-down"', 'orientation = "sideways"', "rig.orientation", "one of"),
     ("bad-toml", "bore_mm = 16", "bore_mm = = 16", "", "invalid TOML"),
     ("unknown-section", "[load]", "[lode]", "[lode]", "unknown section"),
 ]

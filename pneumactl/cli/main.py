@@ -9,7 +9,7 @@ from __future__ import annotations
 import typer
 
 from .. import __version__
-from . import design, rigs, valve
+from . import design, rigs, scenarios, sim, valve
 
 app = typer.Typer(
     name="pneumactl",
@@ -21,6 +21,8 @@ app = typer.Typer(
 app.add_typer(rigs.app, name="rigs")
 app.add_typer(valve.app, name="valve")
 app.add_typer(design.app, name="design")
+app.add_typer(scenarios.app, name="scenarios")
+app.command("sim", help="Simulate a controller on a rig for a scenario; log to MCAP.")(sim.handle_errors(sim.sim))
 
 
 def _version(value: bool):

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import RecipeError
+from ..physics.constants import G_M_S2
 from ..physics.cylinder import CylinderGeometry
 from ..physics.valves import ProportionalValve, SolenoidState, SolenoidValve, TabulatedValve
 from .schema import (C, Entry, Field, I, N, S, Section, non_negative, positive, Q, read_recipe,
@@ -76,7 +77,7 @@ _SENSOR_DIMENSIONS = {"position": "length", "pressure": "pressure", "force": "fo
 
 RIG_SCHEMA: dict[str, Section] = {
     "rig": Section((
-        S("name"), S("title"), S("source"), C("orientation", ["vertical", "horizontal"]),
+        S("name"), S("title"), S("source"), C("orientation", ["vertical-up", "vertical-down", "horizontal"]),
         positive("control_rate", "frequency"),
         N("polytropic_index", check=lambda v: v >= 1.0, check_text="a >= 1"),
         S("chapter", required=False),
@@ -118,6 +119,9 @@ RIG_SCHEMA: dict[str, Section] = {
         Q("adc_low", "voltage"), Q("adc_high", "voltage"),
         non_negative("noise_rms", "voltage"),
     ), many="named", dimension_map=_SENSOR_DIMENSIONS),
+    "filters": Section((
+        positive("velocity_cutoff", "frequency"), positive("acceleration_cutoff", "frequency"),
+    )),
     "daq": Section((
         S("analog_input_driver"), S("analog_input_board"),
         S("analog_output_driver", required=False), S("analog_output_board", required=False),
@@ -218,6 +222,14 @@ class Sensor:
 
 
 @dataclass(frozen=True)
+class Filters:
+    """First-order differentiating filters for velocity and acceleration (ch. II §5)."""
+
+    velocity_cutoff_hz: float
+    acceleration_cutoff_hz: float
+
+
+@dataclass(frozen=True)
 class Limits:
     x_min_m: float
     x_max_m: float
@@ -244,13 +256,19 @@ class Rig:
     valves: tuple[ValveBinding, ...]
     sensors: dict[str, Sensor]
     daq: dict[str, str]
+    filters: Filters
     limits: Limits
     entries: tuple[Entry, ...] = field(repr=False, default=())
 
     @property
     def gravity_m_s2(self) -> float:
-        """Gravity along the axis: 9.81 for a vertical rig, 0 for a horizontal one."""
-        return 9.81 if self.orientation == "vertical" else 0.0
+        """Magnitude of gravity along the axis: 9.81 for a vertical rig, 0 for a horizontal one."""
+        return 0.0 if self.orientation == "horizontal" else G_M_S2
+
+    @property
+    def gravity_along_x_m_s2(self) -> float:
+        """Signed gravity along +x: negative when +x points up ("vertical-up")."""
+        return {"vertical-up": -G_M_S2, "vertical-down": G_M_S2}.get(self.orientation, 0.0)
 
 
 @dataclass(frozen=True)
@@ -414,6 +432,7 @@ def load_rig(name_or_path: str | Path) -> Rig:
         load=Load(load["moving_mass"], load["payload_mass"], load.get("foot_mass")),
         friction=friction, end_stops=Contact(stops["stiffness"], stops["damping"]), ground=ground,
         valves=tuple(valves), sensors=sensors, daq=dict(daq),
+        filters=Filters(_values(entries, "filters")["velocity_cutoff"], _values(entries, "filters")["acceleration_cutoff"]),
         limits=Limits(lim["x_min"], lim["x_max"], lim["p_max"], lim.get("f_max"), lim["max_consecutive_late_cycles"]),
         entries=tuple(entries))
 

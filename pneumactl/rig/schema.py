@@ -59,6 +59,10 @@ def N(name, required=True, check=None, check_text="") -> Field:
     return Field(name, "number", required=required, check=check, check_text=check_text)
 
 
+def B(name, required=True) -> Field:
+    return Field(name, "boolean", required=required)
+
+
 def I(name, required=True, check=None, check_text="") -> Field:  # noqa: E743 - reads like the others
     return Field(name, "integer", required=required, check=check, check_text=check_text)
 
@@ -101,6 +105,8 @@ def _expected(f: Field, dimension: str | None) -> str:
         return "expected a string"
     if f.kind == "strings":
         return "expected a list of strings"
+    if f.kind == "boolean":
+        return "expected true or false"
     if f.kind == "integer":
         return f"expected {f.check_text or 'an'} integer".replace("  ", " ")
     return f"expected {f.check_text or 'a'} number".replace("  ", " ")
@@ -172,6 +178,10 @@ def _read_section(path: Path, prefix: str, table, section: Section) -> list[Entr
                 if not isinstance(value, str) or not value.strip():
                     raise RecipeError(path, full, _expected(f, None) + f", got {value!r}")
                 entry = Entry(full, key, value, None, _comment(item))
+            elif f.kind == "boolean":
+                if not isinstance(value, bool):
+                    raise RecipeError(path, full, f"expected true or false, got {value!r}")
+                entry = Entry(full, key, bool(value), None, _comment(item))
             elif f.kind == "strings":
                 if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
                     raise RecipeError(path, full, _expected(f, None) + f", got {value!r}")
@@ -201,9 +211,9 @@ def _dim(f: Field, raw_choice: dict[str, str], section: Section) -> str | None:
     return section.dimension_map.get(choice) if choice else None
 
 
-def read_recipe(path: Path, schema: dict[str, Section]) -> tuple[list[Entry], Any]:
-    """Validate a recipe against a schema; return its entries and the parsed document."""
-    doc = read_toml(path)
+def read_recipe(path: Path, schema: dict[str, Section], doc=None) -> tuple[list[Entry], Any]:
+    """Validate a recipe (or an already parsed and overridden document) against a schema."""
+    doc = read_toml(path) if doc is None else doc
     entries: list[Entry] = []
     for name in doc:
         if name not in schema:

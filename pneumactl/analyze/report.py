@@ -1,0 +1,93 @@
+"""Chapter II run reports from logged channels (the same arrays a log holds).
+
+A report is a dict of sections with unit-suffixed keys; `sections` picks what
+applies from the channels present: step responses, periodic tracking, force
+tracking, adaptive estimates, payload changes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..log import schemas
+from . import metrics
+
+ESTIMATES = ("f_v_hat_n_s_m", "f_cpos_hat_n", "f_cneg_hat_n")
+
+
+class Channels:
+    """topic -> (fields, rows) with column access by name."""
+
+    def __init__(self, data: dict[str, tuple[tuple[str, ...], np.ndarray]]):
+        self.data = data
+
+    def has(self, topic: str, field: str) -> bool:
+        return topic in self.data and field in self.data[topic][0]
+
+    def col(self, topic: str, field: str) -> np.ndarray:
+        fields, rows = self.data[topic]
+        return rows[:, fields.index(field)]
+
+
+def _reference_kind(x_d: np.ndarray) -> str:
+    jumps = np.abs(np.diff(x_d))
+    if len(x_d) < 3 or np.ptp(x_d) == 0:
+        return "constant"
+    return "steps" if np.count_nonzero(jumps > 0.25 * np.ptp(x_d)) >= 1 else "periodic"
+
+
+def _period_s(t: np.ndarray, x_d: np.ndarray) -> float:
+    """Fundamental period of a periodic reference from its zero crossings about the mean."""
+    centred = x_d - 0.5 * (x_d.max() + x_d.min())
+    ups = np.flatnonzero((centred[:-1] < 0) & (centred[1:] >= 0))
+    if len(ups) >= 2:
+        return float(np.median(np.diff(t[ups])))
+    return float(t[-1] - t[0])
+
+
+def chapter2_report(ch: Channels, payload_changes_s: list[float] | None = None) -> dict:
+    out: dict = {}
+    st, ref, est = schemas.STATE_TOPIC, schemas.REFERENCE_TOPIC, schemas.ESTIMATE_TOPIC
+    if ch.has(ref, "x_d_m") and ch.has(st, "x_m"):
+        t, x_d, x = ch.col(ref, "t_s"), ch.col(ref, "x_d_m"), ch.col(st, "x_m")
+        n = min(len(t), len(x))
+        t, x_d, x = t[:n], x_d[:n], x[:n]
+        kind = _reference_kind(x_d)
+        if kind == "steps":
+            steps = metrics.step_metrics(t, x_d, x)
+            out["steps"] = [s.to_json() for s in steps]
+            for plateau in ("upper", "lower"):
+                errs = [abs(s.steady_state_error_m) for s in steps if s.plateau == plateau]
+                if errs:
+                    out[f"max_steady_state_error_{plateau}_m"] = max(errs)
+        elif kind == "periodic":
+            period = _period_s(t, x_d)
+            out["tracking"] = metrics.tracking_error(t, x_d, x, after_s=t[0] + period).to_json()
+            out["tracking"]["period_s"] = period
+    if ch.has(ref, "f_d_n") and ch.has(st, "f_a_n") and not ch.has(ref, "x_d_m"):
+        t, f_d, f_a = ch.col(ref, "t_s"), ch.col(ref, "f_d_n"), ch.col(st, "f_a_n")
+        n = min(len(t), len(f_a))
+        period = _period_s(t[:n], f_d[:n])
+        if period > 0 and t[n - 1] - t[0] > period:
+            fr = metrics.frequency_response(t[:n], f_d[:n], f_a[:n], 1.0 / period, after_s=t[0] + min(period, 0.2))
+            out["force_tracking"] = fr.to_json()
+            out["force_tracking"]["amplitude_error_pct"] = abs(fr.amplitude_ratio - 1.0) * 100.0
+    if all(ch.has(est, e) for e in ESTIMATES):
+        t = ch.col(est, "t_s")
+        out["estimates"] = {e: metrics.estimate_convergence(t, ch.col(est, e), e).to_json() for e in ESTIMATES}
+        for tc in payload_changes_s or []:
+            window = min(1.0, max(tc - t[0], 0.0))
+            if window <= 0:
+                continue
+            shifts = {}
+            for e in ESTIMATES:
+                before, after = metrics.value_before_after(t, ch.col(est, e), tc, window)
+                shifts[e] = {"before": before, "after": after, "shift": after - before}
+            out.setdefault("payload_changes", []).append({"t_s": tc, "estimates": shifts})
+    return out
+
+
+def from_result(result) -> dict:
+    """A report straight from a simulation result."""
+    ch = Channels({topic: (result.channels[topic], rows) for topic, rows in result.data.items()})
+    return chapter2_report(ch, [ev.t_s for ev in result.setup.scenario.events])

@@ -1,0 +1,1 @@
+"""Benchmarks: `python -m pneumactl.bench.sim` (numbers for the closing notes)."""

@@ -1,0 +1,194 @@
+"""Simulation performance, measured side by side in one run (issue: simulation engine).
+
+    python -m pneumactl.bench.sim [--repeats 7]
+
+Prints medians and ratios:
+* the step-60mm scenario (10 s) at the converged sub-step, as a multiple of real time,
+  excluding process start-up;
+* the same plant (the same derivative function) integrated by scipy's solve_ivp between
+  the 1 kHz controller updates, and the speed ratio;
+* `pneumactl sim mrac --rig festo-slt16 --scenario step-60mm` end to end (a new process);
+* the cost of writing the log, per control sample, as a share of the 1 ms period;
+* `pneumactl --help` start-up time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _median_time(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def bench_engine(repeats: int) -> tuple[float, float]:
+    from ..sim.engine import build, simulate
+    from ..sim.scenario import load_scenario
+
+    sc = load_scenario("step-60mm")
+    simulate(build(sc))  # compile / load the kernels
+    setups = [build(sc) for _ in range(repeats)]
+    it = iter(setups)
+    wall = _median_time(lambda: simulate(next(it)), repeats)
+    return wall, sc.duration_s
+
+
+def physics_core_rhs(setup):
+    """The plant written with the package's numpy physics functions, as a user of the
+    library would write it for solve_ivp (same equations as plant/cylinder.py)."""
+    from ..physics.chamber import pressure_rate
+    from ..physics.cylinder import actuator_force, end_stop_force
+    from ..physics.friction import asymmetric_friction
+    from ..physics.orifice import chamber_mass_flow
+
+    prm, rig = setup.plant.params, setup.rig
+    geo = rig.cylinder
+
+    def rhs(y, area_a, area_b):
+        x, v, pa, pb, _ = y
+        va, vb = geo.volumes(x)
+        mdot_a = chamber_mass_flow(area_a, pa, prm.p_supply_pa, prm.p_atm_pa, prm.discharge_coefficient, prm.temperature_k)
+        mdot_b = chamber_mass_flow(area_b, pb, prm.p_supply_pa, prm.p_atm_pa, prm.discharge_coefficient, prm.temperature_k)
+        f = (actuator_force(pa, pb, geo.a_a_m2, geo.a_b_m2, prm.p_atm_pa) + prm.mass_kg * prm.gravity_along_x_m_s2
+             + end_stop_force(x, v, prm.x_min_m, prm.x_max_m, prm.stop_stiffness_n_m, prm.stop_damping_n_s_m))
+        if abs(v) < prm.stick_velocity_m_s and -prm.coulomb_neg_n <= f <= prm.coulomb_pos_n:
+            acc = -v / 1e-3  # Karnopp hold, as the compiled plant
+        else:
+            acc = (f - asymmetric_friction(v, prm.viscous_n_s_m, prm.coulomb_pos_n, prm.coulomb_neg_n)) / prm.mass_kg
+        dva, dvb = geo.volume_rates(v)
+        return [v, acc, pressure_rate(pa, va, dva, mdot_a, prm.polytropic_index),
+                pressure_rate(pb, vb, dvb, mdot_b, prm.polytropic_index), max(mdot_a, 0.0) + max(mdot_b, 0.0)]
+
+    return rhs
+
+
+def bench_solve_ivp(sim_seconds: float, compiled_rhs: bool) -> float:
+    """Wall time per simulated second with solve_ivp between controller updates.
+
+    The right-hand side is the plant written with the numpy physics functions (the
+    model a user of the library would hand to solve_ivp), or the engine's own compiled
+    derivative."""
+    from scipy.integrate import solve_ivp
+
+    from ..plant.cylinder import _derivatives
+    from ..sim import engine
+    from ..sim.scenario import load_scenario
+
+    sc = load_scenario("step-60mm", [f"scenario.duration_s={sim_seconds}"])
+    setup = engine.build(sc)
+    p = setup.plant.p
+    out = np.zeros_like(setup.plant.s)
+
+    python_rhs = physics_core_rhs(setup)
+
+    def advance_ivp(s, p_, area_a, area_b, dt, n_sub, k1, k2, k3, k4, tmp):
+        def rhs(_t, y):
+            if not compiled_rhs:
+                return python_rhs(y, area_a, area_b)
+            _derivatives(y, p_, area_a, area_b, dt / n_sub, out)
+            return out.copy()
+
+        sol = solve_ivp(rhs, (0.0, dt), s.copy(), method="RK45", rtol=1e-6, atol=[1e-9, 1e-7, 1.0, 1.0, 1e-12])
+        s[:] = sol.y[:, -1]
+
+    # run the engine's loop with the plant step swapped for solve_ivp (pure Python wrapper)
+    original_actuate = engine._actuate_and_measure
+    lut_u, lut_a = engine._valve_table(setup.rig.valves[0].valve)
+
+    def actuate_py(j, command, terms, area_term, ideal, t, dt, n_sub, s, p_, lu, la, scratch, truth_rows,
+                   term_rows, sources, table, normals, sensor_buf, slots, pipe_state, pipe_prm, meas_rows):
+        term_rows[j, :] = terms
+        u = min(max(command[0], lu[0]), lu[-1])
+        area = float(np.interp(u, lu, la))
+        truth_rows[j, 0] = t
+        advance_ivp(s, p_, area, -area, dt, n_sub, *scratch)
+        engine._measure(s, sources, table, normals[j], sensor_buf[0], sensor_buf[1], sensor_buf[2], slots, t + dt,
+                        pipe_state, pipe_prm, dt, meas_rows[j + 1])
+
+    engine._actuate_and_measure = actuate_py
+    try:
+        t0 = time.perf_counter()
+        engine.simulate(setup)
+        wall = time.perf_counter() - t0
+    finally:
+        engine._actuate_and_measure = original_actuate
+    del p, lut_u, lut_a
+    return wall / sim_seconds
+
+
+def bench_end_to_end(repeats: int) -> float:
+    with tempfile.TemporaryDirectory() as d:
+        cmd = [sys.executable, "-m", "pneumactl", "sim", "mrac", "--rig", "festo-slt16", "--scenario", "step-60mm",
+               "-o", str(Path(d) / "run.mcap")]
+        subprocess.run(cmd, check=True, capture_output=True)  # warm the numba cache
+        return _median_time(lambda: subprocess.run(cmd, check=True, capture_output=True), repeats)
+
+
+def bench_log_writing(repeats: int) -> tuple[float, int]:
+    from ..log.writer import RunLogWriter
+    from ..sim.engine import build, simulate
+    from ..sim.scenario import load_scenario
+
+    res = simulate(build(load_scenario("step-60mm")))
+    n = len(res.data["/rig/state"])
+    with tempfile.TemporaryDirectory() as d:
+        def write():
+            w = RunLogWriter(Path(d) / "w.mcap", {"bench": "log"})
+            for topic, fields in res.channels.items():
+                w.add_channel(topic, fields)
+            for k in range(0, n, 1000):
+                for topic, rows in res.data.items():
+                    w.append(topic, rows[k:k + 1000])
+                w.flush()
+            w.close({"exit_status": "success"})
+
+        write()
+        return _median_time(write, repeats), n
+
+
+def bench_help(repeats: int) -> float:
+    cmd = [sys.executable, "-m", "pneumactl", "--help"]
+    subprocess.run(cmd, check=True, capture_output=True)
+    return _median_time(lambda: subprocess.run(cmd, check=True, capture_output=True), repeats)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--ivp-seconds", type=float, default=1.0, help="simulated seconds for the solve_ivp run")
+    a = ap.parse_args(argv)
+    wall, sim_s = bench_engine(a.repeats)
+    rt = sim_s / wall
+    ivp_per_s = bench_solve_ivp(a.ivp_seconds, compiled_rhs=False)
+    ivp_compiled_per_s = bench_solve_ivp(a.ivp_seconds, compiled_rhs=True)
+    e2e = bench_end_to_end(max(3, a.repeats // 2))
+    log_wall, n = bench_log_writing(a.repeats)
+    help_s = bench_help(a.repeats)
+    per_sample = log_wall / n
+    print(f"step-60mm, {sim_s:g} s at 5 kHz RK4 sub-steps: median {wall * 1e3:.1f} ms  ->  {rt:.0f}x real time "
+          f"(target >= 200x)")
+    print(f"same plant in Python with solve_ivp (RK45, rtol 1e-6) between 1 kHz updates: {1.0 / ivp_per_s:.1f}x "
+          f"real time  ->  engine is {ivp_per_s / (wall / sim_s):.0f}x faster (target >= 40x)")
+    print(f"  (solve_ivp with the compiled derivative: {1.0 / ivp_compiled_per_s:.1f}x real time, engine "
+          f"{ivp_compiled_per_s / (wall / sim_s):.0f}x faster)")
+    print(f"pneumactl sim mrac --rig festo-slt16 --scenario step-60mm, end to end: median {e2e:.2f} s (target <= 3 s)")
+    print(f"log writing: {per_sample * 1e6:.1f} us per control sample (5 channels)  ->  {per_sample / 1e-3 * 100:.2f} % "
+          f"of the 1 ms period (target <= 2 %)")
+    print(f"pneumactl --help: median {help_s * 1e3:.0f} ms (target <= 300 ms)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,49 @@
+"""`pneumactl scenarios`: the shipped scenarios, and the sample logs made from them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .common import console, handle_errors, print_json, table
+
+app = typer.Typer(help="List scenarios; regenerate the sample logs.", no_args_is_help=True)
+
+# scenario -> duration of its sample log [s]: short enough to keep the repository small,
+# long enough to show what the figure shows (the payload runs change the mass at 10 s)
+CHAPTER_II = {"force-1hz": 2.0, "force-20hz": 0.5, "step-20mm": 6.0, "step-60mm": 6.0, "sine-0.5hz": 4.0,
+              "sine-1hz": 3.0, "payload-step-60mm": 16.0, "payload-sine-0.5hz": 14.0}
+
+
+@app.command("list")
+@handle_errors
+def list_scenarios(as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False):
+    """The scenarios shipped with pneumactl."""
+    from ..sim.scenario import list_scenarios as names, load_scenario
+
+    items = [load_scenario(n) for n in names()]
+    if as_json:
+        print_json({"scenarios": [{"name": s.name, "controller": s.controller, "rig": s.rig, "title": s.title,
+                                   "duration_s": s.duration_s} for s in items]})
+        return
+    t = table("Scenarios (pneumactl sim CONTROLLER --scenario NAME)", ["name", "controller", "rig", "duration [s]", "title"])
+    for s in items:
+        t.add_row(s.name, s.controller, s.rig, f"{s.duration_s:g}", s.title)
+    console().print(t)
+
+
+@app.command("samples")
+@handle_errors
+def samples(out_dir: Annotated[Path, typer.Argument(help="Where to write the logs.")] = Path("sample_logs")):
+    """Regenerate one short log per chapter II scenario (the shipped sample_logs/)."""
+    from ..sim.run import run_simulation
+    from ..sim.scenario import load_scenario
+
+    con = console(stderr=True)
+    for name, duration_s in CHAPTER_II.items():
+        sc = load_scenario(name, [f"scenario.duration_s={duration_s}"])
+        path = out_dir / f"{sc.controller}-{name}.mcap"
+        outcome = run_simulation(sc, None, path)
+        con.print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, {outcome.wall_s:.2f} s)")

@@ -1,0 +1,101 @@
+"""`pneumactl sim CONTROLLER`: offline simulation of a controller on a rig, logged to MCAP."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from ..errors import UsageError
+from .common import console, fmt, handle_errors, print_json, table
+
+DEFAULT_SCENARIO = {"mrac": "step-60mm", "force-smc": "force-20hz"}
+
+
+def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc.")],
+        rig: Annotated[Optional[str], typer.Option(help="Rig name or recipe path (default: the scenario's rig).")] = None,
+        scenario: Annotated[Optional[str], typer.Option(help="Scenario name or path (pneumactl scenarios list).")] = None,
+        output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Log path (default runs/<time>-<controller>-<scenario>.mcap).")] = None,
+        set_: Annotated[Optional[list[str]], typer.Option("--set", metavar="SECTION.KEY=VALUE", help="Override a scenario value, e.g. controller.kp=500; repeatable.")] = None,
+        as_json: Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object.")] = False):
+    """Simulate CONTROLLER on a rig for a scenario; write an MCAP log and print a summary."""
+    from ..analyze.report import from_result
+    from ..control.registry import controller_spec
+    from ..sim.run import default_log_path, run_simulation
+    from ..sim.scenario import load_scenario
+
+    controller_spec(controller)
+    sc = load_scenario(scenario or DEFAULT_SCENARIO.get(controller, ""), set_ or [])
+    if sc.controller != controller:
+        raise UsageError(f"scenario {sc.name} is for controller {sc.controller}, not {controller}")
+    path = output or default_log_path(controller, sc.name)
+    progress = _LazyProgress(f"{controller} {sc.name}")
+    try:
+        outcome = run_simulation(sc, rig, path, progress.update)
+    finally:
+        progress.stop()
+    report = from_result(outcome.result)
+    res = outcome.result
+    n = len(res.data["/rig/state"])
+    summary = {"log": str(path), "controller": controller, "scenario": sc.name, "rig": res.setup.rig.name,
+               "duration_s": sc.duration_s, "samples": n, "wall_time_s": outcome.wall_s,
+               "exit_status": outcome.exit_status, "reason": outcome.reason, "report": report}
+    if as_json:
+        print_json(summary)
+        return
+    _print_summary(summary)
+
+
+class _LazyProgress:
+    """A progress bar on stderr that appears only once a run has taken over a second."""
+
+    def __init__(self, label: str):
+        self.label, self.t0, self.bar, self.task = label, time.perf_counter(), None, None
+
+    def update(self, done: int, total: int) -> None:
+        if self.bar is None:
+            if time.perf_counter() - self.t0 < 1.0:
+                return
+            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(TextColumn(self.label), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                                TimeRemainingColumn(), console=console(stderr=True), transient=True)
+            self.bar.start()
+            self.task = self.bar.add_task(self.label, total=total)
+        self.bar.update(self.task, completed=done)
+
+    def stop(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+def _print_summary(s: dict) -> None:
+    con = console()
+    con.print(f"[bold]{s['controller']}[/bold] on {s['rig']}, scenario {s['scenario']}: {s['duration_s']:g} s simulated, "
+              f"{s['samples']} samples in {s['wall_time_s']:.2f} s ({s['exit_status']})")
+    con.print(f"log: {s['log']}")
+    rep = s["report"]
+    if "steps" in rep:
+        t = table("Steps", ["t [s]", "plateau", "rise 10-90 % [ms]", "overshoot [%]", "settling 2 % [s]", "steady-state error [mm]"])
+        for st in rep["steps"]:
+            t.add_row(fmt(st["t_step_s"], 4), st["plateau"], fmt(st["rise_time_s"] * 1e3, 4), fmt(st["overshoot_pct"], 3),
+                      fmt(st["settling_time_s"], 3), fmt(st["steady_state_error_m"] * 1e3, 3))
+        con.print(t)
+    if "tracking" in rep:
+        tr = rep["tracking"]
+        con.print(f"tracking after the first period ({tr['period_s']:g} s): max error {tr['max_error_m'] * 1e3:.3f} mm, "
+                  f"RMS {tr['rms_error_m'] * 1e3:.3f} mm")
+    if "force_tracking" in rep:
+        fr = rep["force_tracking"]
+        con.print(f"force tracking at {fr['frequency_hz']:g} Hz: amplitude ratio {fr['amplitude_ratio']:.4f} "
+                  f"({fr['amplitude_error_pct']:.2f} % error), phase lag {fr['phase_lag_deg']:.2f} deg")
+    if "estimates" in rep:
+        t = table("Adaptive estimates", ["estimate", "final", "within 5 % from [s]"])
+        for name, e in rep["estimates"].items():
+            t.add_row(name, fmt(e["final_value"], 4), fmt(e["time_to_band_s"], 3))
+        con.print(t)
+    for pc in rep.get("payload_changes", []):
+        shifts = ", ".join(f"{k} {v['shift']:+.2f}" for k, v in pc["estimates"].items())
+        con.print(f"payload change at {pc['t_s']:g} s: {shifts}")

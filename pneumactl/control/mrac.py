@@ -1,0 +1,156 @@
+"""Model-reference adaptive position control with friction estimation (ch. II §4, Eq. 17-34).
+
+The outer loop asks the sliding-mode force loop (Eq. 11-16) for
+
+    F_hat = M (x_d'' + k_v e' + k_p e) + F_v_hat x' + F_cpos_hat sat1[sgn x'] + F_cneg_hat sat2[sgn x']   (Eq. 18)
+
+plus gravity compensation at a configurable mass, and adapts the three friction
+estimates with p_hat' = Gamma H^T M^-1 e1, e1 = e' + eta e (Eq. 33-34).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .measurement import F_A, P_A, P_B, X_M, XDOT
+from .references import evaluate, reference_params
+from .smc_force import commanded_mass_flows, force_loop_params, smc_area, valve_lookup
+
+# outer-loop parameters
+(M_MODEL, KP, KV, ETA, GAMMA_V, GAMMA_CPOS, GAMMA_CNEG, GRAVITY_FORCE, W_FDOT, V_THRESHOLD, N_MRAC_PARAM) = range(11)
+# state
+(F_V_HAT, F_CPOS_HAT, F_CNEG_HAT, F_D_PREV, FDOT_D, STARTED, N_MRAC_STATE) = range(7)
+
+MRAC_TERMS = ("x_d_m", "xdot_d_m_s", "xddot_d_m_s2", "e_m", "e1_m_s", "f_d_n", "fdot_d_n_s",
+              "f_v_hat_n_s_m", "f_cpos_hat_n", "f_cneg_hat_n", "s_n", "u_eq_m2", "a_v_m2", "u_v",
+              "mdot_a_kg_s", "mdot_b_kg_s")
+(T_XD, T_XDD, T_XDDD, T_E, T_E1, T_FD, T_FDOT, T_FV, T_FCP, T_FCN, T_S, T_UEQ, T_AV, T_UV, T_MDA,
+ T_MDB) = range(len(MRAC_TERMS))
+
+
+@njit(cache=True)
+def _direction(v, threshold):
+    """sgn(v) with a threshold: the measured velocity's noise must not flip the
+    Coulomb terms (and bias the adaptation) while the piston is at rest."""
+    return 1.0 if v > threshold else (-1.0 if v < -threshold else 0.0)
+
+
+@njit(cache=True)
+def mrac_step(t, dt, meas, prm, force_prm, ref, state, lut_u, lut_a, terms, ref_out):
+    evaluate(ref, t, ref_out)
+    x, xdot = meas[X_M], meas[XDOT]
+    e = ref_out[0] - x  # e = x_d - x, Eq. (18), ch. II
+    edot = ref_out[1] - xdot
+    moving = _direction(xdot, prm[V_THRESHOLD])
+    if moving != 0.0:
+        sat1 = max(moving, 0.0)  # sat1[sgn(x')] >= 0, Eq. (2), ch. II
+        sat2 = min(moving, 0.0)  # sat2[sgn(x')] <= 0
+    elif ref_out[1] != 0.0:
+        # (nearly) at rest while the reference moves, e.g. at a reversal: push the way the
+        # reference asks, so the piston breaks away at once instead of waiting for k_p e
+        sat1 = 1.0 if ref_out[1] > 0.0 else 0.0
+        sat2 = -1.0 if ref_out[1] < 0.0 else 0.0
+    else:
+        # at rest on a plateau: the mean of sgn(x') under symmetric velocity noise, which is
+        # what the paper's unthresholded sgn averages to; the two estimates' difference then
+        # carries any gravity-compensation error (ch. II §5, Figs. 2-9, 2-10)
+        sat1, sat2 = 0.5, -0.5
+    m = prm[M_MODEL]
+    f_hat = (m * (ref_out[2] + prm[KV] * edot + prm[KP] * e) + state[F_V_HAT] * xdot
+             + state[F_CPOS_HAT] * sat1 + state[F_CNEG_HAT] * sat2)  # Eq. (18), ch. II
+    f_d = f_hat - prm[GRAVITY_FORCE]  # gravity compensation: the actuator carries M_gc g along x
+    if state[STARTED] < 0.5:
+        state[F_D_PREV] = f_d
+        state[STARTED] = 1.0
+    # dF_d/dt for Eq. (15): a first-order filtered difference (the paper differentiates in Simulink)
+    raw = (f_d - state[F_D_PREV]) / dt
+    state[FDOT_D] += (raw - state[FDOT_D]) * (1.0 - math.exp(-prm[W_FDOT] * dt))
+    state[F_D_PREV] = f_d
+    area, s, u_eq = smc_area(meas[F_A], f_d, state[FDOT_D], x, xdot, meas[P_A], meas[P_B], force_prm)
+    u_v = np.interp(area, lut_a, lut_u)
+    mdot_a, mdot_b = commanded_mass_flows(area, meas[P_A], meas[P_B], force_prm)
+    e1 = edot + prm[ETA] * e  # e1(s) = (s + eta) e(s), Eq. (25), ch. II
+    terms[T_XD], terms[T_XDD], terms[T_XDDD] = ref_out[0], ref_out[1], ref_out[2]
+    terms[T_E], terms[T_E1], terms[T_FD], terms[T_FDOT] = e, e1, f_d, state[FDOT_D]
+    terms[T_FV], terms[T_FCP], terms[T_FCN] = state[F_V_HAT], state[F_CPOS_HAT], state[F_CNEG_HAT]
+    terms[T_S], terms[T_UEQ], terms[T_AV], terms[T_UV] = s, u_eq, area, u_v
+    terms[T_MDA], terms[T_MDB] = mdot_a, mdot_b
+    # adaptation, Eq. (34), ch. II (explicit Euler over the control period)
+    state[F_V_HAT] += dt * prm[GAMMA_V] * xdot * abs(moving) * e1 / m  # (no adaptation at rest)
+    state[F_CPOS_HAT] += dt * prm[GAMMA_CPOS] * sat1 * abs(moving) * e1 / m
+    state[F_CNEG_HAT] += dt * prm[GAMMA_CNEG] * sat2 * abs(moving) * e1 / m
+    return u_v
+
+
+class MRAC:
+    """MRAC position loop over the SMC force loop (ch. II, Figs. 2-1, 2-5 ... 2-10)."""
+
+    name = "mrac"
+    term_names = MRAC_TERMS
+    log_channels = {
+        "/controller/reference": ("x_d_m", "xdot_d_m_s", "xddot_d_m_s2", "f_d_n", "fdot_d_n_s"),
+        "/controller/command": ("u_v", "a_v_m2", "mdot_a_kg_s", "mdot_b_kg_s"),
+        "/controller/estimate": ("f_v_hat_n_s_m", "f_cpos_hat_n", "f_cneg_hat_n", "s_n", "e_m", "e1_m_s",
+                                 "u_eq_m2"),
+    }
+
+    def __init__(self, rig, *, kp: float, kv: float, eta: float, gamma_viscous: float, gamma_coulomb_pos: float,
+                 gamma_coulomb_neg: float, model_mass_kg: float, gravity_comp_mass_kg: float,
+                 f_v_hat0_n_s_m: float, f_cpos_hat0_n: float, f_cneg_hat0_n: float, kappa_m2: float, phi_n: float,
+                 fdot_filter_hz: float, velocity_threshold_m_s: float, reference_kind: str, reference_offset_m: float,
+                 reference_amplitude_m: float, reference_frequency_hz: float):
+        if min(kp, kv, eta, model_mass_kg) <= 0:
+            raise ValueError("kp, kv, eta and the model mass must be positive (Eq. 18, 25)")
+        self.settings = dict(kp=kp, kv=kv, eta=eta, gamma_viscous=gamma_viscous, gamma_coulomb_pos=gamma_coulomb_pos,
+                             gamma_coulomb_neg=gamma_coulomb_neg, model_mass_kg=model_mass_kg,
+                             gravity_comp_mass_kg=gravity_comp_mass_kg, f_v_hat0_n_s_m=f_v_hat0_n_s_m,
+                             f_cpos_hat0_n=f_cpos_hat0_n, f_cneg_hat0_n=f_cneg_hat0_n, kappa_m2=kappa_m2, phi_n=phi_n,
+                             fdot_filter_hz=fdot_filter_hz, velocity_threshold_m_s=velocity_threshold_m_s,
+                             reference_kind=reference_kind,
+                             reference_offset_m=reference_offset_m, reference_amplitude_m=reference_amplitude_m,
+                             reference_frequency_hz=reference_frequency_hz)
+        self.params = np.zeros(N_MRAC_PARAM)
+        self.params[M_MODEL], self.params[KP], self.params[KV], self.params[ETA] = model_mass_kg, kp, kv, eta
+        self.params[GAMMA_V], self.params[GAMMA_CPOS], self.params[GAMMA_CNEG] = (gamma_viscous, gamma_coulomb_pos,
+                                                                                  gamma_coulomb_neg)
+        # the force the actuator must add to hold M_gc against gravity along +x
+        self.params[GRAVITY_FORCE] = gravity_comp_mass_kg * rig.gravity_along_x_m_s2
+        self.params[W_FDOT] = 2.0 * math.pi * fdot_filter_hz
+        self.params[V_THRESHOLD] = velocity_threshold_m_s
+        self.force_params = force_loop_params(rig, kappa_m2, phi_n)
+        self.reference = reference_params(reference_kind, reference_offset_m, reference_amplitude_m,
+                                          reference_frequency_hz)
+        self.lut_u, self.lut_a = valve_lookup(rig)
+        self.state = np.zeros(N_MRAC_STATE)
+        self.terms = np.zeros(len(MRAC_TERMS))
+        self._ref = np.zeros(3)
+        self._command = np.zeros(1)
+        self.reset()
+
+    def reset(self) -> None:
+        self.t_s = 0.0
+        self.state[:] = 0.0
+        self.state[F_V_HAT] = self.settings["f_v_hat0_n_s_m"]
+        self.state[F_CPOS_HAT] = self.settings["f_cpos_hat0_n"]
+        self.state[F_CNEG_HAT] = self.settings["f_cneg_hat0_n"]
+        self.terms[:] = 0.0
+
+    def step(self, meas: np.ndarray, dt_s: float) -> np.ndarray:
+        self._command[0] = mrac_step(self.t_s, dt_s, meas, self.params, self.force_params, self.reference,
+                                     self.state, self.lut_u, self.lut_a, self.terms, self._ref)
+        self.t_s += dt_s
+        return self._command
+
+    def reference_at(self, t_s: float) -> float:
+        out = np.zeros(3)
+        evaluate(self.reference, t_s, out)
+        return float(out[0])
+
+    def describe(self) -> dict:
+        return {"controller": self.name, **self.settings}
+
+    def __repr__(self) -> str:
+        return f"MRAC({', '.join(f'{k}={v!r}' for k, v in self.settings.items())})"

@@ -1,0 +1,72 @@
+"""The controllers a scenario or `pneumactl sim/run CONTROLLER` can name, with the
+schema of their [controller] settings (gains in the scenario recipe)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from ..rig.schema import C, N, Q, Section, non_negative, positive
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    name: str
+    summary: str
+    reference_quantity: str  # "position" or "force"
+    settings: Section
+    build: Callable  # (rig, settings dict, reference dict) -> Controller
+
+
+def _build_mrac(rig, s: dict, ref: dict):
+    from .mrac import MRAC
+
+    return MRAC(rig, kp=s["kp"], kv=s["kv"], eta=s["eta"], gamma_viscous=s["gamma_viscous"],
+                gamma_coulomb_pos=s["gamma_coulomb_pos"], gamma_coulomb_neg=s["gamma_coulomb_neg"],
+                model_mass_kg=s["model_mass"], gravity_comp_mass_kg=s["gravity_comp_mass"],
+                f_v_hat0_n_s_m=s["f_v_hat0"], f_cpos_hat0_n=s["f_cpos_hat0"], f_cneg_hat0_n=s["f_cneg_hat0"],
+                kappa_m2=s["kappa"], phi_n=s["phi"], fdot_filter_hz=s["fdot_filter"],
+                velocity_threshold_m_s=s["velocity_threshold"],
+                reference_kind=ref["kind"], reference_offset_m=ref["offset"], reference_amplitude_m=ref["amplitude"],
+                reference_frequency_hz=ref["frequency"])
+
+
+def _build_force_smc(rig, s: dict, ref: dict):
+    from .smc_force import ForceSMC
+
+    if ref["kind"] != "sine":
+        raise ValueError("force-smc tracks a sinusoidal force: reference.kind must be 'sine'")
+    return ForceSMC(rig, kappa_m2=s["kappa"], phi_n=s["phi"], force_offset_n=ref["offset"],
+                    force_amplitude_n=ref["amplitude"], frequency_hz=ref["frequency"])
+
+
+_FORCE_LOOP = (positive("kappa", "area"), positive("phi", "force"))
+
+CONTROLLERS: dict[str, ControllerSpec] = {
+    "mrac": ControllerSpec(
+        "mrac", "MRAC position loop with friction adaptation over the SMC force loop (ch. II, Eq. 11-34)",
+        "position",
+        Section((
+            N("kp", check=lambda v: v > 0, check_text="a positive"),  # [1/s^2], Eq. (18)
+            N("kv", check=lambda v: v > 0, check_text="a positive"),  # [1/s]
+            N("eta", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (25)
+            N("gamma_viscous", check=lambda v: v >= 0, check_text="a non-negative"),  # Eq. (34)
+            N("gamma_coulomb_pos", check=lambda v: v >= 0, check_text="a non-negative"),
+            N("gamma_coulomb_neg", check=lambda v: v >= 0, check_text="a non-negative"),
+            positive("model_mass", "mass"), non_negative("gravity_comp_mass", "mass"),
+            Q("f_v_hat0", "damping"), Q("f_cpos_hat0", "force"), Q("f_cneg_hat0", "force"),
+            *_FORCE_LOOP, positive("fdot_filter", "frequency"), non_negative("velocity_threshold", "velocity"),
+        )),
+        _build_mrac),
+    "force-smc": ControllerSpec(
+        "force-smc", "sliding-mode actuator-force tracking, rod held (ch. II §3, Eq. 11-16)", "force",
+        Section(_FORCE_LOOP), _build_force_smc),
+}
+
+
+def controller_spec(name: str) -> ControllerSpec:
+    from ..errors import UsageError
+
+    if name not in CONTROLLERS:
+        raise UsageError(f"unknown controller {name!r} (known: {', '.join(CONTROLLERS)})")
+    return CONTROLLERS[name]

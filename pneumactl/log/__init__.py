@@ -1,0 +1,1 @@
+"""MCAP run logs: schemas, writer, reader."""

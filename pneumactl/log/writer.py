@@ -1,0 +1,145 @@
+"""The run-log writer: MCAP, chunked and compressed, CRCs on, written off the
+control path by a background thread.
+
+Producers (the simulation engine, a live loop) hand over blocks of rows with
+`append`, which only enqueues; the thread encodes and writes them and closes a
+chunk about once a second (on `flush`, which the simulation calls after each
+one-second block, or after a second of wall time), so a killed run loses at most
+about a second.  Small chunks keep each chunk close short (measured: closing a 1 MiB
+chunk blocks for 7-10 ms).
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from . import schemas
+
+CHUNK_SIZE_BYTES = 256 * 1024
+FLUSH_EVERY_S = 1.0
+
+
+class RunLogWriter:
+    def __init__(self, path: str | Path, run_metadata: dict, attachments: dict[str, tuple[str, bytes]] | None = None,
+                 start_time_ns: int | None = None):
+        from mcap.writer import CompressionType, Writer
+
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.start_time_ns = time.time_ns() if start_time_ns is None else start_time_ns
+        self._file = self.path.open("wb")
+        self._mcap = Writer(self._file, chunk_size=CHUNK_SIZE_BYTES, compression=CompressionType.ZSTD,
+                            enable_crcs=True, enable_data_crcs=True)
+        self._mcap.start(profile=schemas.PROFILE, library=f"pneumactl {__version__}")
+        self._mcap.add_metadata(schemas.RUN_METADATA, {k: _text(v) for k, v in run_metadata.items()})
+        for name, (media_type, data) in (attachments or {}).items():
+            self._mcap.add_attachment(self.start_time_ns, self.start_time_ns, name, media_type, data)
+        self._channels: dict[str, tuple[int, tuple[str, ...]]] = {}
+        self._sequence: dict[int, int] = {}
+        log_schema = self._mcap.register_schema("foxglove.Log", "jsonschema",
+                                                json.dumps(schemas.FOXGLOVE_LOG_SCHEMA).encode())
+        self._events_channel = self._mcap.register_channel(schemas.EVENTS_TOPIC, "json", log_schema)
+        self._queue: queue.Queue = queue.Queue()
+        self._error: BaseException | None = None
+        self._last_flush_wall = time.monotonic()
+        self.samples_written: dict[str, int] = {}
+        self._thread = threading.Thread(target=self._run, name="pneumactl-log-writer", daemon=True)
+        self._thread.start()
+
+    # --- producer side (never blocks on I/O) ---------------------------------
+
+    def add_channel(self, topic: str, fields: tuple[str, ...], variant: str = "") -> None:
+        """Declare a sample channel; ``fields`` start with ``t_s``."""
+        if fields[0] != "t_s":
+            raise ValueError("every sample channel's first field is t_s")
+        self._queue.put(("channel", topic, tuple(fields), variant))
+
+    def append(self, topic: str, rows: np.ndarray) -> None:
+        """Hand over a block of rows (one per control sample) for ``topic``."""
+        self._queue.put(("rows", topic, np.array(rows, dtype=float, copy=True)))
+
+    def event(self, t_s: float, level: int, message: str) -> None:
+        self._queue.put(("event", t_s, level, message))
+
+    def flush(self) -> None:
+        """Ask for the open chunk to be closed once what was handed over so far is written."""
+        self._queue.put(("flush",))
+
+    def close(self, run_end: dict) -> None:
+        """Drain the queue, write `pneumactl.run_end` and the summary, close the file."""
+        self._queue.put(("end", run_end))
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+
+    # --- writer thread ---------------------------------------------------------
+
+    def _run(self) -> None:
+        try:
+            while True:
+                item = self._queue.get()
+                kind = item[0]
+                if kind == "channel":
+                    _, topic, fields, variant = item
+                    sid = self._mcap.register_schema(schemas.schema_name(topic, variant), schemas.SCHEMA_ENCODING,
+                                                     schemas.ros2msg_text(fields).encode())
+                    cid = self._mcap.register_channel(topic, schemas.MESSAGE_ENCODING, sid)
+                    self._channels[topic] = (cid, fields)
+                    self._sequence[cid] = 0
+                    self.samples_written[topic] = 0
+                elif kind == "rows":
+                    self._write_rows(item[1], item[2])
+                elif kind == "event":
+                    _, t_s, level, message = item
+                    t_ns = self.start_time_ns + int(round(t_s * 1e9))
+                    self._mcap.add_message(self._events_channel, t_ns, schemas.log_event_json(t_ns, level, message),
+                                           t_ns)
+                elif kind == "flush":
+                    self._flush()
+                elif kind == "end":
+                    self._mcap.add_metadata(schemas.RUN_END_METADATA, {k: _text(v) for k, v in item[1].items()})
+                    self._mcap.finish()
+                    self._file.close()
+                    return
+        except BaseException as exc:  # surfaced by close()
+            self._error = exc
+            try:
+                self._file.close()
+            finally:
+                return
+
+    def _write_rows(self, topic: str, rows: np.ndarray) -> None:
+        cid, fields = self._channels[topic]
+        if rows.ndim != 2 or rows.shape[1] != len(fields):
+            raise ValueError(f"{topic}: rows of {rows.shape[1] if rows.ndim == 2 else '?'} values, "
+                             f"expected {len(fields)}")
+        times = self.start_time_ns + np.round(rows[:, 0] * 1e9).astype(np.int64)
+        seq = self._sequence[cid]
+        add = self._mcap.add_message
+        for i, payload in enumerate(schemas.encode_rows(rows)):
+            t = int(times[i])
+            add(cid, t, payload, t, seq + i)
+        self._sequence[cid] = seq + len(rows)
+        self.samples_written[topic] += len(rows)
+        if time.monotonic() - self._last_flush_wall >= FLUSH_EVERY_S:
+            self._flush()  # a live run hands over rows every cycle: close a chunk about once a second
+
+    def _flush(self) -> None:
+        self._mcap.flush()  # close the chunk: what is on disk now survives a kill
+        self._last_flush_wall = time.monotonic()
+
+
+def _text(value) -> str:
+    """Metadata values are strings: numbers as repr, structures as JSON."""
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (dict, list, tuple)):
+        return json.dumps(value, default=str)
+    return repr(value) if isinstance(value, float) else str(value)

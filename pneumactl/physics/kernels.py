@@ -1,0 +1,52 @@
+"""Scalar, compiled forms of the flow and friction relations, for the simulation
+and control loops (numba).  Each mirrors a numpy function of this package and
+cites the same equation; `tests/test_kernels.py` checks that they agree.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+
+@njit(cache=True, fastmath=True)
+def psi(p_up, p_down, cf, temperature, k, c1, c2, cr):
+    """Area-normalised mass flow [kg/(s m^2)], Eq. (9), ch. II; c1, c2, cr from Eq. (10)."""
+    if p_up <= 0.0 or p_down >= p_up:
+        return 0.0
+    ratio = p_down / p_up
+    scale = cf * p_up / math.sqrt(temperature)
+    if ratio <= cr:
+        return c1 * scale  # Eq. (9), ch. II, choked
+    log_r = math.log(ratio)  # r^(1/k) and r^((k-1)/k) from one logarithm
+    return c2 * scale * math.exp(log_r / k) * math.sqrt(max(1.0 - math.exp(log_r * (k - 1.0) / k), 0.0))  # Eq. (9), unchoked
+
+
+@njit(cache=True, fastmath=True)
+def chamber_mass_flow(area, p, p_supply, p_exhaust, cf, temperature, k, c1, c2, cr):
+    """Mass flow into a chamber through a signed area [kg/s], Eq. (6)-(8), ch. II."""
+    if area >= 0.0:
+        return area * psi(p_supply, p, cf, temperature, k, c1, c2, cr)  # Eq. (8), ch. II: A >= 0, Psi(Ps, P)
+    return area * psi(p, p_exhaust, cf, temperature, k, c1, c2, cr)  # Eq. (8), ch. II: A < 0, Psi(P, Patm)
+
+
+@njit(cache=True, fastmath=True)
+def sgn(v):
+    if v > 0.0:
+        return 1.0
+    if v < 0.0:
+        return -1.0
+    return 0.0
+
+
+@njit(cache=True, fastmath=True)
+def sliding_friction(v, model, viscous, coulomb_pos, coulomb_neg, stribeck, stribeck_velocity):
+    """Friction force [N] while sliding: Eq. (2), ch. II (model 0) or Eq. (1), ch. II (model 1).
+
+    For Eq. (1) the Coulomb level is ``coulomb_pos`` (symmetric)."""
+    s = sgn(v)
+    if model == 1:
+        return (coulomb_pos * s + stribeck * math.exp(-((v / stribeck_velocity) ** 2)) * s
+                + viscous * v)  # Eq. (1), ch. II
+    return viscous * v + coulomb_pos * max(s, 0.0) + coulomb_neg * min(s, 0.0)  # Eq. (2), ch. II

@@ -1,0 +1,1 @@
+"""Plants built from the physics core."""

@@ -1,0 +1,1 @@
+"""The fixed-step simulation engine, simulated sensors and scenarios."""

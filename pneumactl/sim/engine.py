@@ -1,0 +1,233 @@
+"""The fixed-step simulation engine.
+
+The controller runs at the rig's control rate with zero-order hold; the plant is
+integrated with fixed RK4 sub-steps at the scenario's sub-step rate.  Every step
+goes through the same path a live rig does: plant truth -> sensor volts (noise,
+ADC quantisation) -> recipe scaling -> filters -> controller -> valve command
+volts -> valve saturation -> orifice area -> plant.
+
+Results come in blocks of about one second of simulated time, so a log writer
+can take them as they are made; `simulate` gathers them into arrays.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Iterator
+
+import numpy as np
+from numba import njit
+
+from ..control.measurement import MEAS_FIELDS, MeasurementPipeline, pipeline_step
+from ..control.registry import controller_spec
+from ..log import schemas
+from ..plant.cylinder import (MASS, M_SUPPLY, P_A, P_B, X, XDOT, CylinderPlant, CylinderPlantParams, advance,
+                              friction_force)
+from ..rig.recipe import Rig, load_rig
+from .scenario import Scenario
+from .sensors import scaling_table, true_to_volts, volts_to_si
+
+TRUTH_FIELDS = ("t_s", "x_m", "xdot_m_s", "p_a_pa", "p_b_pa", "f_friction_n", "mass_kg", "m_supply_kg")
+STICK_VELOCITY_M_S = 1e-4  # Karnopp band: below 0.1 mm/s the piston is treated as stuck
+
+
+@njit(cache=True)
+def _measure(s, sources, table, normals, true_vals, volts, raw, slots, t, pipe_state, pipe_prm, dt, meas):
+    """Plant truth -> ADC volts -> SI -> filtered measurement (what a rig gives a controller)."""
+    for i in range(sources.shape[0]):
+        true_vals[i] = s[sources[i]] if sources[i] >= 0 else 0.0
+    true_to_volts(true_vals, table, normals, volts)
+    volts_to_si(volts, table, raw)
+    pipeline_step(raw, slots, t, pipe_state, pipe_prm, dt, meas)
+
+
+@njit(cache=True)
+def _actuate_and_measure(j, command, terms, area_term, ideal_valve, t, dt, n_sub, s, p, lut_u, lut_a, scratch,
+                         truth_rows, term_rows, sources, table, normals, sensor_buf, slots, pipe_state, pipe_prm,
+                         meas_rows):
+    """Record step j (controller terms, truth at t), saturate the command, open the valve,
+    advance the plant over dt (zero-order hold), then take the measurement of t + dt."""
+    term_rows[j, :] = terms
+    u = min(max(command[0], lut_u[0]), lut_u[-1])  # valve saturation
+    area = terms[area_term] if ideal_valve else np.interp(u, lut_u, lut_a)
+    truth = truth_rows[j]
+    truth[0] = t
+    truth[1], truth[2], truth[3], truth[4] = s[X], s[XDOT], s[P_A], s[P_B]
+    truth[5] = friction_force(s, p, area, -area, dt / n_sub)
+    truth[6] = p[MASS]
+    truth[7] = s[M_SUPPLY]
+    advance(s, p, area, -area, dt, n_sub, scratch[0], scratch[1], scratch[2], scratch[3], scratch[4])  # A_b = -A_v, Eq. (7), ch. II
+    _measure(s, sources, table, normals[j], sensor_buf[0], sensor_buf[1], sensor_buf[2], slots, t + dt, pipe_state,
+             pipe_prm, dt, meas_rows[j + 1])
+
+
+@dataclass
+class SimulationSetup:
+    rig: Rig
+    scenario: Scenario
+    controller: object
+    plant: CylinderPlant
+    pipeline: MeasurementPipeline
+    control_dt_s: float
+    n_steps: int
+    substeps: int
+    channels: dict[str, tuple[str, ...]] = field(default_factory=dict)
+
+    def parameters(self) -> dict:
+        """Every parameter the run used, for the log's `pneumactl.run` metadata."""
+        return {
+            "controller": self.controller.describe(),
+            "scenario": {e.key: e.value for e in self.scenario.entries},
+            "rig": {e.key: e.value for e in self.rig.entries},
+            "plant": dict(self.plant.params.__dict__),
+            "control_dt_s": self.control_dt_s, "substeps": self.substeps,
+        }
+
+
+def _initial_pressures(rig: Rig, mass_kg: float, x0: float) -> tuple[float, float]:
+    """Chamber pressures that hold the piston still at x0 against gravity: P_b at the
+    middle of supply and atmosphere, P_a from the force balance (Eq. 3, ch. II)."""
+    c, air = rig.cylinder, rig.air
+    p_b = 0.5 * (air.p_supply_pa + air.p_atm_pa)
+    f_needed = -mass_kg * rig.gravity_along_x_m_s2
+    p_a = (f_needed + p_b * c.a_b_m2 + air.p_atm_pa * c.a_r_m2) / c.a_a_m2
+    return min(max(p_a, air.p_atm_pa), air.p_supply_pa), p_b
+
+
+def build(scenario: Scenario, rig: Rig | str | None = None, substep_rate_hz: float | None = None) -> SimulationSetup:
+    """Compose rig, plant, sensors and controller for a scenario (rig: name, path or Rig)."""
+    rig = load_rig(rig or scenario.rig) if not isinstance(rig, Rig) else rig
+    if len(rig.valves) != 1 or rig.valves[0].connection != "4-way":
+        from ..errors import UsageError
+
+        raise UsageError(f"rig {rig.name}: the single-cylinder simulation needs one 4-way valve")
+    spec = controller_spec(scenario.controller)
+    controller = spec.build(rig, scenario.controller_settings, scenario.reference)
+    dt = 1.0 / rig.control_rate_hz
+    rate = substep_rate_hz or scenario.substep_rate_hz
+    substeps = max(1, int(round(rate * dt)))
+    fr = rig.friction
+    use_friction = scenario.friction and fr.model != "none"
+    model = 1 if fr.model == "stribeck" else 0
+    params = CylinderPlantParams(
+        mass_kg=rig.load.total_mass_kg, gravity_along_x_m_s2=rig.gravity_along_x_m_s2,
+        a_a_m2=rig.cylinder.a_a_m2, a_b_m2=rig.cylinder.a_b_m2, v_mid_a_m3=rig.cylinder.v_mid_a_m3,
+        v_mid_b_m3=rig.cylinder.v_mid_b_m3, x_min_m=rig.cylinder.x_min_m, x_max_m=rig.cylinder.x_max_m,
+        p_supply_pa=rig.air.p_supply_pa, p_atm_pa=rig.air.p_atm_pa, temperature_k=rig.air.temperature_k,
+        gas_constant_j_kg_k=rig.air.gas_constant_j_kg_k, polytropic_index=rig.air.polytropic_index,
+        discharge_coefficient=rig.valves[0].valve.discharge_coefficient,
+        heat_capacity_ratio=rig.air.heat_capacity_ratio, friction_model=model,
+        viscous_n_s_m=fr.viscous_n_s_m if use_friction else 0.0,
+        coulomb_pos_n=(fr.coulomb_n if model == 1 else fr.coulomb_pos_n) if use_friction else 0.0,
+        coulomb_neg_n=(fr.coulomb_n if model == 1 else fr.coulomb_neg_n) if use_friction else 0.0,
+        stribeck_n=fr.stribeck_n if use_friction else 0.0, stribeck_velocity_m_s=fr.stribeck_velocity_m_s,
+        stick_velocity_m_s=STICK_VELOCITY_M_S if use_friction else 0.0,
+        stop_stiffness_n_m=rig.end_stops.stiffness_n_m, stop_damping_n_s_m=rig.end_stops.damping_n_s_m,
+        fixed_rod=scenario.fixed_rod)
+    x0 = scenario.initial_position_m
+    if x0 is None:
+        x0 = controller.reference_at(0.0) if hasattr(controller, "reference_at") else 0.0
+    p_a0, p_b0 = _initial_pressures(rig, params.mass_kg, 0.0 if scenario.fixed_rod else x0)
+    plant = CylinderPlant(params, x0, p_a0, p_b0, substeps)
+    setup = SimulationSetup(rig, scenario, controller, plant, MeasurementPipeline(rig), dt,
+                            int(math.floor(scenario.duration_s / dt + 0.5)), substeps)
+    setup.channels = {schemas.STATE_TOPIC: MEAS_FIELDS,
+                      **{topic: ("t_s", *names) for topic, names in controller.log_channels.items()},
+                      schemas.TRUTH_TOPIC: TRUTH_FIELDS}
+    return setup
+
+
+def _valve_table(valve) -> tuple[np.ndarray, np.ndarray]:
+    """The true valve's voltage -> area map on a fine grid (interpolated in the loop)."""
+    u = np.linspace(valve.min_voltage_v, valve.max_voltage_v, 4001)
+    return u, np.ascontiguousarray(np.asarray(valve.area(u), dtype=float))
+
+
+@dataclass
+class Block:
+    """About one second of samples: topic -> rows (first column t_s); events."""
+
+    rows: dict[str, np.ndarray]
+    events: list[tuple[float, int, str]]
+    done_steps: int
+
+
+def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
+    rig, sc, ctrl, plant, pipe = setup.rig, setup.scenario, setup.controller, setup.plant, setup.pipeline
+    dt, n = setup.control_dt_s, setup.n_steps
+    names = pipe.sensor_names
+    table = scaling_table(rig, names)
+    truth_index = {"x": X, "p_a": P_A, "p_b": P_B}  # sensors of other quantities read 0 here
+    sources = [truth_index.get(rig.sensors[nm].measures, -1) for nm in names]
+    sensor_buf = np.zeros((3, len(names)))  # true values, volts, SI
+    rng = np.random.default_rng(sc.seed)
+    sources = np.array(sources, dtype=np.int64)
+    lut_u, lut_a = _valve_table(rig.valves[0].valve)
+    term_pos = {name: i for i, name in enumerate(ctrl.term_names)}
+    area_term = term_pos["a_v_m2"]
+    ctrl_topics = {topic: np.array([term_pos[f] for f in fields[1:]]) for topic, fields in setup.channels.items()
+                   if topic.startswith("/controller/")}
+    events = list(sc.events)
+    ctrl.reset()
+    pipe.reset()
+    block_len = max(1, int(round(block_s / dt)))
+    # one extra row: the measurement taken at the end of a block starts the next one
+    meas_rows = np.zeros((block_len + 1, len(MEAS_FIELDS)))
+    term_rows = np.zeros((block_len, len(ctrl.term_names)))
+    truth_rows = np.zeros((block_len, len(TRUTH_FIELDS)))
+    base_mass = rig.load.moving_mass_kg
+    scratch = np.zeros((5, len(plant.s)))
+    s_vec, p_vec, n_sub = plant.s, plant.p, plant.substeps
+    ideal = not sc.valve_saturation
+    noise_scale = 1.0 if sc.sensor_noise else 0.0
+    normals = rng.standard_normal((block_len + 1, len(names))) * noise_scale
+    _measure(s_vec, sources, table, normals[block_len], sensor_buf[0], sensor_buf[1], sensor_buf[2], pipe.slots,
+             0.0, pipe.state, pipe.params, dt, meas_rows[0])
+    k = 0
+    while k < n:
+        m = min(block_len, n - k)
+        normals = rng.standard_normal((m, len(names))) * noise_scale
+        block_events = []
+        for j in range(m):
+            t = (k + j) * dt
+            while events and events[0].t_s <= t + 1e-12:
+                ev = events.pop(0)
+                plant.set_mass(base_mass + ev.payload_mass_kg)
+                block_events.append((t, schemas.INFO, f"payload changed to {ev.payload_mass_kg:g} kg "
+                                                      f"(moving mass {base_mass + ev.payload_mass_kg:g} kg)"))
+            command = ctrl.step(meas_rows[j], dt)
+            _actuate_and_measure(j, command, ctrl.terms, area_term, ideal, t, dt, n_sub, s_vec, p_vec, lut_u, lut_a,
+                                 scratch, truth_rows, term_rows, sources, table, normals, sensor_buf, pipe.slots,
+                                 pipe.state, pipe.params, meas_rows)
+        rows = {schemas.STATE_TOPIC: meas_rows[:m].copy(), schemas.TRUTH_TOPIC: truth_rows[:m].copy()}
+        t_col = meas_rows[:m, :1]
+        for topic, idx in ctrl_topics.items():
+            rows[topic] = np.hstack([t_col, term_rows[:m][:, idx]])
+        meas_rows[0] = meas_rows[m]
+        k += m
+        yield Block(rows, block_events, k)
+
+
+@dataclass
+class SimResult:
+    setup: SimulationSetup
+    channels: dict[str, tuple[str, ...]]
+    data: dict[str, np.ndarray]
+    events: list[tuple[float, int, str]]
+
+    def column(self, topic: str, field_name: str) -> np.ndarray:
+        return self.data[topic][:, self.channels[topic].index(field_name)]
+
+
+def simulate(setup: SimulationSetup, on_block: Callable[[Block], None] | None = None) -> SimResult:
+    parts: dict[str, list[np.ndarray]] = {t: [] for t in setup.channels}
+    events = []
+    for block in run_blocks(setup):
+        for topic, rows in block.rows.items():
+            parts[topic].append(rows)
+        events += block.events
+        if on_block is not None:
+            on_block(block)
+    data = {t: np.vstack(p) if p else np.zeros((0, len(setup.channels[t]))) for t, p in parts.items()}
+    return SimResult(setup, setup.channels, data, events)

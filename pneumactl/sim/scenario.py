@@ -1,0 +1,123 @@
+"""Scenarios as data (`recipes/scenarios/*.toml`): reference, gains, plant options,
+events, duration — with `--set section.key=value` overrides layered on top."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import RecipeError, UsageError
+from ..rig.recipe import _resolve, _values, list_names
+from ..rig.schema import B, C, Entry, I, N, Q, S, Section, non_negative, positive, read_recipe, read_toml
+
+_BASE = {
+    "scenario": Section((
+        S("name"), S("title"), S("source"), S("controller"), S("rig"),
+        positive("duration", "time"), I("seed", check=lambda v: v >= 0, check_text="a non-negative"),
+    )),
+    "reference": Section((
+        C("quantity", ["position", "force"]), C("kind", ["constant", "square", "sine"]),
+        Q("offset", dimension_from="quantity"), Q("amplitude", dimension_from="quantity"),
+        non_negative("frequency", "frequency"),
+    ), dimension_map={"position": "length", "force": "force"}),
+    "plant": Section((
+        B("fixed_rod"), B("sensor_noise"), B("friction"), B("valve_saturation"),
+        positive("substep_rate", "frequency"),
+        Q("initial_position", "length", required=False),
+    )),
+    "event": Section((non_negative("t", "time"), non_negative("payload_mass", "mass")), required=False, many="array"),
+}
+
+
+@dataclass(frozen=True)
+class PayloadChange:
+    t_s: float
+    payload_mass_kg: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    title: str
+    source: str
+    controller: str
+    rig: str
+    duration_s: float
+    seed: int
+    reference: dict
+    controller_settings: dict
+    fixed_rod: bool
+    sensor_noise: bool
+    friction: bool
+    valve_saturation: bool
+    substep_rate_hz: float
+    initial_position_m: float | None
+    events: tuple[PayloadChange, ...]
+    path: str
+    text: str  # the recipe as used, after overrides (attached to the log)
+    entries: tuple[Entry, ...] = field(repr=False, default=())
+
+
+def _parse_value(text: str):
+    import tomlkit
+
+    try:
+        return tomlkit.parse(f"v = {text}")["v"]
+    except Exception:
+        return text  # a bare word is a string
+
+
+def apply_overrides(doc, overrides: list[str], path) -> None:
+    """``section.key=value`` or ``section.N.key=value`` (N indexes [[event]] tables)."""
+    for item in overrides:
+        if "=" not in item:
+            raise UsageError(f"--set {item!r}: expected section.key=value")
+        dotted, raw = item.split("=", 1)
+        parts = dotted.strip().split(".")
+        if len(parts) not in (2, 3):
+            raise UsageError(f"--set {item!r}: expected section.key=value or section.N.key=value")
+        node = doc.get(parts[0])
+        if node is None:
+            raise UsageError(f"--set {item!r}: the scenario has no [{parts[0]}] section")
+        if len(parts) == 3:
+            try:
+                node = node[int(parts[1])]
+            except (ValueError, IndexError, TypeError):
+                raise UsageError(f"--set {item!r}: no [[{parts[0]}]] number {parts[1]}") from None
+        node[parts[-1]] = _parse_value(raw.strip())
+
+
+def load_scenario(name_or_path: str | Path, overrides: list[str] | None = None) -> Scenario:
+    import tomlkit
+
+    from ..control.registry import CONTROLLERS
+
+    path = _resolve(name_or_path, "scenarios")
+    doc = read_toml(path)
+    apply_overrides(doc, overrides or [], path)
+    controller = doc.get("scenario", {}).get("controller") if hasattr(doc.get("scenario", {}), "get") else None
+    if controller not in CONTROLLERS:
+        raise RecipeError(path, "scenario.controller", f"expected one of {', '.join(CONTROLLERS)}, got {controller!r}")
+    spec = CONTROLLERS[controller]
+    schema = dict(_BASE)
+    schema["controller"] = spec.settings
+    entries, _ = read_recipe(path, schema, doc)
+    sc, ref, plant = _values(entries, "scenario"), _values(entries, "reference"), _values(entries, "plant")
+    if ref["quantity"] != spec.reference_quantity:
+        raise RecipeError(path, "reference.quantity", f"controller {controller} tracks a {spec.reference_quantity}")
+    if ref["kind"] != "constant" and ref["frequency"] <= 0:
+        raise RecipeError(path, "reference.frequency", f"a {ref['kind']} reference needs a positive frequency")
+    n_events = sum(1 for e in entries if e.key.startswith("event[") and e.key.endswith("].t"))
+    events = tuple(sorted((PayloadChange(v["t"], v["payload_mass"])
+                           for v in (_values(entries, f"event[{i}]") for i in range(n_events))), key=lambda e: e.t_s))
+    return Scenario(
+        name=sc["name"], title=sc["title"], source=sc["source"], controller=controller, rig=sc["rig"],
+        duration_s=sc["duration"], seed=sc["seed"], reference=ref, controller_settings=_values(entries, "controller"),
+        fixed_rod=plant["fixed_rod"], sensor_noise=plant["sensor_noise"], friction=plant["friction"],
+        valve_saturation=plant["valve_saturation"], substep_rate_hz=plant["substep_rate"],
+        initial_position_m=plant.get("initial_position"), events=events, path=str(path),
+        text=tomlkit.dumps(doc), entries=tuple(entries))
+
+
+def list_scenarios() -> list[str]:
+    return list_names("scenarios")

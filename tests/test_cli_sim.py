@@ -1,0 +1,56 @@
+"""`pneumactl sim` and `pneumactl scenarios` through typer's test runner."""
+
+import json
+
+import pytest
+
+
+def test_sim_mrac_writes_a_log_and_prints_the_summary(runner, app, tmp_path):
+    out = tmp_path / "run.mcap"
+    result = runner.invoke(app, ["sim", "mrac", "--rig", "festo-slt16", "--scenario", "step-60mm", "-o", str(out),
+                                 "--set", "scenario.duration_s=4"], env={"COLUMNS": "200"})
+    assert result.exit_code == 0, result.output
+    assert out.stat().st_size > 10_000
+    assert str(out) in result.stdout and "Steps" in result.stdout and "f_cpos_hat_n" in result.stdout
+
+
+def test_sim_json_summary(runner, app, tmp_path):
+    out = tmp_path / "f.mcap"
+    result = runner.invoke(app, ["sim", "force-smc", "--scenario", "force-20hz", "-o", str(out), "--json"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert data["log"] == str(out) and data["samples"] == 1000 and data["exit_status"] == "success"
+    assert data["report"]["force_tracking"]["amplitude_error_pct"] < 10
+
+
+def test_default_log_path_is_under_runs(runner, app, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    result = runner.invoke(app, ["sim", "force-smc", "--set", "scenario.duration_s=0.2", "--json"])
+    assert result.exit_code == 0, result.output
+    log = json.loads(result.stdout)["log"]
+    assert log.startswith("runs/") and log.endswith("-force-smc-force-20hz.mcap")
+    assert (tmp_path / log).is_file()
+
+
+@pytest.mark.parametrize("args, code, text", [
+    (["sim", "mrac", "--scenario", "force-20hz"], 2, "is for controller force-smc"),
+    (["sim", "pid"], 2, "unknown controller"),
+    (["sim", "mrac", "--set", "nonsense"], 2, "expected section.key=value"),
+    (["sim", "mrac", "--set", "controller.kq=1"], 65, "controller.kq: unknown key"),
+    (["sim", "mrac", "--set", "controller.kp=-1"], 65, "controller.kp"),
+    (["sim", "mrac", "--scenario", "nope"], 65, "no such scenario recipe"),
+    (["sim", "mrac", "--rig", "bimba-hopper"], 2, "one 4-way valve"),
+])
+def test_sim_errors_are_one_line(runner, app, tmp_path, args, code, text):
+    result = runner.invoke(app, [*args, "-o", str(tmp_path / "x.mcap")])
+    assert result.exit_code == code, result.output
+    assert text in result.stderr and "Traceback" not in result.output
+    assert len([l for l in result.stderr.splitlines() if l.strip()]) == 1
+
+
+def test_scenarios_list(runner, app):
+    data = json.loads(runner.invoke(app, ["scenarios", "list", "--json"]).stdout)
+    names = {s["name"] for s in data["scenarios"]}
+    assert {"step-60mm", "step-20mm", "sine-0.5hz", "sine-1hz", "force-1hz", "force-20hz", "payload-step-60mm",
+            "payload-sine-0.5hz"} <= names
+    assert runner.invoke(app, ["scenarios", "list"]).exit_code == 0

@@ -1,0 +1,48 @@
+"""The compiled scalar kernels agree with the numpy forms of the same equations."""
+
+import numpy as np
+import pytest
+
+from pneumactl.physics import kernels
+from pneumactl.physics.friction import asymmetric_friction, stribeck_friction
+from pneumactl.physics.orifice import chamber_mass_flow, flow_constants, psi
+
+K, C1, C2, CR = 1.4, *flow_constants(1.4, 287.0)
+
+
+def test_psi_kernel_matches_eq9():
+    for pu in (2e5, 6e5, 7.01325e5):
+        for ratio in np.linspace(0.0, 1.2, 121):
+            expected = float(psi(pu, pu * ratio, 0.29, 293.0))
+            assert kernels.psi(pu, pu * ratio, 0.29, 293.0, K, C1, C2, CR) == pytest.approx(expected, rel=1e-12, abs=1e-15)
+
+
+def test_chamber_flow_kernel_matches_eq6_8():
+    for area in (-3e-6, -1e-8, 0.0, 2e-6):
+        for p in (1.0e5, 2.5e5, 6.9e5):
+            expected = float(chamber_mass_flow(area, p, 7.01325e5, 1.01325e5, 0.29, 293.0))
+            got = kernels.chamber_mass_flow(area, p, 7.01325e5, 1.01325e5, 0.29, 293.0, K, C1, C2, CR)
+            assert got == pytest.approx(expected, rel=1e-12, abs=1e-18)
+
+
+def test_friction_kernels_match_eq1_eq2():
+    for v in (-0.2, -1e-3, 0.0, 2e-3, 0.3):
+        assert kernels.sliding_friction(v, 0, 10.0, 4.2, 4.1, 0.0, 1.0) == pytest.approx(asymmetric_friction(v, 10.0, 4.2, 4.1))
+        assert kernels.sliding_friction(v, 1, 10.0, 3.0, 3.0, 2.0, 0.01) == pytest.approx(
+            stribeck_friction(v, 3.0, 2.0, 0.01, 10.0))
+
+
+def test_benchmark_python_plant_is_the_same_plant():
+    """The solve_ivp baseline of the benchmark and the compiled plant give the same derivative."""
+    from pneumactl.bench.sim import physics_core_rhs
+    from pneumactl.plant.cylinder import _derivatives
+    from pneumactl.sim.engine import build
+    from pneumactl.sim.scenario import load_scenario
+
+    setup = build(load_scenario("step-60mm"))
+    rhs = physics_core_rhs(setup)
+    out = np.zeros(5)
+    for y in ([0.01, 0.2, 3e5, 2.5e5, 0.0], [-0.02, -0.1, 1.5e5, 5e5, 0.0], [0.0, 0.5, 6.9e5, 1.1e5, 0.0]):
+        for area in (-2e-6, 1e-6):
+            _derivatives(np.array(y), setup.plant.p, area, -area, 2e-4, out)
+            assert np.allclose(rhs(np.array(y), area, -area), out, rtol=1e-9, atol=1e-12)

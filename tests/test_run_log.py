@@ -1,0 +1,91 @@
+"""The run-log contract (docs/log-format.md): a simulated run's log reads back with the
+plain mcap library and matches the run's arrays exactly."""
+
+import json
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from pneumactl.log import schemas
+from pneumactl.sim.run import run_simulation
+from pneumactl.sim.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def logged_run(tmp_path_factory):
+    path = tmp_path_factory.mktemp("log") / "run.mcap"
+    outcome = run_simulation(load_scenario("payload-step-60mm", ["scenario.duration_s=12"]), None, path)
+    return outcome, path
+
+
+def _read(path):
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        messages = {}
+        for schema, channel, message in reader.iter_messages():
+            messages.setdefault(channel.topic, []).append((schema, message))
+        f.seek(0)
+        metadata = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+        f.seek(0)
+        attachments = {a.name: a for a in make_reader(f).iter_attachments()}
+    return summary, messages, metadata, attachments
+
+
+def test_every_channel_reads_back_exactly(logged_run):
+    outcome, path = logged_run
+    _, messages, _, _ = _read(path)
+    res = outcome.result
+    for topic, fields in res.channels.items():
+        schema, _ = messages[topic][0]
+        assert schema.encoding == "ros2msg"
+        assert schemas.fields_from_ros2msg(schema.data.decode()) == fields
+        rows = np.array([schemas.decode_payload(m.data, len(fields)) for _, m in messages[topic]])
+        assert np.array_equal(rows, res.data[topic]), topic
+        seqs = [m.sequence for _, m in messages[topic]]
+        assert seqs == list(range(len(seqs)))
+
+
+def test_contract_fields_are_present(logged_run):
+    outcome, _ = logged_run
+    ch = outcome.result.channels
+    for f in ("t_s", "x_m", "xdot_m_s", "xddot_m_s2", "p_a_pa", "p_b_pa", "f_a_n"):
+        assert f in ch[schemas.STATE_TOPIC]
+    for f in ("x_d_m", "xdot_d_m_s", "xddot_d_m_s2", "f_d_n"):
+        assert f in ch[schemas.REFERENCE_TOPIC]
+    for f in ("u_v", "a_v_m2", "mdot_a_kg_s", "mdot_b_kg_s"):
+        assert f in ch[schemas.COMMAND_TOPIC]
+    for f in ("f_v_hat_n_s_m", "f_cpos_hat_n", "f_cneg_hat_n", "s_n"):
+        assert f in ch[schemas.ESTIMATE_TOPIC]
+    assert all(fields[0] == "t_s" for fields in ch.values())
+
+
+def test_metadata_attachments_events_and_chunks(logged_run):
+    outcome, path = logged_run
+    summary, messages, metadata, attachments = _read(path)
+    run = metadata[schemas.RUN_METADATA]
+    for key in ("controller", "rig", "scenario", "driver", "pneumactl_version", "start_time", "control_rate_hz",
+                "seed", "parameters"):
+        assert key in run
+    assert run["controller"] == "mrac" and run["driver"] == "sim" and run["seed"] == "1"
+    params = json.loads(run["parameters"])
+    assert params["controller"]["kp"] == 400.0
+    end = metadata[schemas.RUN_END_METADATA]
+    assert end["exit_status"] == "success" and end["samples"] == "12000" and end["late_cycles"] == "0"
+    assert set(attachments) == {"rig.toml", "scenario.toml"}
+    assert b"duration_s = 12" in attachments["scenario.toml"].data  # the recipe as used, after overrides
+    events = [json.loads(m.data) for _, m in messages[schemas.EVENTS_TOPIC]]
+    assert any("payload changed to 1.11 kg" in e["message"] for e in events)
+    assert messages[schemas.EVENTS_TOPIC][0][0].name == "foxglove.Log"
+    # chunked, compressed, about a second per chunk
+    chunks = summary.chunk_indexes
+    assert len(chunks) >= 12 and all(c.compression == "zstd" for c in chunks)
+    assert all(c.message_end_time - c.message_start_time <= 1.1e9 for c in chunks)
+
+
+def test_fixed_size_records_allow_bulk_reading(logged_run):
+    outcome, path = logged_run
+    _, messages, _, _ = _read(path)
+    sizes = {len(m.data) for _, m in messages[schemas.STATE_TOPIC]}
+    assert sizes == {4 + 8 * len(outcome.result.channels[schemas.STATE_TOPIC])}
