@@ -9,7 +9,7 @@ from __future__ import annotations
 import typer
 
 from .. import __version__
-from . import design, rigs, scenarios, sim, valve
+from . import analyze, design, rigs, scenarios, sim, valve
 
 app = typer.Typer(
     name="pneumactl",
@@ -23,6 +23,9 @@ app.add_typer(valve.app, name="valve")
 app.add_typer(design.app, name="design")
 app.add_typer(scenarios.app, name="scenarios")
 app.command("sim", help="Simulate a controller on a rig for a scenario; log to MCAP.")(sim.handle_errors(sim.sim))
+app.command("analyze", help="Error and convergence report of run logs; compare several.")(
+    analyze.handle_errors(analyze.analyze))
+app.add_typer(analyze.log_app, name="log")
 
 
 def _version(value: bool):

@@ -9,7 +9,8 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import UsageError
-from .common import console, fmt, handle_errors, print_json, table
+from .common import console, handle_errors, print_json
+from .report_view import print_chapter2
 
 DEFAULT_SCENARIO = {"mrac": "step-60mm", "force-smc": "force-20hz"}
 
@@ -76,26 +77,4 @@ def _print_summary(s: dict) -> None:
     con.print(f"[bold]{s['controller']}[/bold] on {s['rig']}, scenario {s['scenario']}: {s['duration_s']:g} s simulated, "
               f"{s['samples']} samples in {s['wall_time_s']:.2f} s ({s['exit_status']})")
     con.print(f"log: {s['log']}")
-    rep = s["report"]
-    if "steps" in rep:
-        t = table("Steps", ["t [s]", "plateau", "rise 10-90 % [ms]", "overshoot [%]", "settling 2 % [s]", "steady-state error [mm]"])
-        for st in rep["steps"]:
-            t.add_row(fmt(st["t_step_s"], 4), st["plateau"], fmt(st["rise_time_s"] * 1e3, 4), fmt(st["overshoot_pct"], 3),
-                      fmt(st["settling_time_s"], 3), fmt(st["steady_state_error_m"] * 1e3, 3))
-        con.print(t)
-    if "tracking" in rep:
-        tr = rep["tracking"]
-        con.print(f"tracking after the first period ({tr['period_s']:g} s): max error {tr['max_error_m'] * 1e3:.3f} mm, "
-                  f"RMS {tr['rms_error_m'] * 1e3:.3f} mm")
-    if "force_tracking" in rep:
-        fr = rep["force_tracking"]
-        con.print(f"force tracking at {fr['frequency_hz']:g} Hz: amplitude ratio {fr['amplitude_ratio']:.4f} "
-                  f"({fr['amplitude_error_pct']:.2f} % error), phase lag {fr['phase_lag_deg']:.2f} deg")
-    if "estimates" in rep:
-        t = table("Adaptive estimates", ["estimate", "final", "within 5 % from [s]"])
-        for name, e in rep["estimates"].items():
-            t.add_row(name, fmt(e["final_value"], 4), fmt(e["time_to_band_s"], 3))
-        con.print(t)
-    for pc in rep.get("payload_changes", []):
-        shifts = ", ".join(f"{k} {v['shift']:+.2f}" for k, v in pc["estimates"].items())
-        con.print(f"payload change at {pc['t_s']:g} s: {shifts}")
+    print_chapter2(con, s["report"])

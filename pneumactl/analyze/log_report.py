@@ -1,0 +1,164 @@
+"""`pneumactl analyze`: a report from a run log — what every log has, then the sections
+that apply to it.
+
+Sections are functions (channels, log) -> dict or None, listed in `SECTIONS`: the
+chapter III and IV reports (contact force, hop period, air per cycle) are added
+there without touching the rest.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Callable
+
+import numpy as np
+
+from ..log import schemas
+from ..log.reader import RunLog
+from .report import Channels, chapter2_report
+
+
+def payload_change_times(log: RunLog) -> list[float]:
+    """[[event]] times of the attached scenario recipe (payload changes)."""
+    text = log.attachments.get("scenario.toml")
+    if not text:
+        return []
+    try:
+        import tomlkit
+
+        doc = tomlkit.parse(text.decode())
+    except Exception:
+        return []
+    times = []
+    for ev in doc.get("event", []) or []:
+        for key, value in ev.items():
+            if key.startswith("t_") and isinstance(value, (int, float)):
+                from ..units import to_si
+
+                try:
+                    times.append(to_si(float(value), key[2:]))
+                except KeyError:
+                    pass
+    return sorted(times)
+
+
+# the fields the sections read: `analyze` decodes only these (plus t_s)
+NEEDED_COLUMNS = {
+    schemas.STATE_TOPIC: ("t_s", "x_m", "f_a_n"),
+    schemas.REFERENCE_TOPIC: ("t_s", "x_d_m", "f_d_n"),
+    schemas.ESTIMATE_TOPIC: ("t_s", "f_v_hat_n_s_m", "f_cpos_hat_n", "f_cneg_hat_n"),
+}
+
+
+def _chapter2(ch: Channels, log: RunLog) -> dict | None:
+    rep = chapter2_report(ch, payload_change_times(log))
+    return rep or None
+
+
+SECTIONS: list[tuple[str, Callable[[Channels, RunLog], dict | None]]] = [
+    ("chapter2", _chapter2),
+]
+
+
+def general(log: RunLog) -> dict:
+    run = log.metadata.get(schemas.RUN_METADATA, {})
+    end = log.metadata.get(schemas.RUN_END_METADATA)
+    state = log.channels.get(schemas.STATE_TOPIC)
+    t = state.rows[:, state.fields.index("t_s")] if state is not None and len(state.rows) else np.zeros(0)
+    dt = float(np.median(np.diff(t))) if len(t) > 2 else math.nan
+    duration = float(t[-1] - t[0] + (dt if math.isfinite(dt) else 0.0)) if len(t) else 0.0
+    expected = _float(run.get("duration_s"))
+    out = {
+        "file": log.path,
+        "controller": run.get("controller"), "rig": run.get("rig"), "scenario": run.get("scenario"),
+        "driver": run.get("driver"), "start_time": run.get("start_time"),
+        "control_rate_hz": _float(run.get("control_rate_hz")),
+        "duration_s": duration, "samples": int(len(t)),
+        "late_cycles": _int(end.get("late_cycles")) if end else None,
+        "exit_status": end.get("exit_status") if end else None,
+        "reason": end.get("reason") if end else "no pneumactl.run_end record: the run did not finish",
+        "complete": log.complete and end is not None and not log.issues,
+        "issues": [i.to_json() for i in log.issues],
+        "chunks_read": log.chunks_read, "chunks_lost": log.chunks_lost, "messages_lost": log.messages_lost,
+        "unreadable_bytes": log.file_bytes - log.readable_bytes if not log.complete else 0,
+        "events": [_event(e, log) for e in log.events],
+        "channels": {topic: {"fields": list(c.all_fields), "samples": int(c.count), "fast_path": c.fast}
+                     for topic, c in log.channels.items()},
+    }
+    samples_end = _int(end.get("samples")) if end else None
+    if samples_end is not None and samples_end > len(t):
+        out["samples_missing"] = samples_end - int(len(t))
+    if expected is not None and duration < expected - 1.5 * (dt if math.isfinite(dt) else 0.0):
+        out["missing_s"] = expected - duration
+    return out
+
+
+def _event(e: dict, log: RunLog) -> dict:
+    start = _int(log.metadata.get(schemas.RUN_METADATA, {}).get("start_time_ns"))
+    ts = e.get("timestamp") or {}
+    t_ns = int(ts.get("sec", 0)) * 1_000_000_000 + int(ts.get("nsec", 0))
+    return {"t_s": (t_ns - start) / 1e9 if start is not None else t_ns / 1e9, "level": e.get("level"),
+            "message": e.get("message")}
+
+
+def _float(v) -> float | None:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return None
+
+
+def _int(v) -> int | None:
+    try:
+        return int(v)
+    except (TypeError, ValueError):
+        return None
+
+
+def analyze(log: RunLog) -> dict:
+    report = {"general": general(log)}
+    ch = Channels(log.table())
+    for name, section in SECTIONS:
+        part = section(ch, log)
+        if part:
+            report[name] = part
+    return report
+
+
+def scalar_metrics(report: dict) -> dict[str, float]:
+    """The headline numbers of a report, flat, for comparing runs side by side."""
+    g = report["general"]
+    out = {"duration_s": g["duration_s"], "samples": float(g["samples"])}
+    c2 = report.get("chapter2", {})
+    steps = c2.get("steps", [])
+    if steps:
+        out["mean_rise_time_s"] = float(np.nanmean([s["rise_time_s"] for s in steps]))
+        out["max_overshoot_pct"] = float(max(s["overshoot_pct"] for s in steps))
+        for plateau in ("upper", "lower"):
+            key = f"max_steady_state_error_{plateau}_m"
+            if key in c2:
+                out[key] = c2[key]
+    if "tracking" in c2:
+        out["max_tracking_error_m"] = c2["tracking"]["max_error_m"]
+        out["rms_tracking_error_m"] = c2["tracking"]["rms_error_m"]
+    if "force_tracking" in c2:
+        out["force_amplitude_ratio"] = c2["force_tracking"]["amplitude_ratio"]
+        out["force_phase_lag_deg"] = c2["force_tracking"]["phase_lag_deg"]
+    for name, e in c2.get("estimates", {}).items():
+        out[f"final_{name}"] = e["final_value"]
+    for i, pc in enumerate(c2.get("payload_changes", [])):
+        for name, s in pc["estimates"].items():
+            out[f"payload_change_{i}_shift_{name}"] = s["shift"]
+    return out
+
+
+def compare(reports: list[dict]) -> dict:
+    flat = [scalar_metrics(r) for r in reports]
+    keys = [k for k in flat[0] if all(k in f for f in flat[1:])]
+    return {"metrics": {k: [f[k] for f in flat] for k in keys},
+            "differences_from_first": {k: [f[k] - flat[0][k] for f in flat[1:]] for k in keys}}
+
+
+def to_json(obj) -> str:
+    return json.dumps(obj, indent=2, default=float)

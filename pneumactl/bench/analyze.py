@@ -1,0 +1,145 @@
+"""`pneumactl analyze` on a one-hour log, side by side with per-message decoding.
+
+    python -m pneumactl.bench.analyze [--minutes 60] [--keep PATH]
+
+Writes a synthetic log in the contract's format (1 kHz, the five channels of a
+simulated MRAC run: 3.6 M samples per channel for the hour) through the run-log
+writer, then prints: `pneumactl analyze` wall time and peak RSS (a fresh process)
+against the size of the decoded arrays, and the time to read the same file message
+by message with the mcap library's ROS 2 decoding (timed on the first minutes and
+extrapolated, since a full pass takes minutes), with the speed ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..log import schemas
+from ..log.writer import RunLogWriter
+
+CHANNELS = {
+    schemas.STATE_TOPIC: ("t_s", "x_m", "xdot_m_s", "xddot_m_s2", "p_a_pa", "p_b_pa", "f_a_n", "f_ext_n", "y_m"),
+    schemas.REFERENCE_TOPIC: ("t_s", "x_d_m", "xdot_d_m_s", "xddot_d_m_s2", "f_d_n", "fdot_d_n_s"),
+    schemas.COMMAND_TOPIC: ("t_s", "u_v", "a_v_m2", "mdot_a_kg_s", "mdot_b_kg_s"),
+    schemas.ESTIMATE_TOPIC: ("t_s", "f_v_hat_n_s_m", "f_cpos_hat_n", "f_cneg_hat_n", "s_n", "e_m", "e1_m_s", "u_eq_m2"),
+    schemas.TRUTH_TOPIC: ("t_s", "x_m", "xdot_m_s", "p_a_pa", "p_b_pa", "f_friction_n", "mass_kg", "m_supply_kg"),
+}
+
+
+def synthetic_block(t: np.ndarray, rng) -> dict[str, np.ndarray]:
+    """One block of a plausible MRAC step run: 0.3 Hz +-30 mm steps, first-order responses, noise."""
+    phase = (t * 0.3) % 1.0
+    x_d = np.where(phase >= 0.5, 0.03, -0.03)
+    since = np.where(phase >= 0.5, phase - 0.5, phase) / 0.3
+    x = x_d - np.sign(x_d) * 0.06 * np.exp(-since / 0.08) + rng.normal(0, 2e-6, t.size)
+    out = {}
+    for topic, fields in CHANNELS.items():
+        rows = rng.normal(0, 1, (t.size, len(fields)))
+        rows[:, 0] = t
+        out[topic] = rows
+    out[schemas.STATE_TOPIC][:, 1] = x
+    out[schemas.REFERENCE_TOPIC][:, 1] = x_d
+    out[schemas.TRUTH_TOPIC][:, 1] = x
+    est = out[schemas.ESTIMATE_TOPIC]
+    est[:, 1:4] = [10.0, 4.2, 4.1] + rng.normal(0, 0.01, (t.size, 3))
+    return out
+
+
+def write_log(path: Path, minutes: float) -> tuple[float, int]:
+    n = int(minutes * 60_000)
+    meta = {"controller": "mrac", "rig": "festo-slt16", "scenario": "synthetic-hour", "driver": "bench",
+            "start_time_ns": "0", "duration_s": repr(n / 1000.0), "control_rate_hz": "1000.0"}
+    w = RunLogWriter(path, meta, start_time_ns=0)
+    for topic, fields in CHANNELS.items():
+        w.add_channel(topic, fields, "mrac")
+    rng = np.random.default_rng(0)
+    t0 = time.perf_counter()
+    for k in range(0, n, 1000):
+        t = np.arange(k, min(k + 1000, n)) / 1000.0
+        for topic, rows in synthetic_block(t, rng).items():
+            w.append(topic, rows)
+        w.flush()
+        while w._queue.qsize() > 50:  # keep the writer's backlog (memory) bounded
+            time.sleep(0.01)
+    w.close({"exit_status": "success", "reason": "synthetic", "samples": n, "late_cycles": 0})
+    return time.perf_counter() - t0, n
+
+
+def time_analyze(path: Path) -> tuple[float, float]:
+    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "pneumactl", "analyze", str(path), "--json"], check=True,
+                   stdout=subprocess.DEVNULL)
+    wall = time.perf_counter() - t0
+    peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return wall, max(peak_kb, before) * 1024.0
+
+
+def time_per_message(path: Path, seconds_of_log: float) -> tuple[float, int]:
+    """Decode messages one by one with the mcap library (ROS 2 decoder) for a time window."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    end_ns = int(seconds_of_log * 1e9)
+    count = 0
+    with path.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        t0 = time.perf_counter()
+        for _schema, _channel, message, decoded in reader.iter_decoded_messages(
+                topics=list(CHANNELS), ending_before=end_ns, log_time_order=False):
+            count += 1
+        wall = time.perf_counter() - t0
+    return wall, count
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--minutes", type=float, default=60.0, help="length of the synthetic log")
+    ap.add_argument("--decode-seconds", type=float, default=60.0, help="log seconds decoded message by message")
+    ap.add_argument("--keep", type=Path, help="write the log here and keep it")
+    ap.add_argument("--reuse", type=Path, help="use this log (written by an earlier --keep) instead of writing one")
+    a = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory() as d:
+        if a.reuse:
+            path, gen_s, n = a.reuse, float("nan"), int(a.minutes * 60_000)
+        else:
+            path = a.keep or Path(d) / "hour.mcap"
+            gen_s, n = write_log(path, a.minutes)
+        size = path.stat().st_size
+        from ..analyze.log_report import NEEDED_COLUMNS
+        from ..log.reader import read_log
+
+        all_bytes = n * sum(len(f) for f in CHANNELS.values()) * 8
+        # what analyze decodes: its columns of three channels, plus a log-time column each
+        decoded_bytes = n * sum(len(c) + 1 for c in NEEDED_COLUMNS.values()) * 8
+        wall, rss = time_analyze(path)
+        t0 = time.perf_counter()
+        full = read_log(path)
+        full_s = time.perf_counter() - t0
+        del full
+        dec_wall, dec_count = time_per_message(path, a.decode_seconds)
+        rate = dec_count / dec_wall
+        total_messages = n * len(CHANNELS)
+        projected = total_messages / rate
+        print(f"log: {a.minutes:g} min at 1 kHz, {n} samples x {len(CHANNELS)} channels, {size / 1e9:.2f} GB on disk "
+              f"(written in {gen_s:.0f} s)")
+        print(f"pneumactl analyze (new process, --json): {wall:.2f} s wall (target <= 5 s for the hour), peak RSS "
+              f"{rss / 1e9:.2f} GB = {rss / decoded_bytes:.2f} x the arrays it decodes ({decoded_bytes / 1e9:.2f} GB: "
+              f"the columns its report reads; target <= 3 x)")
+        print(f"  reading every field of every channel ({all_bytes / 1e9:.2f} GB of arrays) in-process: {full_s:.2f} s")
+        print(f"  = {total_messages / wall / 1e6:.2f} M messages/s ({n / wall / 1e6:.2f} M samples/s per channel)")
+        print(f"mcap per-message decoding: {rate / 1e3:.0f} k messages/s over the first {a.decode_seconds:g} s of log "
+              f"-> {projected:.0f} s for the whole file")
+        print(f"analyze is {projected / wall:.0f} x faster than per-message decoding (target >= 10 x)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,99 @@
+"""`pneumactl analyze LOG [LOG ...]` and `pneumactl log recover`."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from ..errors import EXIT_DATA_LOSS
+from .common import console, fmt, handle_errors, print_json, table
+from .report_view import print_chapter2
+
+
+def analyze(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap...", help="One run log, or several to compare.")],
+            as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout (docs/analyze-json.md).")] = False,
+            plot: Annotated[Optional[Path], typer.Option("--plot", metavar="FILE.png", help="Paper-style panels (several logs overlay).")] = None):
+    """Error and convergence report of a run log; several logs side by side with their differences.
+
+    Exit code 3 when a log is partial (truncated, a corrupt chunk, or no recorded end)."""
+    from ..analyze.log_report import NEEDED_COLUMNS, analyze as analyze_log, compare
+    from ..log.reader import read_log
+
+    runs = [read_log(p, columns=NEEDED_COLUMNS) for p in logs]
+    reports = [analyze_log(r) for r in runs]
+    written = None
+    if plot is not None:
+        from ..analyze.plot import plot_logs
+
+        written = plot_logs(runs, plot)
+    partial = any(not r["general"]["complete"] for r in reports)
+    if as_json:
+        out = reports[0] if len(reports) == 1 else {"runs": reports, "comparison": compare(reports)}
+        if written is not None:
+            out = {**out, "plot": str(written)}
+        print_json(out)
+    else:
+        for rep in reports:
+            _print_report(rep)
+        if len(reports) > 1:
+            _print_comparison(logs, compare(reports))
+        if written is not None:
+            console().print(f"wrote plot: {written}")
+    if partial:
+        for rep in reports:
+            g = rep["general"]
+            if not g["complete"]:
+                what = "; ".join(i["message"] for i in g["issues"]) or g["reason"]
+                typer.echo(f"pneumactl: warning: {g['file']} is partial: {what}", err=True)
+        raise typer.Exit(EXIT_DATA_LOSS)
+
+
+def _print_report(rep: dict) -> None:
+    con = console()
+    g = rep["general"]
+    status = g["exit_status"] or "unfinished"
+    con.print(f"[bold]{g['file']}[/bold]: {g['controller']} on {g['rig']}, scenario {g['scenario']}, "
+              f"driver {g['driver']}")
+    con.print(f"  {g['duration_s']:.3f} s, {g['samples']} samples, late cycles {g['late_cycles']}, "
+              f"exit status {status} ({g['reason']})")
+    if not g["complete"]:
+        lost = []
+        if g.get("missing_s"):
+            lost.append(f"about {g['missing_s']:.2f} s of the planned run missing")
+        if g["chunks_lost"]:
+            lost.append(f"{g['chunks_lost']} chunk(s) lost ({g['messages_lost']} messages)")
+        if g["unreadable_bytes"]:
+            lost.append(f"{g['unreadable_bytes']} unreadable trailing bytes")
+        con.print("  [yellow]partial:[/yellow] " + ("; ".join(lost) or "see issues")
+                  + "".join(f"\n    - {i['message']}" for i in g["issues"]))
+    for e in g["events"]:
+        con.print(f"  event {e['t_s']:.3f} s: {e['message']}")
+    print_chapter2(con, rep.get("chapter2", {}))
+
+
+def _print_comparison(logs: list[Path], cmp: dict) -> None:
+    names = [p.name for p in logs]
+    t = table("Comparison (differences from the first log)", ["metric", *names, *[f"{n} - {names[0]}" for n in names[1:]]])
+    for key, values in cmp["metrics"].items():
+        diffs = cmp["differences_from_first"][key]
+        t.add_row(key, *[fmt(v, 5) for v in values], *[fmt(d, 4) if not math.isnan(d) else "-" for d in diffs])
+    console().print(t)
+
+
+log_app = typer.Typer(help="Run-log tools: recover a damaged log.", no_args_is_help=True)
+
+
+@log_app.command("recover")
+@handle_errors
+def recover(broken: Annotated[Path, typer.Argument(metavar="BROKEN.mcap", help="A truncated or damaged log.")],
+            output: Annotated[Path, typer.Option("-o", "--output", metavar="FIXED.mcap", help="Where to write the complete file.")]):
+    """Rewrite everything readable in a damaged log into a complete, indexed MCAP file."""
+    from ..log.recover import recover as do_recover
+
+    s = do_recover(broken, output)
+    console().print(f"wrote {output}: {s['messages']} messages from {s['chunks_read']} intact chunk(s); "
+                    f"{s['chunks_lost']} chunk(s) lost ({s['messages_lost']} messages counted by their index)"
+                    + ("" if s["complete_source"] else "; the source had no summary (truncated)"))

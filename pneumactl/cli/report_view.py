@@ -1,0 +1,33 @@
+"""How a chapter II report looks on the terminal (shared by `sim` and `analyze`)."""
+
+from __future__ import annotations
+
+from .common import fmt, table
+
+
+def print_chapter2(con, c2: dict) -> None:
+    if "steps" in c2:
+        t = table("Steps", ["t [s]", "plateau", "rise 10-90 % [ms]", "overshoot [%]", "settling 2 % [s]",
+                            "steady-state error [mm]"])
+        for s in c2["steps"]:
+            t.add_row(fmt(s["t_step_s"], 4), s["plateau"], fmt(s["rise_time_s"] * 1e3, 4), fmt(s["overshoot_pct"], 3),
+                      fmt(s["settling_time_s"], 3), fmt(s["steady_state_error_m"] * 1e3, 3))
+        con.print(t)
+    if "tracking" in c2:
+        tr = c2["tracking"]
+        con.print(f"  tracking after the first period ({tr['period_s']:g} s): max error {tr['max_error_m'] * 1e3:.3f} mm, "
+                  f"RMS {tr['rms_error_m'] * 1e3:.3f} mm")
+    if "force_tracking" in c2:
+        fr = c2["force_tracking"]
+        con.print(f"  force tracking at {fr['frequency_hz']:g} Hz: amplitude ratio {fr['amplitude_ratio']:.4f} "
+                  f"({fr['amplitude_error_pct']:.2f} % error), phase lag {fr['phase_lag_deg']:.2f} deg")
+    if "estimates" in c2:
+        t = table("Adaptive estimates", ["estimate", "final", "within 5 % from [s]"])
+        for name, e in c2["estimates"].items():
+            t.add_row(name, fmt(e["final_value"], 4), fmt(e["time_to_band_s"], 3))
+        con.print(t)
+    for pc in c2.get("payload_changes", []):
+        t = table(f"Payload change at {pc['t_s']:g} s", ["estimate", "before", "after", "shift"])
+        for name, s in pc["estimates"].items():
+            t.add_row(name, fmt(s["before"], 4), fmt(s["after"], 4), fmt(s["shift"], 4))
+        con.print(t)

@@ -1,0 +1,541 @@
+"""Reading run logs: fast for the contract's fixed-size records, correct for anything
+MCAP, and honest about damage.
+
+The data section is scanned record by record (so a truncated file, which has no
+summary, reads as far as its complete chunks go).  Each chunk is decompressed and
+its CRC checked; for a channel whose schema is float64-only ros2msg in CDR (every
+message the same size) its records are located through the chunk's message
+index and viewed as a numpy array — no per-message Python.  Any other channel, or
+a chunk without a usable index, falls back to decoding message by message (JSON,
+or ROS 2 CDR through mcap-ros2-support), so logs written by other programs read too.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import BadInputFile
+from . import schemas
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 1, 2, 3, 4, 5, 6, 7
+OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA, OP_DATA_END = 8, 9, 10, 11, 12, 15
+MESSAGE_HEADER_BYTES = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel, sequence, log and publish time
+
+
+def _length_bytes(n: int) -> np.ndarray:
+    return np.frombuffer(struct.pack("<Q", n), dtype=np.uint8)
+
+
+def _u16_bytes(n: int) -> np.ndarray:
+    return np.frombuffer(struct.pack("<H", n), dtype=np.uint8)
+
+
+@dataclass
+class Issue:
+    kind: str  # "truncated", "crc", "corrupt", "undecodable"
+    message: str
+
+    def to_json(self) -> dict:
+        return {"kind": self.kind, "message": self.message}
+
+
+@dataclass
+class ChannelData:
+    topic: str
+    fields: tuple[str, ...]
+    rows: np.ndarray  # (n, len(fields)) float64
+    log_time_ns: np.ndarray
+    schema_name: str
+    fast: bool  # read through the fixed-size path
+    count: int = -1  # messages of the channel (also when its columns were not decoded)
+    all_fields: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        if self.count < 0:
+            self.count = len(self.rows)
+        if not self.all_fields:
+            self.all_fields = self.fields
+
+
+@dataclass
+class RunLog:
+    path: str
+    channels: dict[str, ChannelData]
+    metadata: dict[str, dict[str, str]]
+    attachments: dict[str, bytes]
+    events: list[dict]
+    complete: bool  # DataEnd and footer were reached
+    issues: list[Issue] = field(default_factory=list)
+    file_bytes: int = 0
+    readable_bytes: int = 0  # up to the end of the last intact record
+    chunks_read: int = 0
+    chunks_lost: int = 0
+    messages_lost: int = 0  # counted from message indexes of lost chunks, where they survive
+
+    @property
+    def partial(self) -> bool:
+        return not self.complete or bool(self.issues)
+
+    def table(self) -> dict[str, tuple[tuple[str, ...], np.ndarray]]:
+        return {t: (c.fields, c.rows) for t, c in self.channels.items()}
+
+
+class _Buf:
+    """Little-endian field reader over bytes."""
+
+    def __init__(self, data: bytes | memoryview, pos: int = 0):
+        self.d, self.p = data, pos
+
+    def u16(self):
+        v = struct.unpack_from("<H", self.d, self.p)[0]
+        self.p += 2
+        return v
+
+    def u32(self):
+        v = struct.unpack_from("<I", self.d, self.p)[0]
+        self.p += 4
+        return v
+
+    def u64(self):
+        v = struct.unpack_from("<Q", self.d, self.p)[0]
+        self.p += 8
+        return v
+
+    def string(self) -> str:
+        n = self.u32()
+        v = bytes(self.d[self.p:self.p + n]).decode("utf-8")
+        self.p += n
+        return v
+
+    def bytes32(self) -> bytes:
+        n = self.u32()
+        v = bytes(self.d[self.p:self.p + n])
+        self.p += n
+        return v
+
+    def map(self) -> dict[str, str]:
+        end = self.u32() + self.p
+        out = {}
+        while self.p < end:
+            k = self.string()
+            out[k] = self.string()
+        return out
+
+
+@dataclass
+class _Channel:
+    id: int
+    topic: str
+    encoding: str
+    schema_name: str
+    schema_encoding: str
+    schema_data: bytes
+    fields: tuple[str, ...] | None  # float64-only ros2msg: the fast path applies
+    parts: list = field(default_factory=list)  # (log_times, rows) per chunk
+    slow_messages: int = 0  # messages of a fixed-size channel decoded one by one
+    select: tuple[int, ...] | None = None  # the field columns to keep (None: all)
+    count: int = 0  # messages seen, decoded or not
+    expected: int | None = None  # message count from the summary's statistics, for preallocation
+    out_rows: np.ndarray | None = None
+    out_times: np.ndarray | None = None
+    filled: int = 0
+
+    def add(self, times: np.ndarray, rows: np.ndarray) -> None:
+        """Append a block of rows: into the preallocated arrays while they fit, else to a list."""
+        n = len(times)
+        if self.expected is not None and not self.parts and self.filled + n <= self.expected:
+            if self.out_rows is None:
+                self.out_rows = np.empty((self.expected, rows.shape[1]))
+                self.out_times = np.empty(self.expected, dtype="<u8")
+            self.out_rows[self.filled:self.filled + n] = rows
+            self.out_times[self.filled:self.filled + n] = times
+            self.filled += n
+            return
+        if self.out_rows is not None and not self.parts:  # the statistics were wrong: keep what is there
+            self.parts.append((self.out_times[:self.filled].copy(), self.out_rows[:self.filled].copy()))
+            self.out_rows = self.out_times = None
+        self.parts.append((np.array(times), np.array(rows)))
+
+    @property
+    def out_fields(self) -> tuple[str, ...]:
+        return self.fields if self.select is None else tuple(self.fields[i] for i in self.select)
+
+    def add_records(self, block: np.ndarray) -> None:
+        """Message records of this channel as a (n, record bytes) uint8 array: copy the
+        log times and the selected payload columns straight into the output."""
+        n = len(block)
+        self.count += n
+        if self.select == ():
+            return
+        payload = block[:, MESSAGE_HEADER_BYTES + 4:]
+        cols = range(payload.shape[1] // 8) if self.select is None else self.select
+        if self.expected is not None and not self.parts and self.filled + n <= self.expected:
+            if self.out_rows is None:
+                self.out_rows = np.empty((self.expected, len(cols)))
+                self.out_times = np.empty(self.expected, dtype="<u8")
+            sl = slice(self.filled, self.filled + n)
+            dst = self.out_rows[sl].view(np.uint8).reshape(n, -1)
+            if self.select is None:
+                dst[:] = payload
+            else:
+                for j, c in enumerate(cols):
+                    dst[:, 8 * j:8 * j + 8] = payload[:, 8 * c:8 * c + 8]
+            self.out_times[sl].view(np.uint8).reshape(n, 8)[:] = block[:, 15:23]
+            self.filled += n
+            return
+        rows = payload.copy().view("<f8")
+        self.add(block[:, 15:23].copy().view("<u8").ravel(), rows if self.select is None else rows[:, list(cols)])
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
+        if self.out_rows is not None and not self.parts:
+            return self.out_times[:self.filled], self.out_rows[:self.filled]
+        if not self.parts:
+            return None
+        times = np.concatenate([t for t, _ in self.parts])
+        rows = np.concatenate([r for _, r in self.parts])
+        return times, rows
+    decoded_dicts: list = field(default_factory=list)  # slow path: (log_time, dict)
+    decoder: object = None
+
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    if compression == "":
+        return data
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(data)
+    raise ValueError(f"unsupported chunk compression {compression!r}")
+
+
+class _Reader:
+    def __init__(self, path: Path, fast: bool, columns: dict[str, tuple[str, ...]] | None = None):
+        self.path, self.fast, self.columns = path, fast, columns
+        self.schemas: dict[int, tuple[str, str, bytes]] = {}
+        self.channels: dict[int, _Channel] = {}
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.attachments: dict[str, bytes] = {}
+        self.issues: list[Issue] = []
+        self.complete = False
+        self.chunks_read = self.chunks_lost = self.messages_lost = 0
+        self.pending_chunk = None  # (offset, records bytes or None if lost)
+        self.pending_index: dict[int, np.ndarray] = {}
+        self.expected_counts: dict[int, int] = {}
+
+    # --- top level -------------------------------------------------------------
+
+    def read(self) -> RunLog:
+        size = self.path.stat().st_size
+        if size == 0:
+            raise BadInputFile(f"{self.path}: empty file")
+        readable = 0
+        with self.path.open("rb") as f:
+            head = f.read(len(MAGIC))
+            if head != MAGIC:
+                raise BadInputFile(f"{self.path}: not an MCAP file (no MCAP magic at the start)")
+            crc = zlib.crc32(head)
+            self.expected_counts = _summary_counts(f, size)
+            f.seek(len(MAGIC))
+            pos = len(MAGIC)
+            readable = pos
+            while True:
+                header = f.read(9)
+                if len(header) < 9:
+                    if header:
+                        self._truncated(pos, size)
+                    else:
+                        self._truncated(pos, size, clean=True)
+                    break
+                opcode, length = header[0], struct.unpack_from("<Q", header, 1)[0]
+                if length > size - pos - 9:
+                    self._truncated(pos, size)
+                    break
+                if opcode == OP_DATA_END:
+                    content = f.read(length)
+                    expected = struct.unpack_from("<I", content, 0)[0] if length >= 4 else 0
+                    if expected and expected != crc:
+                        self.issues.append(Issue("crc", "data section CRC mismatch: some record is damaged"))
+                    self.complete = True
+                    readable = pos + 9 + length
+                    break
+                content = f.read(length)
+                crc = zlib.crc32(content, zlib.crc32(header, crc))
+                try:
+                    self._record(opcode, content, pos)
+                except (struct.error, UnicodeDecodeError, ValueError) as exc:
+                    self.issues.append(Issue("corrupt", f"record at byte {pos} (opcode {opcode}) is damaged: {exc}"))
+                    if opcode != OP_CHUNK:
+                        break
+                pos += 9 + length
+                readable = pos
+        self._finish_chunk()
+        if not self.channels and not self.metadata:
+            raise BadInputFile(f"{self.path}: MCAP file with no channels or metadata: not a pneumactl run log")
+        return self._assemble(size, readable)
+
+    def _truncated(self, pos: int, size: int, clean: bool = False) -> None:
+        lost = size - pos
+        self.issues.append(Issue("truncated", f"the file ends without its summary (the run was killed?): "
+                                              f"{lost} trailing bytes after byte {pos} do not form a complete record"
+                           if lost else "the file ends without its summary (the run was killed?)"))
+
+    def _record(self, opcode: int, content: bytes, pos: int) -> None:
+        if opcode != OP_MESSAGE_INDEX and opcode != OP_CHUNK:
+            self._finish_chunk()
+        if opcode == OP_SCHEMA:
+            b = _Buf(content)
+            sid = b.u16()
+            name, encoding = b.string(), b.string()
+            self.schemas[sid] = (name, encoding, b.bytes32())
+        elif opcode == OP_CHANNEL:
+            b = _Buf(content)
+            cid, sid = b.u16(), b.u16()
+            topic, encoding = b.string(), b.string()
+            name, s_enc, s_data = self.schemas.get(sid, ("", "", b""))
+            fields = None
+            if encoding == schemas.MESSAGE_ENCODING and s_enc == schemas.SCHEMA_ENCODING:
+                fields = schemas.fields_from_ros2msg(s_data.decode("utf-8", "replace"))
+            select = None
+            if fields is not None and self.columns is not None:
+                wanted = self.columns.get(topic, ())
+                select = tuple(i for i, f in enumerate(fields) if f in wanted)
+            self.channels.setdefault(cid, _Channel(cid, topic, encoding, name, s_enc, s_data, fields,
+                                                   expected=self.expected_counts.get(cid), select=select))
+        elif opcode == OP_CHUNK:
+            self._finish_chunk()
+            self._chunk(content, pos)
+        elif opcode == OP_MESSAGE_INDEX:
+            b = _Buf(content)
+            cid = b.u16()
+            n = b.u32()
+            self.pending_index[cid] = np.frombuffer(content, dtype="<u8", count=n // 8, offset=b.p).reshape(-1, 2)
+        elif opcode == OP_MESSAGE:
+            self._message(memoryview(content), 0, len(content))
+        elif opcode == OP_METADATA:
+            b = _Buf(content)
+            name = b.string()
+            self.metadata[name] = b.map()
+        elif opcode == OP_ATTACHMENT:
+            b = _Buf(content)
+            b.u64(), b.u64()
+            name = b.string()
+            b.string()
+            n = b.u64()
+            self.attachments[name] = bytes(content[b.p:b.p + n])
+
+    # --- chunks ------------------------------------------------------------------
+
+    def _chunk(self, content: bytes, pos: int) -> None:
+        b = _Buf(content)
+        b.u64(), b.u64()
+        size, crc = b.u64(), b.u32()
+        compression = b.string()
+        n = b.u64()
+        data = content[b.p:b.p + n]
+        try:
+            records = _decompress(compression, data, size)
+        except Exception as exc:  # zstd/lz4 raise their own types
+            self._lose_chunk(pos, f"chunk at byte {pos} does not decompress ({type(exc).__name__})")
+            return
+        if len(records) != size or (crc and zlib.crc32(records) != crc):
+            self._lose_chunk(pos, f"chunk at byte {pos} fails its CRC: its messages are not used")
+            return
+        self.pending_chunk = (pos, records)
+
+    def _lose_chunk(self, pos: int, why: str) -> None:
+        self.issues.append(Issue("crc", why))
+        self.pending_chunk = (pos, None)
+
+    def _finish_chunk(self) -> None:
+        if self.pending_chunk is None:
+            return
+        pos, records = self.pending_chunk
+        index, self.pending_chunk, self.pending_index = self.pending_index, None, {}
+        if records is None:
+            self.chunks_lost += 1
+            self.messages_lost += sum(len(v) for v in index.values())
+            return
+        self.chunks_read += 1
+        buf = np.frombuffer(records, dtype=np.uint8)
+        if any(cid not in self.channels for cid in index):
+            self._scan_chunk(memoryview(records), skip=set(index), definitions_only=True)  # channels defined inside
+        done: set[int] = set()
+        if self.fast:
+            for cid, idx in index.items():
+                ch = self.channels.get(cid)
+                if ch is not None and ch.fields is not None and len(idx) and self._fixed(buf, ch, idx):
+                    done.add(cid)
+        # no message index (or channels the fast path cannot take): walk the chunk's records
+        if not index or set(index) - done:
+            self._scan_chunk(memoryview(records), skip=done)
+
+    def _fixed(self, buf: np.ndarray, ch: _Channel, idx: np.ndarray) -> bool:
+        """View the channel's records of this chunk as float64 rows; False if they do not fit."""
+        k = len(ch.fields)
+        rec_len = MESSAGE_HEADER_BYTES + 4 + 8 * k
+        offs = idx[:, 1].astype(np.int64)
+        if len(offs) > 1 and np.any(offs[1:] < offs[:-1]):
+            offs = np.sort(offs)
+        if offs[0] < 0 or offs[-1] + rec_len > len(buf):
+            return False
+        n = len(offs)
+        if n == 1 or np.all(np.diff(offs) == rec_len):
+            block = buf[offs[0]:offs[0] + n * rec_len].reshape(n, rec_len)  # contiguous: a view
+        else:
+            block = buf[offs[:, None] + np.arange(rec_len)]  # interleaved with other channels: gather
+        # every record must be a message of this channel with the schema's size
+        if not (np.all(block[:, 0] == OP_MESSAGE) and np.all(block[:, 1:9] == _length_bytes(rec_len - 9))
+                and np.all(block[:, 9:11] == _u16_bytes(ch.id))):
+            return False
+        ch.add_records(block)
+        return True
+
+    def _scan_chunk(self, records: memoryview, skip: set[int], definitions_only: bool = False) -> None:
+        p, end = 0, len(records)
+        while p + 9 <= end:
+            opcode = records[p]
+            length = struct.unpack_from("<Q", records, p + 1)[0]
+            if p + 9 + length > end:
+                raise ValueError("record runs past the end of its chunk")
+            if opcode == OP_MESSAGE and not definitions_only:
+                cid = struct.unpack_from("<H", records, p + 9)[0]
+                if cid not in skip:
+                    self._message(records, p + 9, p + 9 + length)
+            elif opcode == OP_SCHEMA or opcode == OP_CHANNEL:
+                self._record(opcode, bytes(records[p + 9:p + 9 + length]), -1)
+            p += 9 + length
+
+    def _message(self, data: memoryview, start: int, end: int) -> None:
+        cid, _, log_time, _ = struct.unpack_from("<HIQQ", data, start)
+        payload = data[start + 22:end]
+        ch = self.channels.get(cid)
+        if ch is None:
+            return
+        if ch.fields is not None:
+            try:
+                row = schemas.decode_payload(bytes(payload), len(ch.fields))
+            except ValueError:
+                self.issues.append(Issue("undecodable", f"{ch.topic}: a message does not match its schema"))
+                return
+            ch.count += 1
+            ch.slow_messages += 1
+            if ch.select != ():
+                ch.add(np.array([log_time], dtype="<u8"),
+                       (row if ch.select is None else row[list(ch.select)]).reshape(1, -1))
+            return
+        ch.decoded_dicts.append((log_time, self._decode_other(ch, bytes(payload))))
+
+    def _decode_other(self, ch: _Channel, payload: bytes):
+        if ch.encoding == "json":
+            return json.loads(payload)
+        if ch.encoding == "cdr" and ch.schema_encoding == "ros2msg":
+            if ch.decoder is None:
+                from mcap.records import Schema
+                from mcap_ros2.decoder import DecoderFactory
+
+                ch.decoder = DecoderFactory().decoder_for("cdr", Schema(0, ch.schema_name, "ros2msg", ch.schema_data))
+            msg = ch.decoder(payload)
+            return {k: getattr(msg, k) for k in getattr(msg, "__slots__", [])} or vars(msg)
+        return {}
+
+    # --- result --------------------------------------------------------------------
+
+    def _assemble(self, size: int, readable: int) -> RunLog:
+        out: dict[str, ChannelData] = {}
+        events = []
+        for ch in self.channels.values():
+            arrays = ch.arrays() if ch.fields is not None else None
+            if arrays is not None:
+                times, rows = arrays
+                if len(times) > 1 and np.any(times[1:] < times[:-1]):
+                    order = np.argsort(times, kind="stable")
+                    times, rows = times[order], rows[order]
+                out[ch.topic] = ChannelData(ch.topic, ch.out_fields, rows, times, ch.schema_name,
+                                            fast=ch.slow_messages == 0, count=ch.count, all_fields=ch.fields)
+            elif ch.decoded_dicts:
+                if ch.topic == schemas.EVENTS_TOPIC or ch.schema_name == "foxglove.Log":
+                    events += [d for _, d in sorted(ch.decoded_dicts, key=lambda x: x[0])]
+                    continue
+                numeric = _numeric_table(ch.decoded_dicts)
+                if numeric is not None:
+                    fields, times, rows = numeric
+                    out[ch.topic] = ChannelData(ch.topic, fields, rows, times, ch.schema_name, fast=False)
+            elif ch.fields is not None:
+                out[ch.topic] = ChannelData(ch.topic, ch.out_fields, np.zeros((0, len(ch.out_fields))),
+                                            np.zeros(0, dtype="<u8"), ch.schema_name, ch.slow_messages == 0,
+                                            count=ch.count, all_fields=ch.fields)
+        return RunLog(str(self.path), out, self.metadata, self.attachments, events, self.complete, self.issues,
+                      size, readable, self.chunks_read, self.chunks_lost, self.messages_lost)
+
+
+def _summary_counts(f, size: int) -> dict[int, int]:
+    """Messages per channel from the summary's Statistics record; {} when there is none
+    (a truncated file) or it does not parse.  Only used to preallocate."""
+    footer_len = 1 + 8 + 20 + len(MAGIC)
+    if size < len(MAGIC) + footer_len:
+        return {}
+    try:
+        f.seek(size - footer_len)
+        tail = f.read(footer_len)
+        if tail[-len(MAGIC):] != MAGIC or tail[0] != OP_FOOTER:
+            return {}
+        summary_start = struct.unpack_from("<Q", tail, 9)[0]
+        if not 0 < summary_start < size:
+            return {}
+        f.seek(summary_start)
+        data = f.read(size - footer_len - summary_start)
+        p = 0
+        while p + 9 <= len(data):
+            op, length = data[p], struct.unpack_from("<Q", data, p + 1)[0]
+            if op == OP_STATISTICS:
+                b = _Buf(data, p + 9 + 8 + 2 + 4 * 4 + 8 + 8)
+                end = b.u32() + b.p
+                counts = {}
+                while b.p < end:
+                    cid = b.u16()
+                    counts[cid] = b.u64()
+                return counts
+            p += 9 + length
+    except (struct.error, OSError):
+        return {}
+    return {}
+
+
+def _numeric_table(items):
+    """Messages decoded to dicts -> (fields, log times, rows) of their numeric scalar fields."""
+    first = items[0][1]
+    if not isinstance(first, dict):
+        return None
+    fields = tuple(k for k, v in first.items() if isinstance(v, (int, float)) and not isinstance(v, bool))
+    if not fields:
+        return None
+    times = np.array([t for t, _ in items], dtype="<u8")
+    rows = np.array([[float(d.get(f, np.nan)) for f in fields] for _, d in items])
+    return fields, times, rows
+
+
+def read_log(path: str | Path, fast: bool = True, columns: dict[str, tuple[str, ...]] | None = None) -> RunLog:
+    """Read a run log; raises BadInputFile for a missing, empty or foreign file.
+
+    ``columns`` (topic -> field names) decodes only those fields of fixed-size channels
+    (others are counted, not decoded); None decodes everything."""
+    p = Path(path)
+    if not p.exists():
+        raise BadInputFile(f"{p}: no such file")
+    if not p.is_file():
+        raise BadInputFile(f"{p}: not a file")
+    try:
+        return _Reader(p, fast, columns).read()
+    except OSError as exc:
+        raise BadInputFile(f"{p}: cannot read: {exc.strerror or exc}") from None
