@@ -46,3 +46,18 @@ def test_benchmark_python_plant_is_the_same_plant():
         for area in (-2e-6, 1e-6):
             _derivatives(np.array(y), setup.plant.p, area, -area, 2e-4, out)
             assert np.allclose(rhs(np.array(y), area, -area), out, rtol=1e-9, atol=1e-12)
+
+
+def test_plant_flow_is_eq8_in_its_domain_and_reverses_beyond_it():
+    ps, patm = 7.01325e5, 1.01325e5
+    for area in (-2e-6, 2e-6):
+        for p in (1.2e5, 4e5, 6.9e5):
+            assert kernels.plant_mass_flow(area, p, ps, patm, 0.29, 293.0, K, C1, C2, CR) == \
+                kernels.chamber_mass_flow(area, p, ps, patm, 0.29, 293.0, K, C1, C2, CR)
+    assert kernels.plant_mass_flow(2e-6, 8e5, ps, patm, 0.29, 293.0, K, C1, C2, CR) < 0  # blows back into the supply
+    assert kernels.plant_mass_flow(-2e-6, 0.8e5, ps, patm, 0.29, 293.0, K, C1, C2, CR) > 0  # draws in air
+    # continuous through the supply and atmospheric pressures
+    for area, p0 in ((2e-6, ps), (-2e-6, patm)):
+        lo = kernels.plant_mass_flow(area, p0 * (1 - 1e-9), ps, patm, 0.29, 293.0, K, C1, C2, CR)
+        hi = kernels.plant_mass_flow(area, p0 * (1 + 1e-9), ps, patm, 0.29, 293.0, K, C1, C2, CR)
+        assert abs(lo - hi) < 1e-6

@@ -52,16 +52,23 @@ def physics_core_rhs(setup):
     from ..physics.chamber import pressure_rate
     from ..physics.cylinder import actuator_force, end_stop_force
     from ..physics.friction import asymmetric_friction
-    from ..physics.orifice import chamber_mass_flow
+    from ..physics.orifice import chamber_mass_flow, psi
 
     prm, rig = setup.plant.params, setup.rig
     geo = rig.cylinder
 
+    def _flow(area, p, prm):
+        # Eq. (6)-(8), plus the reverse flows of the plant (kernels.plant_mass_flow)
+        ps, pe, cf, t = prm.p_supply_pa, prm.p_atm_pa, prm.discharge_coefficient, prm.temperature_k
+        if area >= 0:
+            return chamber_mass_flow(area, p, ps, pe, cf, t) if p <= ps else -area * psi(p, ps, cf, t)
+        return chamber_mass_flow(area, p, ps, pe, cf, t) if p >= pe else -area * psi(pe, p, cf, t)
+
     def rhs(y, area_a, area_b):
         x, v, pa, pb, _ = y
         va, vb = geo.volumes(x)
-        mdot_a = chamber_mass_flow(area_a, pa, prm.p_supply_pa, prm.p_atm_pa, prm.discharge_coefficient, prm.temperature_k)
-        mdot_b = chamber_mass_flow(area_b, pb, prm.p_supply_pa, prm.p_atm_pa, prm.discharge_coefficient, prm.temperature_k)
+        mdot_a = _flow(area_a, pa, prm)
+        mdot_b = _flow(area_b, pb, prm)
         f = (actuator_force(pa, pb, geo.a_a_m2, geo.a_b_m2, prm.p_atm_pa) + prm.mass_kg * prm.gravity_along_x_m_s2
              + end_stop_force(x, v, prm.x_min_m, prm.x_max_m, prm.stop_stiffness_n_m, prm.stop_damping_n_s_m))
         if abs(v) < prm.stick_velocity_m_s and -prm.coulomb_neg_n <= f <= prm.coulomb_pos_n:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import typer
 
 from .. import __version__
-from . import analyze, design, rigs, scenarios, sim, valve
+from . import analyze, design, rigs, run, scenarios, sim, valve
 
 app = typer.Typer(
     name="pneumactl",
@@ -26,6 +26,8 @@ app.command("sim", help="Simulate a controller on a rig for a scenario; log to M
 app.command("analyze", help="Error and convergence report of run logs; compare several.")(
     analyze.handle_errors(analyze.analyze))
 app.add_typer(analyze.log_app, name="log")
+app.command("run", help="Run a controller live on a rig through a DAQ driver (default: the simulated rig).")(
+    run.handle_errors(run.run))
 
 
 def _version(value: bool):

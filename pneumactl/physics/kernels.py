@@ -50,3 +50,17 @@ def sliding_friction(v, model, viscous, coulomb_pos, coulomb_neg, stribeck, stri
         return (coulomb_pos * s + stribeck * math.exp(-((v / stribeck_velocity) ** 2)) * s
                 + viscous * v)  # Eq. (1), ch. II
     return viscous * v + coulomb_pos * max(s, 0.0) + coulomb_neg * min(s, 0.0)  # Eq. (2), ch. II
+
+
+@njit(cache=True)
+def plant_mass_flow(area, p, p_supply, p_exhaust, cf, temperature, k, c1, c2, cr):
+    """Eq. (6)-(8), ch. II with the reverse flows a real valve also passes: an open supply
+    port lets a chamber above supply pressure blow back into the line, an open exhaust
+    port lets a chamber below atmosphere draw air in.  (The controllers use Eq. 8 as is.)"""
+    if area >= 0.0:
+        if p <= p_supply:
+            return area * psi(p_supply, p, cf, temperature, k, c1, c2, cr)  # Eq. (8): Psi(Ps, P)
+        return -area * psi(p, p_supply, cf, temperature, k, c1, c2, cr)
+    if p >= p_exhaust:
+        return area * psi(p, p_exhaust, cf, temperature, k, c1, c2, cr)  # Eq. (8): Psi(P, Patm)
+    return -area * psi(p_exhaust, p, cf, temperature, k, c1, c2, cr)

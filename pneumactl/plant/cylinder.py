@@ -29,7 +29,7 @@ N_STATE = 5
 # parameter indices
 (MASS, G_X, A_A, A_B, V_MID_A, V_MID_B, X_MIN, X_MAX, P_S, P_ATM, TEMP, R_GAS, POLY, CF, K_HEAT, C1, C2, CR,
  FRICTION_MODEL, F_V, F_CPOS, F_CNEG, F_STRIBECK, V_STRIBECK, V_STICK, STOP_K, STOP_B, FIXED_ROD, V_MIN,
- TAU_STICK, N_PARAM) = range(31)
+ TAU_STICK, F_EXTERNAL, N_PARAM) = range(32)
 
 
 @njit(cache=True, fastmath=True)
@@ -37,14 +37,14 @@ def _derivatives(s, p, area_a, area_b, h, out):
     x, v, pa, pb = s[X], s[XDOT], s[P_A], s[P_B]
     va = max(p[V_MID_A] + p[A_A] * x, p[V_MIN])  # Eq. (10), ch. IV
     vb = max(p[V_MID_B] - p[A_B] * x, p[V_MIN])  # Eq. (11), ch. IV
-    mdot_a = kernels.chamber_mass_flow(area_a, pa, p[P_S], p[P_ATM], p[CF], p[TEMP], p[K_HEAT], p[C1], p[C2], p[CR])  # Eq. (6), ch. II
-    mdot_b = kernels.chamber_mass_flow(area_b, pb, p[P_S], p[P_ATM], p[CF], p[TEMP], p[K_HEAT], p[C1], p[C2], p[CR])  # Eq. (7), ch. II
+    mdot_a = kernels.plant_mass_flow(area_a, pa, p[P_S], p[P_ATM], p[CF], p[TEMP], p[K_HEAT], p[C1], p[C2], p[CR])  # Eq. (6), ch. II
+    mdot_b = kernels.plant_mass_flow(area_b, pb, p[P_S], p[P_ATM], p[CF], p[TEMP], p[K_HEAT], p[C1], p[C2], p[CR])  # Eq. (7), ch. II
     acc = 0.0
     if p[FIXED_ROD] > 0.5:
         v = 0.0
     else:
         f_a = pa * p[A_A] - pb * p[A_B] - p[P_ATM] * (p[A_A] - p[A_B])  # Eq. (3), ch. II
-        f_other = f_a + p[MASS] * p[G_X]
+        f_other = f_a + p[MASS] * p[G_X] + p[F_EXTERNAL]
         # end stops: a stiff one-sided spring-damper
         if x > p[X_MAX]:
             f_other += min(-p[STOP_K] * (x - p[X_MAX]) - p[STOP_B] * v, 0.0)
@@ -108,7 +108,7 @@ def friction_force(s, p, area_a, area_b, h):
     if p[FIXED_ROD] > 0.5:
         return 0.0
     f_a = s[P_A] * p[A_A] - s[P_B] * p[A_B] - p[P_ATM] * (p[A_A] - p[A_B])
-    f_other = f_a + p[MASS] * p[G_X]
+    f_other = f_a + p[MASS] * p[G_X] + p[F_EXTERNAL]
     if abs(v) < p[V_STICK]:
         if p[FRICTION_MODEL] == 1.0:
             lim_pos = p[F_CPOS] + p[F_STRIBECK]
@@ -181,12 +181,20 @@ class CylinderPlant:
         self.s[X], self.s[P_A], self.s[P_B] = (0.0 if params.fixed_rod else x0_m), p_a0_pa, p_b0_pa
         self._scratch = [np.zeros(N_STATE) for _ in range(5)]
 
+    def set_external_force(self, force_n: float) -> None:
+        """A push on the rod from outside (a hand, a collision): the sim driver's fault injection."""
+        self.p[F_EXTERNAL] = force_n
+
     def set_mass(self, mass_kg: float) -> None:
         """A payload change (ch. II §5: 1.05 kg -> 1.78 kg)."""
         self.p[MASS] = mass_kg
 
     def advance(self, area_a_m2: float, area_b_m2: float, dt_s: float) -> None:
         advance(self.s, self.p, area_a_m2, area_b_m2, dt_s, self.substeps, *self._scratch)
+
+    def advance_for(self, area_a_m2: float, area_b_m2: float, dt_s: float, substeps: int) -> None:
+        """Integrate over an arbitrary interval (the sim driver follows the wall clock)."""
+        advance(self.s, self.p, area_a_m2, area_b_m2, dt_s, substeps, *self._scratch)
 
     def friction_n(self, area_a_m2: float, area_b_m2: float, dt_s: float) -> float:
         return friction_force(self.s, self.p, area_a_m2, area_b_m2, dt_s / self.substeps)

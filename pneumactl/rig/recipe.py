@@ -131,6 +131,7 @@ RIG_SCHEMA: dict[str, Section] = {
         Q("x_min", "length"), Q("x_max", "length"), positive("p_max", "pressure"),
         positive("f_max", "force", required=False),
         I("max_consecutive_late_cycles", check=lambda v: v >= 1, check_text="a positive"),
+        I("max_stuck_cycles", check=lambda v: v >= 2, check_text="a >= 2"),
     )),
 }
 
@@ -236,6 +237,7 @@ class Limits:
     p_max_pa: float
     f_max_n: float | None
     max_consecutive_late_cycles: int
+    max_stuck_cycles: int  # identical readings in a row that count as a dead sensor
 
 
 @dataclass(frozen=True)
@@ -433,7 +435,8 @@ def load_rig(name_or_path: str | Path) -> Rig:
         friction=friction, end_stops=Contact(stops["stiffness"], stops["damping"]), ground=ground,
         valves=tuple(valves), sensors=sensors, daq=dict(daq),
         filters=Filters(_values(entries, "filters")["velocity_cutoff"], _values(entries, "filters")["acceleration_cutoff"]),
-        limits=Limits(lim["x_min"], lim["x_max"], lim["p_max"], lim.get("f_max"), lim["max_consecutive_late_cycles"]),
+        limits=Limits(lim["x_min"], lim["x_max"], lim["p_max"], lim.get("f_max"), lim["max_consecutive_late_cycles"],
+                      lim["max_stuck_cycles"]),
         entries=tuple(entries))
 
 

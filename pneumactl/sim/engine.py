@@ -107,8 +107,22 @@ def build(scenario: Scenario, rig: Rig | str | None = None, substep_rate_hz: flo
     dt = 1.0 / rig.control_rate_hz
     rate = substep_rate_hz or scenario.substep_rate_hz
     substeps = max(1, int(round(rate * dt)))
+    x0 = scenario.initial_position_m
+    if x0 is None:
+        x0 = controller.reference_at(0.0) if hasattr(controller, "reference_at") else 0.0
+    plant = make_plant(rig, x0, substeps, fixed_rod=scenario.fixed_rod, friction=scenario.friction)
+    setup = SimulationSetup(rig, scenario, controller, plant, MeasurementPipeline(rig), dt,
+                            int(math.floor(scenario.duration_s / dt + 0.5)), substeps)
+    setup.channels = {schemas.STATE_TOPIC: MEAS_FIELDS,
+                      **{topic: ("t_s", *names) for topic, names in controller.log_channels.items()},
+                      schemas.TRUTH_TOPIC: TRUTH_FIELDS}
+    return setup
+
+
+def make_plant(rig: Rig, x0_m: float, substeps: int, fixed_rod: bool = False, friction: bool = True) -> CylinderPlant:
+    """The single-cylinder plant of a rig, at rest at x0 (also the `sim` driver's plant)."""
     fr = rig.friction
-    use_friction = scenario.friction and fr.model != "none"
+    use_friction = friction and fr.model != "none"
     model = 1 if fr.model == "stribeck" else 0
     params = CylinderPlantParams(
         mass_kg=rig.load.total_mass_kg, gravity_along_x_m_s2=rig.gravity_along_x_m_s2,
@@ -124,18 +138,9 @@ def build(scenario: Scenario, rig: Rig | str | None = None, substep_rate_hz: flo
         stribeck_n=fr.stribeck_n if use_friction else 0.0, stribeck_velocity_m_s=fr.stribeck_velocity_m_s,
         stick_velocity_m_s=STICK_VELOCITY_M_S if use_friction else 0.0,
         stop_stiffness_n_m=rig.end_stops.stiffness_n_m, stop_damping_n_s_m=rig.end_stops.damping_n_s_m,
-        fixed_rod=scenario.fixed_rod)
-    x0 = scenario.initial_position_m
-    if x0 is None:
-        x0 = controller.reference_at(0.0) if hasattr(controller, "reference_at") else 0.0
-    p_a0, p_b0 = _initial_pressures(rig, params.mass_kg, 0.0 if scenario.fixed_rod else x0)
-    plant = CylinderPlant(params, x0, p_a0, p_b0, substeps)
-    setup = SimulationSetup(rig, scenario, controller, plant, MeasurementPipeline(rig), dt,
-                            int(math.floor(scenario.duration_s / dt + 0.5)), substeps)
-    setup.channels = {schemas.STATE_TOPIC: MEAS_FIELDS,
-                      **{topic: ("t_s", *names) for topic, names in controller.log_channels.items()},
-                      schemas.TRUTH_TOPIC: TRUTH_FIELDS}
-    return setup
+        fixed_rod=fixed_rod)
+    p_a0, p_b0 = _initial_pressures(rig, params.mass_kg, 0.0 if fixed_rod else x0_m)
+    return CylinderPlant(params, x0_m, p_a0, p_b0, substeps)
 
 
 def _valve_table(valve) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,88 @@
+"""`pneumactl run CONTROLLER --rig RIG`: the controller on a rig, live, through a driver."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from ..errors import UsageError
+from .common import console, handle_errors, print_json
+from .report_view import print_chapter2
+from .sim import DEFAULT_SCENARIO
+
+
+def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc.")],
+        rig: Annotated[Optional[str], typer.Option(help="Rig name or recipe path (default: the scenario's rig).")] = None,
+        driver: Annotated[str, typer.Option(help="sim (the embedded simulated rig), recipe (the recipe's [daq] drivers), nidaqmx, uldaq or labjack.")] = "sim",
+        scenario: Annotated[Optional[str], typer.Option(help="Scenario: reference and gains (pneumactl scenarios list).")] = None,
+        duration: Annotated[Optional[float], typer.Option(help="Run length [s] (default: the scenario's).")] = None,
+        output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Log path (default runs/<time>-<controller>-<scenario>.mcap).")] = None,
+        set_: Annotated[Optional[list[str]], typer.Option("--set", metavar="SECTION.KEY=VALUE", help="Override a scenario value; repeatable.")] = None,
+        as_json: Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object.")] = False):
+    """Run CONTROLLER live at the rig's control rate; log to MCAP; stop safely on any interlock or signal.
+
+    Exit codes: 0 done, 1 interlock or driver fault, 69 driver unavailable, 130/143 SIGINT/SIGTERM."""
+    from ..analyze.log_report import NEEDED_COLUMNS, analyze
+    from ..control.registry import controller_spec
+    from ..hw.factory import make_driver
+    from ..log.reader import read_log
+    from ..rig.recipe import load_rig
+    from ..run.loop import StopRequest, install_signal_handlers, restore_signal_handlers, run_live
+    from ..sim.run import default_log_path
+    from ..sim.scenario import load_scenario
+
+    spec = controller_spec(controller)
+    sc = load_scenario(scenario or DEFAULT_SCENARIO.get(controller, ""), set_ or [])
+    if sc.controller != controller:
+        raise UsageError(f"scenario {sc.name} is for controller {sc.controller}, not {controller}")
+    r = load_rig(rig or sc.rig)
+    ctrl = spec.build(r, sc.controller_settings, sc.reference)
+    x0 = ctrl.reference_at(0.0) if hasattr(ctrl, "reference_at") else 0.0
+    drv = make_driver(driver, r, x0_m=x0, seed=sc.seed)
+    path = output or default_log_path(controller, sc.name)
+    length = sc.duration_s if duration is None else duration
+    if length <= 0:
+        raise UsageError("--duration must be positive")
+    stop = StopRequest()
+    previous = install_signal_handlers(stop)
+    try:
+        import sys
+
+        outcome = run_live(r, sc, ctrl, drv, path, length, stop, display=sys.stderr.isatty() and not as_json)
+    finally:
+        restore_signal_handlers(previous)
+    report = analyze(read_log(path, columns=NEEDED_COLUMNS))
+    t = outcome.timing
+    summary = {"log": str(path), "controller": controller, "rig": r.name, "driver": drv.name, "scenario": sc.name,
+               "exit_status": outcome.exit_status, "reason": outcome.reason, "samples": outcome.samples,
+               "late_cycles": outcome.late_cycles, "trip_latency_s": outcome.trip_latency_s,
+               "loop": _loop_stats(t, 1.0 / r.control_rate_hz), "report": report}
+    if as_json:
+        print_json(summary)
+    else:
+        con = console()
+        con.print(f"[bold]{controller}[/bold] on {r.name} through {drv.name}, scenario {sc.name}: "
+                  f"{outcome.samples} cycles, {outcome.late_cycles} late, {outcome.exit_status} ({outcome.reason})")
+        lp = summary["loop"]
+        if lp:
+            con.print(f"loop period error p50 {lp['period_error_p50_s'] * 1e6:.0f} us, p99 {lp['period_error_p99_s'] * 1e6:.0f} us, "
+                      f"max {lp['period_error_max_s'] * 1e6:.0f} us; late {lp['late_fraction'] * 100:.2f} %")
+        con.print(f"log: {path}")
+        print_chapter2(con, report.get("chapter2", {}))
+    if outcome.exit_code:
+        if outcome.exit_status == "fail":
+            typer.echo(f"pneumactl: error: {outcome.reason}; outputs were put safe", err=True)
+        raise typer.Exit(outcome.exit_code)
+
+
+def _loop_stats(timing, dt: float) -> dict:
+    import numpy as np
+
+    if len(timing) < 3:
+        return {}
+    err = np.abs(timing[1:, 1] - dt)
+    return {"period_error_p50_s": float(np.percentile(err, 50)), "period_error_p99_s": float(np.percentile(err, 99)),
+            "period_error_p999_s": float(np.percentile(err, 99.9)), "period_error_max_s": float(err.max()),
+            "late_fraction": float(np.mean(timing[:, 4] > 0)), "compute_p99_s": float(np.percentile(timing[:, 3], 99))}

@@ -1,0 +1,1 @@
+"""DAQ drivers: the simulated rig and the vendor adapters (imported only inside them)."""

@@ -1,0 +1,1 @@
+"""The live loop: pacing, interlocks, safe shutdown."""

@@ -1,0 +1,262 @@
+"""The live loop: the same controller objects as `pneumactl sim`, paced at the rig's
+control rate through a driver, logged like a simulation plus `/loop/timing`.
+
+Whatever happens — the duration ends, an interlock trips, a signal arrives, the
+driver fails — the `finally` puts every output safe before the driver closes, and
+the log is closed with `pneumactl.run_end`.  The log writer only ever receives
+blocks of rows; it never blocks the loop.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..control.measurement import MEAS_FIELDS, MeasurementPipeline, X_M, P_A, P_B
+from ..log import schemas
+from ..log.process_writer import ProcessLogWriter
+from ..sim.sensors import scaling_table, volts_to_si
+from .interlocks import Interlocks
+
+TIMING_FIELDS = ("t_s", "period_s", "wake_error_s", "compute_s", "late", "missed")
+HANDOVER_ROWS = 100  # rows per block handed to the writer (0.1 s at 1 kHz)
+
+
+@dataclass
+class StopRequest:
+    """Set by a signal handler; read by the loop once per cycle."""
+
+    signum: int = 0
+
+
+@dataclass
+class LiveOutcome:
+    exit_status: str  # success | abort | fail
+    reason: str
+    exit_code: int
+    samples: int
+    late_cycles: int
+    log_path: Path
+    trip_latency_s: float | None = None  # from detecting a trip to the safe command written
+    timing: np.ndarray = field(default_factory=lambda: np.zeros((0, len(TIMING_FIELDS))))
+
+
+def _realtime_priority() -> callable:
+    """Ask the OS for real-time scheduling of this process (SCHED_FIFO) on one core; a
+    process without the privilege keeps its normal priority.  Returns the undo."""
+    import os
+
+    undo = []
+    try:
+        cpus = sorted(os.sched_getaffinity(0))
+        if len(cpus) > 1:
+            os.sched_setaffinity(0, {cpus[-1]})
+            undo.append(lambda: os.sched_setaffinity(0, set(cpus)))
+    except (AttributeError, OSError):
+        pass
+    try:
+        policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+        undo.append(lambda: os.sched_setscheduler(0, policy, param))
+    except (AttributeError, OSError, PermissionError):
+        pass
+
+    def restore():
+        for f in reversed(undo):
+            try:
+                f()
+            except OSError:
+                pass
+
+    return restore
+
+
+def install_signal_handlers(stop: StopRequest) -> dict:
+    """SIGINT and SIGTERM stop the loop cleanly — installed explicitly, since a process
+    started in the background inherits SIGINT ignored."""
+    def handler(signum, _frame):
+        stop.signum = signum
+
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.signal(sig, handler)
+    return previous
+
+
+def restore_signal_handlers(previous: dict) -> None:
+    for sig, h in previous.items():
+        signal.signal(sig, h)
+
+
+class _Blocks:
+    """Preallocated rows per channel, handed to the writer every HANDOVER_ROWS cycles."""
+
+    def __init__(self, writer: ProcessLogWriter, channels: dict[str, tuple[str, ...]]):
+        self.writer = writer
+        self.rows = {t: np.zeros((HANDOVER_ROWS, len(f))) for t, f in channels.items()}
+        self.n = 0
+        self.total = 0
+
+    def row(self, topic: str) -> np.ndarray:
+        return self.rows[topic][self.n]
+
+    def commit(self) -> None:
+        self.n += 1
+        self.total += 1
+        if self.n == HANDOVER_ROWS:
+            self.hand_over()
+
+    def hand_over(self) -> None:
+        if self.n:
+            for topic, rows in self.rows.items():
+                self.writer.append(topic, rows[:self.n])  # copies, then only enqueues
+            self.writer.flush()
+        self.n = 0
+
+
+class _Display(threading.Thread):
+    """A status line on stderr, a few times a second, from a snapshot the loop updates."""
+
+    def __init__(self, snapshot: dict):
+        super().__init__(daemon=True, name="pneumactl-display")
+        self.snapshot, self.done = snapshot, threading.Event()
+
+    def run(self) -> None:
+        while not self.done.wait(0.25):
+            s = self.snapshot
+            sys.stderr.write(f"\r t {s.get('t', 0):7.2f} s  x {s.get('x', 0) * 1e3:7.2f} mm  "
+                             f"x_d {s.get('x_d', 0) * 1e3:7.2f} mm  p_a {s.get('p_a', 0) / 1e5:5.2f}  "
+                             f"p_b {s.get('p_b', 0) / 1e5:5.2f} bar  period {s.get('period', 0) * 1e6:6.0f} us  "
+                             f"late {s.get('late', 0)}  ")
+            sys.stderr.flush()
+
+    def stop(self) -> None:
+        self.done.set()
+        self.join(timeout=1.0)
+        sys.stderr.write("\n")
+
+
+def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: float, stop: StopRequest,
+             display: bool = False, clock=time.perf_counter) -> LiveOutcome:
+    dt = 1.0 / rig.control_rate_hz
+    names = driver.inputs
+    table = scaling_table(rig, names)
+    pipe = MeasurementPipeline(rig)
+    if tuple(pipe.sensor_names) != tuple(names):
+        raise ValueError("the driver's inputs must follow the recipe's sensors")
+    interlocks = Interlocks(rig, names)
+    raw = np.zeros(len(names))
+    driver.open()
+    start_ns = time.time_ns()
+    meta = {"controller": controller.name, "rig": rig.name, "scenario": scenario.name, "driver": driver.name,
+            "pneumactl_version": __version__,
+            "start_time": _dt.datetime.fromtimestamp(start_ns / 1e9, _dt.timezone.utc).isoformat(),
+            "start_time_ns": start_ns, "control_rate_hz": rig.control_rate_hz, "seed": scenario.seed,
+            "duration_s": duration_s,
+            "parameters": {"controller": controller.describe(), "scenario": {e.key: e.value for e in scenario.entries},
+                           "rig": {e.key: e.value for e in rig.entries}}}
+    # in a child process: its encoding never takes the GIL from this loop
+    writer = ProcessLogWriter(log_path, meta, {"rig.toml": ("application/toml", Path(rig.path).read_bytes()),
+                                               "scenario.toml": ("application/toml", scenario.text.encode())},
+                              start_time_ns=start_ns)
+    channels = {schemas.STATE_TOPIC: MEAS_FIELDS,
+                **{topic: ("t_s", *f) for topic, f in controller.log_channels.items()},
+                schemas.TIMING_TOPIC: TIMING_FIELDS}
+    for topic, fields in channels.items():
+        writer.add_channel(topic, fields, controller.name if topic.startswith("/controller/") else "")
+    term_index = {topic: np.array([controller.term_names.index(f) for f in fields])
+                  for topic, fields in controller.log_channels.items()}
+    blocks = _Blocks(writer, channels)
+    timing_all: list[np.ndarray] = []
+    status, reason, code, latency = "success", "completed", 0, None
+    snapshot: dict = {}
+    shown = _Display(snapshot) if display else None
+    restore_priority = _realtime_priority()  # after the writer process started: it keeps normal priority
+    previous_switch = sys.getswitchinterval()
+    sys.setswitchinterval(1e-4)  # let the loop thread take the GIL back quickly from the writer
+    # warm up every compiled kernel of the control path outside the paced loop
+    warm = np.full(len(names), 0.0)
+    volts_to_si(warm, table, raw)
+    controller.step(pipe.update(raw, 0.0, dt).copy(), dt)
+    controller.reset()
+    pipe.reset()
+    writer.event(0.0, schemas.INFO, f"live run of {controller.name} on {rig.name} through {driver.name} started")
+    if shown:
+        shown.start()
+    t_prev = None
+    t_last = 0.0  # the time of the latest cycle: the shutdown events come at or after it
+    try:
+        driver.start(dt)
+        t_start = clock()
+        while True:
+            if stop.signum:
+                name = signal.Signals(stop.signum).name
+                status, reason, code = "abort", f"stopped by {name}", 128 + stop.signum
+                break
+            cycle = driver.wait()
+            t_wake = clock()
+            t_last = cycle.t_s
+            if cycle.t_s >= duration_s - 1e-9:
+                break
+            volts = driver.read()
+            volts_to_si(volts, table, raw)
+            step_dt = dt * (1 + cycle.missed)
+            meas = blocks.row(schemas.STATE_TOPIC)
+            meas[:] = pipe.update(raw, cycle.t_s, step_dt)
+            trip = interlocks.check(volts, meas, cycle.late, cycle.missed)
+            if trip is not None:
+                t_trip = clock()
+                driver.safe()
+                latency = clock() - t_trip
+                status, reason, code = "fail", f"interlock: {trip}", 1
+                writer.event(cycle.t_s, schemas.ERROR, f"interlock tripped: {trip}; outputs safe after "
+                                                       f"{latency * 1e6:.0f} us")
+                break
+            command = controller.step(meas, step_dt)
+            driver.write(command)
+            t_done = clock()
+            for topic, idx in term_index.items():
+                r = blocks.row(topic)
+                r[0] = cycle.t_s
+                r[1:] = controller.terms[idx]
+            timing = blocks.row(schemas.TIMING_TOPIC)
+            period = t_wake - t_prev if t_prev is not None else dt
+            timing[:] = (cycle.t_s, period, t_wake - (t_start + cycle.t_s), t_done - t_wake, float(cycle.late),
+                         float(cycle.missed))
+            t_prev = t_wake
+            if blocks.n == HANDOVER_ROWS - 1:
+                timing_all.append(blocks.rows[schemas.TIMING_TOPIC].copy())
+            blocks.commit()
+            snapshot.update(t=cycle.t_s, x=meas[X_M], p_a=meas[P_A], p_b=meas[P_B], period=period,
+                            late=interlocks.late_total, x_d=float(controller.terms[0]))
+    except Exception as exc:
+        status, reason, code = "fail", f"{type(exc).__name__}: {exc}", 1
+        writer.event(t_last, schemas.FATAL, reason)
+    finally:
+        driver.safe()  # whatever happened: valves closed before anything else
+        driver.close()
+        t_end = max(t_last, blocks.total * dt)
+        if status == "abort":
+            writer.event(t_end, schemas.WARNING, reason)
+        writer.event(t_end, schemas.INFO, "outputs safe: " + ", ".join(
+            f"{vb.name} at {vb.safe_voltage_v:g} V" if vb.safe_state is None else f"{vb.name} {vb.safe_state.name.lower()}"
+            for vb in rig.valves if vb.name in driver.outputs))
+        sys.setswitchinterval(previous_switch)
+        restore_priority()
+        if shown:
+            shown.stop()
+        if blocks.n:
+            timing_all.append(blocks.rows[schemas.TIMING_TOPIC][:blocks.n].copy())
+        blocks.hand_over()
+        writer.close({"exit_status": status, "reason": reason, "samples": blocks.total,
+                      "late_cycles": interlocks.late_total})
+    timing_rows = np.vstack(timing_all) if timing_all else np.zeros((0, len(TIMING_FIELDS)))
+    return LiveOutcome(status, reason, code, blocks.total, interlocks.late_total, Path(log_path), latency, timing_rows)

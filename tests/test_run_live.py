@@ -1,0 +1,174 @@
+"""Live runs on the `sim` driver: accuracy, timing log, interlocks, signals."""
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pneumactl.analyze.log_report import analyze
+from pneumactl.hw.sim import SimDriver, SimFault
+from pneumactl.log import schemas
+from pneumactl.log.reader import read_log
+from pneumactl.rig.recipe import load_rig, recipes_dir
+from pneumactl.run.loop import StopRequest, run_live
+from pneumactl.sim.engine import build, simulate
+from pneumactl.sim.scenario import load_scenario
+
+from pneumactl.analyze.metrics import step_metrics
+
+
+def tolerant_rig(tmp_path, text_changes=()):
+    """festo-slt16 with a late-cycle limit of 30: a test machine under load (the whole suite on
+    2 cores) can lose 10 ms, and that interlock must not pre-empt the one under test."""
+    text = (recipes_dir() / "rigs" / "festo-slt16.toml").read_text()
+    text = text.replace("max_consecutive_late_cycles = 10", "max_consecutive_late_cycles = 30")
+    for old, new in text_changes:
+        text = text.replace(old, new)
+    p = tmp_path / "slt16-test.toml"
+    p.write_text(text)
+    return p
+
+
+def live(tmp_path, duration_s, faults=(), rig=None, scenario="step-60mm", name="live.mcap", overrides=()):
+    r = load_rig(rig or tolerant_rig(tmp_path))
+    sc = load_scenario(scenario, list(overrides))
+    from pneumactl.control.registry import controller_spec
+
+    ctrl = controller_spec(sc.controller).build(r, sc.controller_settings, sc.reference)
+    drv = SimDriver(r, x0_m=ctrl.reference_at(0.0), seed=1, faults=list(faults))
+    out = run_live(r, sc, ctrl, drv, tmp_path / name, duration_s, StopRequest())
+    return out, drv
+
+
+def test_live_mrac_on_the_sim_driver_tracks_like_the_simulation(tmp_path):
+    out, drv = live(tmp_path, 5.0)
+    assert out.exit_status == "success" and out.exit_code == 0
+    log = read_log(out.log_path)
+    rep = analyze(log)
+    assert rep["general"]["complete"] and rep["general"]["exit_status"] == "success"
+    live_steps = rep["chapter2"]["steps"]
+    res = simulate(build(load_scenario("step-60mm", ["scenario.duration_s=5"])))
+    sim_steps = step_metrics(res.column("/rig/state", "t_s"), res.column("/controller/reference", "x_d_m"),
+                             res.column("/rig/state", "x_m"))
+    assert len(live_steps) == len(sim_steps) == 2
+    for a, b in zip(live_steps, sim_steps):
+        assert a["rise_time_s"] == pytest.approx(b.rise_time_s, rel=0.10)
+        assert abs(a["steady_state_error_m"]) <= 0.25e-3
+    timing = log.channels[schemas.TIMING_TOPIC]
+    assert timing.fields == ("t_s", "period_s", "wake_error_s", "compute_s", "late", "missed")
+    assert int(log.metadata[schemas.RUN_END_METADATA]["late_cycles"]) == int(
+        timing.rows[:, 4].sum() + timing.rows[:, 5].sum())
+    assert drv.last_written[-1][1] == 5.0  # the safe command was the last one written
+
+
+def _force_limit_rig(tmp_path):
+    return tolerant_rig(tmp_path, [("f_max_n = 150", "f_max_n = 40")])
+
+
+def test_position_interlock(tmp_path):
+    # the reference asks for +50 mm, past the 48 mm limit: the run stops on the way there
+    out, drv = live(tmp_path, 3.0, overrides=["reference.offset_mm=20"])
+    assert out.exit_code == 1 and "position" in out.reason and "outside the limits" in out.reason
+    assert drv.last_written[-1][1] == 5.0
+    log = read_log(out.log_path)
+    x = log.channels[schemas.STATE_TOPIC].rows[:, 1]
+    assert x.max() <= 0.048  # every logged sample was inside: the trip came on the first one outside
+    assert drv.last_written[-1][0] - log.channels[schemas.STATE_TOPIC].rows[-1, 0] <= 2e-3 + 1e-9
+    assert drv.true_x_m < 0.0485
+
+
+FAULTS = [
+    ("pressure", [SimFault("offset", 0.5, "pressure_a", 5.5)], "pressure"),
+    ("nan", [SimFault("nan", 0.5, "position")], "not a number"),
+    ("out-of-range", [SimFault("out_of_range", 0.5, "pressure_b")], "outside its output range"),
+    ("stuck", [SimFault("stuck", 0.3, "pressure_a")], "the same reading 500 cycles"),
+    ("late", [SimFault("stall", 0.5, value=0.05)], "consecutive late control cycles"),
+]
+
+
+@pytest.mark.parametrize("name, faults, text", FAULTS, ids=[f[0] for f in FAULTS])
+def test_interlocks_trip_to_safe_within_two_cycles(tmp_path, name, faults, text):
+    out, drv = live(tmp_path, 3.0, faults)
+    assert out.exit_status == "fail" and out.exit_code == 1 and text in out.reason
+    t_safe, volts = drv.last_written[-1]
+    assert volts == 5.0
+    fault = faults[0]
+    log = read_log(out.log_path)
+    events = [e["message"] for e in log.events]
+    assert any("interlock tripped" in m and text in m for m in events)
+    assert events[-1].startswith("outputs safe: main at 5 V")
+    assert log.metadata[schemas.RUN_END_METADATA]["exit_status"] == "fail"
+    state_t = log.channels[schemas.STATE_TOPIC].rows[:, 0]
+    if name in ("nan", "out-of-range", "pressure"):  # sensor faults: tripped in the first cycle that saw them
+        assert fault.at_s <= t_safe <= fault.at_s + 2e-3
+    elif name == "stuck":
+        # 500 identical readings, then the trip (later by any cycles the loaded machine lost)
+        assert fault.at_s + 0.5 - 2e-3 <= t_safe <= fault.at_s + 0.5 + 0.1
+    if name == "late":  # no cycle could run during the stall: the first one after it trips
+        assert t_safe - (fault.at_s + fault.value) <= 2e-3
+    else:  # no cycle ran on after the trip: the last logged sample is at most 2 cycles before the safe write
+        assert t_safe - state_t[-1] <= 2e-3 + 1e-9
+
+
+def test_force_interlock(tmp_path):
+    out, drv = live(tmp_path, 3.0, [SimFault("offset", 0.5, "pressure_a", 3.0)], rig=_force_limit_rig(tmp_path))
+    assert out.exit_code == 1 and "actuator force" in out.reason
+    assert drv.last_written[-1][1] == 5.0 and 0.5 <= drv.last_written[-1][0] <= 0.502
+
+
+def _run_cmd(tmp_path, duration="20"):
+    return [sys.executable, "-m", "pneumactl", "run", "mrac", "--rig", "festo-slt16", "--duration", duration,
+            "-o", str(tmp_path / "sig.mcap"), "--json"]
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+@pytest.mark.parametrize("background", [False, True], ids=["foreground", "background-sigint-ignored"])
+def test_signals_stop_cleanly(tmp_path, sig, code, background):
+    def ignore_sigint():  # what a shell's `cmd &` does to a background job
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    proc = subprocess.Popen(_run_cmd(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=ignore_sigint if background else None)
+    log = tmp_path / "sig.mcap"
+    deadline = time.time() + 30
+    while not log.exists() and time.time() < deadline:  # the run has begun once its log exists
+        time.sleep(0.05)
+    time.sleep(random.uniform(0.3, 1.5))
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == code, stderr.decode()
+    assert b"Traceback" not in stderr
+    summary = json.loads(stdout)
+    assert summary["exit_status"] == "abort"
+    run = read_log(log)
+    assert run.complete and not run.issues  # a finished, indexed file
+    end = run.metadata[schemas.RUN_END_METADATA]
+    assert end["exit_status"] == "abort" and signal.Signals(sig).name in end["reason"]
+    messages = [e["message"] for e in run.events]
+    assert messages[-1] == "outputs safe: main at 5 V"
+    assert int(end["samples"]) == len(run.channels[schemas.STATE_TOPIC].rows) > 100
+
+
+def test_missing_vendor_package_is_exit_69(runner, app, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "nidaqmx", None)  # as if not installed
+    result = runner.invoke(app, ["run", "mrac", "--rig", "festo-slt16", "--driver", "nidaqmx", "-o",
+                                 str(tmp_path / "x.mcap")])
+    assert result.exit_code == 69
+    assert "pip install 'pneumactl[ni]'" in result.stderr and "Traceback" not in result.output
+
+
+def test_run_cli_on_the_sim_driver(runner, app, tmp_path):
+    result = runner.invoke(app, ["run", "mrac", "--rig", "festo-slt16", "--duration", "2", "-o",
+                                 str(tmp_path / "r.mcap"), "--json"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert data["driver"] == "sim" and data["samples"] >= 1800 and data["loop"]["period_error_p50_s"] < 1e-3
+    bad = runner.invoke(app, ["run", "mrac", "--driver", "bogus", "-o", str(tmp_path / "b.mcap")])
+    assert bad.exit_code == 2 and "unknown driver" in bad.stderr
