@@ -64,9 +64,19 @@ def fake_nidaqmx(calls: Calls, missed_at: set[int] = frozenset()):
         def cfg_samp_clk_timing(self, rate, sample_mode):
             calls.append(("cfg_samp_clk_timing", self.task.name, rate, sample_mode))
 
+    class InStream:
+        def __init__(self, task):
+            self.task = task
+
+        @property
+        def total_samp_per_chan_acquired(self):
+            # the board skips one sample clock after the third cycle
+            return self.task.cycle + (1 if self.task.cycle >= 4 else 0)
+
     class Task:
         def __init__(self, name=""):
             self.name, self.n, self.cycle = name, 0, 0
+            self.in_stream = InStream(self)
             calls.append(("Task", name))
             self.ai_channels = self.ao_channels = self.do_channels = Chans(self, "")
             self.timing = Timing(self)
@@ -139,7 +149,7 @@ def test_nidaqmx_call_sequence_with_watchdog(monkeypatch):
     drv = make_driver("recipe", rig)
     assert drv.name == "nidaqmx"
     drv.open()
-    cycles = _cycle(drv, 4)
+    cycles = _cycle(drv, 5)
     n = calls.names()
     # configure: AI channels with the recipe's ranges, AO safe before anything runs, watchdog to the safe voltage
     assert ("add_ai_voltage_chan", "pneumactl-ai", "Dev1/ai0", -10.0, 10.0) in calls
@@ -155,7 +165,9 @@ def test_nidaqmx_call_sequence_with_watchdog(monkeypatch):
     # each cycle: wait for the sample clock, read, write, feed the watchdog
     loop = n[n.index("watchdog.start") + 1:]
     assert loop[:4] == ["wait_for_next_sample_clock", "read", "write", "watchdog.reset_timer"]
-    assert [c.late for c, _ in cycles] == [False, False, True, False]  # the missed clock is a late cycle
+    assert [c.late for c, _ in cycles] == [False, False, True, True, False]  # DAQmx's missed clock; a skipped count
+    assert [c.missed for c, _ in cycles] == [0, 0, 0, 1, 0]
+    assert [round(c.t_s, 6) for c, _ in cycles] == [0.0, 0.001, 0.002, 0.004, 0.005]
     assert np.allclose(cycles[0][1], [5.0, 2.0, 2.0, 5.0][:len(rig.sensors)][:3])
     # close: safe voltage written, then every task closed
     tail = calls[-4:]

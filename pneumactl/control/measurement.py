@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from .._jit import njit
 
 # measurement vector fields (all SI); the names are the log's field names
 MEAS_FIELDS = ("t_s", "x_m", "xdot_m_s", "xddot_m_s2", "p_a_pa", "p_b_pa", "f_a_n", "f_ext_n", "y_m")

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from .._jit import njit
 
 from .measurement import F_A, P_A, P_B, X_M, XDOT
 from .references import evaluate, reference_params

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from .._jit import njit
 
 KINDS = {"constant": 0, "square": 1, "sine": 2}
 (KIND, OFFSET, AMPLITUDE, FREQUENCY, N_REF) = range(5)

@@ -9,7 +9,7 @@ voltage through the valve's voltage <-> area lookup (ch. II A1).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from .._jit import njit
 
 from ..physics import kernels
 from ..physics.orifice import flow_constants

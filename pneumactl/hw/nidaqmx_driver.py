@@ -93,9 +93,10 @@ class NidaqmxDriver:
             self.watchdog.start()
         self.t0 = time.perf_counter()
         self.k = 0
+        self.acquired = None
 
     def wait(self) -> Cycle:
-        late = False
+        late, missed = False, 0
         if self.ai is not None:
             try:
                 late = bool(self.ai.wait_for_next_sample_clock(timeout=10 * self.period + 1.0))
@@ -103,9 +104,14 @@ class NidaqmxDriver:
                 if exc.error_code not in MISSED_CLOCK_ERRORS:
                     raise DriverFault(f"NI-DAQmx: {exc}") from None
                 late = True
+            # the board's own count says how many sample clocks really passed
+            acquired = int(self.ai.in_stream.total_samp_per_chan_acquired)
+            missed = max(acquired - self.acquired - 1, 0) if self.acquired is not None else 0
+            self.acquired = acquired
+        self.k += missed
         t = self.k * self.period
         self.k += 1
-        return Cycle(t, late, 0)
+        return Cycle(t, late or missed > 0, missed)
 
     def read(self) -> np.ndarray:
         try:

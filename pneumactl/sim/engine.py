@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Iterator
 
 import numpy as np
-from numba import njit
+from .._jit import njit
 
 from ..control.measurement import MEAS_FIELDS, MeasurementPipeline, pipeline_step
 from ..control.registry import controller_spec

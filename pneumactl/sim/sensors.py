@@ -9,7 +9,7 @@ conversion a hardware driver uses.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from .._jit import njit
 
 # per-sensor scaling columns
 (VOLTS_LOW, VALUE_LOW, SI_PER_VOLT, ADC_LOW, ADC_HIGH, LSB, NOISE_RMS, N_SCALE) = range(8)
