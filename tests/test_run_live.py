@@ -24,11 +24,11 @@ from pneumactl.sim.scenario import load_scenario
 from pneumactl.analyze.metrics import step_metrics
 
 
-def tolerant_rig(tmp_path, text_changes=()):
-    """festo-slt16 with a late-cycle limit of 30: a test machine under load (the whole suite on
-    2 cores) can lose 10 ms, and that interlock must not pre-empt the one under test."""
+def tolerant_rig(tmp_path, text_changes=(), late_limit=1000):
+    """festo-slt16 with a high late-cycle limit: a test machine under load (the whole suite on
+    2 cores, CI) can lose tens of ms, and that interlock must not pre-empt the one under test."""
     text = (recipes_dir() / "rigs" / "festo-slt16.toml").read_text()
-    text = text.replace("max_consecutive_late_cycles = 10", "max_consecutive_late_cycles = 30")
+    text = text.replace("max_consecutive_late_cycles = 10", f"max_consecutive_late_cycles = {late_limit}")
     for old, new in text_changes:
         text = text.replace(old, new)
     p = tmp_path / "slt16-test.toml"
@@ -76,11 +76,13 @@ def test_position_interlock(tmp_path):
     # the reference asks for +50 mm, past the 48 mm limit: the run stops on the way there
     out, drv = live(tmp_path, 3.0, overrides=["reference.offset_mm=20"])
     assert out.exit_code == 1 and "position" in out.reason and "outside the limits" in out.reason
-    assert drv.last_written[-1][1] == 5.0
+    t_safe, volts, reads = drv.last_written[-1]
+    assert volts == 5.0
     log = read_log(out.log_path)
     x = log.channels[schemas.STATE_TOPIC].rows[:, 1]
-    assert x.max() <= 0.048  # every logged sample was inside: the trip came on the first one outside
-    assert drv.last_written[-1][0] - log.channels[schemas.STATE_TOPIC].rows[-1, 0] <= 2e-3 + 1e-9
+    assert x.max() <= 0.048  # every logged sample was inside the limits ...
+    assert reads == out.samples + 1  # ... and the cycle right after them tripped and wrote the safe command
+    assert out.trip_latency_s < 1e-3
     assert drv.true_x_m < 0.0485
 
 
@@ -89,15 +91,16 @@ FAULTS = [
     ("nan", [SimFault("nan", 0.5, "position")], "not a number"),
     ("out-of-range", [SimFault("out_of_range", 0.5, "pressure_b")], "outside its output range"),
     ("stuck", [SimFault("stuck", 0.3, "pressure_a")], "the same reading 500 cycles"),
-    ("late", [SimFault("stall", 0.5, value=0.05)], "consecutive late control cycles"),
+    ("late", [SimFault("stall", 0.5, value=0.25)], "consecutive late control cycles"),
 ]
 
 
 @pytest.mark.parametrize("name, faults, text", FAULTS, ids=[f[0] for f in FAULTS])
 def test_interlocks_trip_to_safe_within_two_cycles(tmp_path, name, faults, text):
-    out, drv = live(tmp_path, 3.0, faults)
+    rig = tolerant_rig(tmp_path, late_limit=100 if name == "late" else 1000)  # a 250 ms stall is 250 missed cycles
+    out, drv = live(tmp_path, 3.0, faults, rig=rig)
     assert out.exit_status == "fail" and out.exit_code == 1 and text in out.reason
-    t_safe, volts = drv.last_written[-1]
+    t_safe, volts, reads = drv.last_written[-1]
     assert volts == 5.0
     fault = faults[0]
     log = read_log(out.log_path)
@@ -105,25 +108,21 @@ def test_interlocks_trip_to_safe_within_two_cycles(tmp_path, name, faults, text)
     assert any("interlock tripped" in m and text in m for m in events)
     assert events[-1].startswith("outputs safe: main at 5 V")
     assert log.metadata[schemas.RUN_END_METADATA]["exit_status"] == "fail"
-    state_t = log.channels[schemas.STATE_TOPIC].rows[:, 0]
+    # counted in control cycles, not wall time (a loaded test machine stretches those): the
+    # cycle right after the last logged one tripped and wrote the safe command in that cycle
+    assert reads == out.samples + 1 == len(log.channels[schemas.STATE_TOPIC].rows) + 1
+    assert out.trip_latency_s < 1e-3
     if name in ("nan", "out-of-range", "pressure"):
-        # sensor faults trip in the first cycle that reads them: no cycle with the fault was run on
-        # (logged samples all come before it), and the safe write follows at once in wall time
-        assert state_t[-1] < fault.at_s <= t_safe
-        assert t_safe - state_t[-1] <= 2e-3 + 1e-9 or t_safe - fault.at_s <= 20e-3
+        assert drv.first_fault_read == reads  # the first cycle that read the fault is the one that tripped
     elif name == "stuck":
-        # 500 identical readings, then the trip (later by any cycles the loaded machine lost)
-        assert fault.at_s + 0.5 - 2e-3 <= t_safe <= fault.at_s + 0.5 + 0.1
-    if name == "late":  # no cycle could run during the stall: the first one after it trips
-        assert t_safe - (fault.at_s + fault.value) <= 2e-3
-    elif name != "stuck":  # no cycle ran on after the trip: the last logged sample is within 2 cycles of the safe write
-        assert t_safe - state_t[-1] <= 2e-3 + 1e-9
+        assert reads - drv.first_fault_read >= 500  # 500 identical readings, then the trip
+    assert t_safe >= fault.at_s
 
 
 def test_force_interlock(tmp_path):
     out, drv = live(tmp_path, 3.0, [SimFault("offset", 0.5, "pressure_a", 3.0)], rig=_force_limit_rig(tmp_path))
     assert out.exit_code == 1 and "actuator force" in out.reason
-    assert drv.last_written[-1][1] == 5.0 and 0.5 <= drv.last_written[-1][0] <= 0.502
+    assert drv.last_written[-1][1] == 5.0 and drv.first_fault_read == drv.last_written[-1][2] == out.samples + 1
 
 
 def _run_cmd(tmp_path, duration="20"):

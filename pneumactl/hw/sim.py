@@ -57,7 +57,9 @@ class SimDriver:
         self.sources = [truth.get(rig.sensors[n].measures, -1) for n in self.inputs]
         self.command_v = self.valve.safe_voltage_v
         self.writes = 0  # commands written (safe ones included)
-        self.last_written: list[tuple[float, float]] = []  # (t_s, volts) of the last writes, newest last
+        self.last_written: list[tuple[float, float, int]] = []  # (t_s, volts, reads so far), newest last
+        self.reads = 0  # read() calls: one per control cycle
+        self.first_fault_read: int | None = None  # the read that first carried an injected sensor fault
         self.safe_calls = 0
         self.opened = self.started = False
         self._stuck: dict[int, float] = {}
@@ -106,6 +108,7 @@ class SimDriver:
 
     def read(self) -> np.ndarray:
         self._advance()
+        self.reads += 1
         t = self.now_s()
         for f in self.faults:
             if f.kind == "push" and t >= f.at_s:
@@ -120,6 +123,8 @@ class SimDriver:
             if t < f.at_s or f.kind in ("push", "stall"):
                 continue
             i = self.inputs.index(f.sensor)
+            if self.first_fault_read is None:
+                self.first_fault_read = self.reads
             if f.kind == "nan":
                 volts[i] = np.nan
             elif f.kind == "out_of_range":
@@ -146,7 +151,7 @@ class SimDriver:
 
     def _record(self, volts: float) -> None:
         self.writes += 1
-        self.last_written.append((self.now_s() if self.started else 0.0, volts))
+        self.last_written.append((self.now_s() if self.started else 0.0, volts, self.reads))
         del self.last_written[:-16]
 
     def close(self) -> None:

@@ -180,6 +180,11 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
     snapshot: dict = {}
     shown = _Display(snapshot) if display else None
     restore_priority = _realtime_priority()  # after the writer process started: it keeps normal priority
+    import gc
+
+    gc.collect()
+    gc_was_enabled = gc.isenabled()
+    gc.disable()  # a full collection in a big process pauses for tens of ms: none during the loop
     previous_switch = sys.getswitchinterval()
     sys.setswitchinterval(1e-4)  # let the loop thread take the GIL back quickly from the writer
     # warm up every compiled kernel of the control path outside the paced loop
@@ -251,6 +256,8 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
             for vb in rig.valves if vb.name in driver.outputs))
         sys.setswitchinterval(previous_switch)
         restore_priority()
+        if gc_was_enabled:
+            gc.enable()
         if shown:
             shown.stop()
         if blocks.n:
