@@ -61,3 +61,20 @@ def test_plant_flow_is_eq8_in_its_domain_and_reverses_beyond_it():
         lo = kernels.plant_mass_flow(area, p0 * (1 - 1e-9), ps, patm, 0.29, 293.0, K, C1, C2, CR)
         hi = kernels.plant_mass_flow(area, p0 * (1 + 1e-9), ps, patm, 0.29, 293.0, K, C1, C2, CR)
         assert abs(lo - hi) < 1e-6
+
+
+@pytest.mark.parametrize("scenario", ["payload-step-60mm", "force-20hz"])
+def test_compiled_blocks_match_the_python_step_path_exactly(scenario, monkeypatch):
+    """The engine's compiled block loop runs the controllers' own kernels: the results are
+    identical, sample for sample, to calling controller.step from Python."""
+    from pneumactl.sim.engine import build, simulate
+    from pneumactl.sim.scenario import load_scenario
+
+    sc = load_scenario(scenario, ["scenario.duration_s=12"] if scenario.startswith("payload") else [])
+    fast = simulate(build(sc))
+    setup = build(sc)
+    monkeypatch.setattr(type(setup.controller), "compiled", None)  # force the per-step path
+    slow = simulate(setup)
+    for topic in fast.data:
+        assert np.array_equal(fast.data[topic], slow.data[topic]), topic
+    assert [e[0] for e in fast.events] == [e[0] for e in slow.events]

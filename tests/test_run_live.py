@@ -28,7 +28,7 @@ def tolerant_rig(tmp_path, text_changes=(), late_limit=1000):
     """festo-slt16 with a high late-cycle limit: a test machine under load (the whole suite on
     2 cores, CI) can lose tens of ms, and that interlock must not pre-empt the one under test."""
     text = (recipes_dir() / "rigs" / "festo-slt16.toml").read_text()
-    text = text.replace("max_consecutive_late_cycles = 10", f"max_consecutive_late_cycles = {late_limit}")
+    text = text.replace("max_consecutive_late_cycles = 25", f"max_consecutive_late_cycles = {late_limit}")
     for old, new in text_changes:
         text = text.replace(old, new)
     p = tmp_path / "slt16-test.toml"

@@ -126,12 +126,14 @@ def bench_solve_ivp(sim_seconds: float, compiled_rhs: bool) -> float:
                         pipe_state, pipe_prm, dt, meas_rows[j + 1])
 
     engine._actuate_and_measure = actuate_py
+    engine.COMPILED_BLOCKS = False
     try:
         t0 = time.perf_counter()
         engine.simulate(setup)
         wall = time.perf_counter() - t0
     finally:
         engine._actuate_and_measure = original_actuate
+        engine.COMPILED_BLOCKS = True
     del p, lut_u, lut_a
     return wall / sim_seconds
 

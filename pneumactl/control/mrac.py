@@ -130,6 +130,12 @@ class MRAC:
         self._command = np.zeros(1)
         self.reset()
 
+    @property
+    def compiled(self) -> tuple:
+        """(kind, arrays...) for `control.compiled.controller_step`."""
+        return (1, self.params, self.force_params, self.reference, self.state, self.lut_u, self.lut_a, self.terms,
+                self._ref)
+
     def reset(self) -> None:
         self.t_s = 0.0
         self.state[:] = 0.0

@@ -125,9 +125,16 @@ class ForceSMC:
         self.terms = np.zeros(len(FORCE_TERMS))
         self._ref = np.zeros(3)
         self._command = np.zeros(1)
+        self._unused = np.zeros(1)
         self.t_s = 0.0
         self.settings = {"kappa_m2": kappa_m2, "phi_n": phi_n, "force_offset_n": force_offset_n,
                          "force_amplitude_n": force_amplitude_n, "frequency_hz": frequency_hz}
+
+    @property
+    def compiled(self) -> tuple:
+        """(kind, arrays...) for `control.compiled.controller_step`."""
+        return (2, self._unused, self.params, self.reference, self._unused, self.lut_u, self.lut_a, self.terms,
+                self._ref)
 
     def reset(self) -> None:
         self.t_s = 0.0

@@ -19,6 +19,7 @@ from typing import Callable, Iterator
 import numpy as np
 from .._jit import njit
 
+from ..control.compiled import controller_step
 from ..control.measurement import MEAS_FIELDS, MeasurementPipeline, pipeline_step
 from ..control.registry import controller_spec
 from ..log import schemas
@@ -30,6 +31,7 @@ from .sensors import scaling_table, true_to_volts, volts_to_si
 
 TRUTH_FIELDS = ("t_s", "x_m", "xdot_m_s", "p_a_pa", "p_b_pa", "f_friction_n", "mass_kg", "m_supply_kg")
 STICK_VELOCITY_M_S = 1e-4  # Karnopp band: below 0.1 mm/s the piston is treated as stuck
+COMPILED_BLOCKS = True  # False: step controllers from Python (what a benchmark of other plants needs)
 
 
 @njit(cache=True)
@@ -60,6 +62,22 @@ def _actuate_and_measure(j, command, terms, area_term, ideal_valve, t, dt, n_sub
     advance(s, p, area, -area, dt, n_sub, scratch[0], scratch[1], scratch[2], scratch[3], scratch[4])  # A_b = -A_v, Eq. (7), ch. II
     _measure(s, sources, table, normals[j], sensor_buf[0], sensor_buf[1], sensor_buf[2], slots, t + dt, pipe_state,
              pipe_prm, dt, meas_rows[j + 1])
+
+
+@njit(cache=True)
+def _run_steps(j0, j1, k0, t_ctrl, kind, prm, force_prm, ref, state, lut_cu, lut_ca, terms, ref_out, command,
+               area_term, ideal_valve, dt, n_sub, s, p, lut_u, lut_a, scratch, truth_rows, term_rows, sources, table,
+               normals, sensor_buf, slots, pipe_state, pipe_prm, meas_rows):
+    """Steps j0..j1-1 of a block entirely compiled: the controller's own kernel, then the
+    plant and sensors exactly as in the per-step path.  Returns the controller's clock."""
+    for j in range(j0, j1):
+        command[0] = controller_step(kind, t_ctrl, dt, meas_rows[j], prm, force_prm, ref, state, lut_cu, lut_ca,
+                                     terms, ref_out)
+        t_ctrl += dt
+        _actuate_and_measure(j, command, terms, area_term, ideal_valve, (k0 + j) * dt, dt, n_sub, s, p, lut_u,
+                             lut_a, scratch, truth_rows, term_rows, sources, table, normals, sensor_buf, slots,
+                             pipe_state, pipe_prm, meas_rows)
+    return t_ctrl
 
 
 @dataclass
@@ -185,6 +203,7 @@ def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
     scratch = np.zeros((5, len(plant.s)))
     s_vec, p_vec, n_sub = plant.s, plant.p, plant.substeps
     ideal = not sc.valve_saturation
+    command = np.zeros(1)
     noise_scale = 1.0 if sc.sensor_noise else 0.0
     normals = rng.standard_normal((block_len + 1, len(names))) * noise_scale
     _measure(s_vec, sources, table, normals[block_len], sensor_buf[0], sensor_buf[1], sensor_buf[2], pipe.slots,
@@ -194,17 +213,30 @@ def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
         m = min(block_len, n - k)
         normals = rng.standard_normal((m, len(names))) * noise_scale
         block_events = []
-        for j in range(m):
+        compiled = getattr(ctrl, "compiled", None) if COMPILED_BLOCKS else None
+        j = 0
+        while j < m:
             t = (k + j) * dt
             while events and events[0].t_s <= t + 1e-12:
                 ev = events.pop(0)
                 plant.set_mass(base_mass + ev.payload_mass_kg)
                 block_events.append((t, schemas.INFO, f"payload changed to {ev.payload_mass_kg:g} kg "
                                                       f"(moving mass {base_mass + ev.payload_mass_kg:g} kg)"))
-            command = ctrl.step(meas_rows[j], dt)
-            _actuate_and_measure(j, command, ctrl.terms, area_term, ideal, t, dt, n_sub, s_vec, p_vec, lut_u, lut_a,
-                                 scratch, truth_rows, term_rows, sources, table, normals, sensor_buf, pipe.slots,
-                                 pipe.state, pipe.params, meas_rows)
+            # run up to the next event (or the block's end) in one go
+            stop = m
+            if events:
+                stop = min(m, max(j + 1, int(math.ceil(events[0].t_s / dt - 1e-9)) - k))
+            if compiled is not None:
+                ctrl.t_s = _run_steps(j, stop, k, ctrl.t_s, *compiled, command, area_term, ideal, dt, n_sub, s_vec,
+                                      p_vec, lut_u, lut_a, scratch, truth_rows, term_rows, sources, table, normals,
+                                      sensor_buf, pipe.slots, pipe.state, pipe.params, meas_rows)
+            else:  # a controller without a compiled kernel: step by step from Python
+                for jj in range(j, stop):
+                    cmd = ctrl.step(meas_rows[jj], dt)
+                    _actuate_and_measure(jj, cmd, ctrl.terms, area_term, ideal, (k + jj) * dt, dt, n_sub, s_vec,
+                                         p_vec, lut_u, lut_a, scratch, truth_rows, term_rows, sources, table, normals,
+                                         sensor_buf, pipe.slots, pipe.state, pipe.params, meas_rows)
+            j = stop
         rows = {schemas.STATE_TOPIC: meas_rows[:m].copy(), schemas.TRUTH_TOPIC: truth_rows[:m].copy()}
         t_col = meas_rows[:m, :1]
         for topic, idx in ctrl_topics.items():
