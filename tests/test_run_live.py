@@ -49,7 +49,7 @@ def live(tmp_path, duration_s, faults=(), rig=None, scenario="step-60mm", name="
 
 def test_live_mrac_on_the_sim_driver_tracks_like_the_simulation(tmp_path):
     out, drv = live(tmp_path, 5.0)
-    assert out.exit_status == "success" and out.exit_code == 0
+    assert out.exit_status == "success" and out.exit_code == 0, out.reason
     log = read_log(out.log_path)
     rep = analyze(log)
     assert rep["general"]["complete"] and rep["general"]["exit_status"] == "success"

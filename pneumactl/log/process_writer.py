@@ -2,48 +2,27 @@
 
 Encoding a thousand messages a second in Python takes the GIL away from the
 control loop for tens to hundreds of microseconds at a time; in a separate
-process it cannot.  The loop only puts blocks of rows on a queue (pickled and
-written to a pipe by the queue's feeder thread).  The child ignores SIGINT and
-SIGTERM — the parent decides how the run ends — and if the parent dies without
-closing, the child notices and finishes the file itself, so what was recorded
-is kept.
+process it cannot.  The child is a plain `python -m pneumactl.log.process_writer`
+(not a fork: after a fork every page the loop writes is copied on write, and in a
+large process those faults stall the first cycles by hundreds of ms).  The loop
+only puts items on a queue; a feeder thread pickles them onto the child's stdin.
+The child ignores SIGINT and SIGTERM — the run decides how it ends — and if its
+stdin closes before the end record (the run process died), it finishes the file
+itself, so what was recorded is kept.
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import os
+import pickle
 import queue
 import signal
+import struct
+import subprocess
+import sys
+import threading
 
-from .writer import RunLogWriter
-
-
-def _serve(q, path, run_metadata, attachments, start_time_ns, parent_pid) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    w = RunLogWriter(path, run_metadata, attachments, start_time_ns=start_time_ns)
-    while True:
-        try:
-            item = q.get(timeout=0.5)
-        except queue.Empty:
-            if os.getppid() != parent_pid:  # the run process died without closing the log
-                w.close({"exit_status": "fail", "reason": "the run process died; log closed by its writer",
-                         "samples": -1, "late_cycles": -1})
-                return
-            continue
-        kind = item[0]
-        if kind == "channel":
-            w.add_channel(*item[1:])
-        elif kind == "rows":
-            w.append(item[1], item[2])
-        elif kind == "event":
-            w.event(*item[1:])
-        elif kind == "flush":
-            w.flush()
-        elif kind == "end":
-            w.close(item[1])
-            return
+_FRAME = struct.Struct("<Q")
 
 
 class ProcessLogWriter:
@@ -52,13 +31,31 @@ class ProcessLogWriter:
     def __init__(self, path, run_metadata: dict, attachments=None, start_time_ns: int | None = None):
         import time
 
-        ctx = multiprocessing.get_context("fork")
         self.path = path
-        self._q = ctx.Queue()
-        self._proc = ctx.Process(target=_serve, name="pneumactl-log-writer", daemon=True,
-                                 args=(self._q, path, run_metadata, attachments,
-                                       time.time_ns() if start_time_ns is None else start_time_ns, os.getpid()))
-        self._proc.start()
+        self._proc = subprocess.Popen([sys.executable, "-m", "pneumactl.log.process_writer"], stdin=subprocess.PIPE,
+                                      start_new_session=True)  # Ctrl-C in a terminal goes to the run, not the writer
+        self._q: queue.Queue = queue.Queue()
+        self._error: BaseException | None = None
+        self._feeder = threading.Thread(target=self._feed, name="pneumactl-log-feeder", daemon=True)
+        self._feeder.start()
+        self._q.put(("open", str(path), run_metadata, attachments,
+                     time.time_ns() if start_time_ns is None else start_time_ns))
+
+    def _feed(self) -> None:
+        out = self._proc.stdin
+        try:
+            while True:
+                item = self._q.get()
+                data = pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)
+                out.write(_FRAME.pack(len(data)) + data)
+                if item[0] == "end":
+                    out.flush()
+                    out.close()
+                    return
+                if self._q.empty():
+                    out.flush()
+        except BaseException as exc:  # surfaced by close()
+            self._error = exc
 
     def add_channel(self, topic, fields, variant="") -> None:
         self._q.put(("channel", topic, tuple(fields), variant))
@@ -74,8 +71,45 @@ class ProcessLogWriter:
 
     def close(self, run_end: dict) -> None:
         self._q.put(("end", run_end))
-        self._q.close()
-        self._q.join_thread()
-        self._proc.join(timeout=60)
-        if self._proc.exitcode != 0:
-            raise RuntimeError(f"the log writer process ended with exit code {self._proc.exitcode}")
+        self._feeder.join(timeout=60)
+        code = self._proc.wait(timeout=60)
+        if self._error is not None:
+            raise RuntimeError(f"the log writer process failed: {self._error}")
+        if code != 0:
+            raise RuntimeError(f"the log writer process ended with exit code {code}")
+
+
+def _serve(stream) -> None:
+    from .writer import RunLogWriter
+
+    writer = None
+    while True:
+        head = stream.read(_FRAME.size)
+        if len(head) < _FRAME.size:
+            break
+        item = pickle.loads(stream.read(_FRAME.unpack(head)[0]))
+        kind = item[0]
+        if kind == "open":
+            _, path, meta, attachments, start_ns = item
+            writer = RunLogWriter(path, meta, attachments, start_time_ns=start_ns)
+        elif kind == "channel":
+            writer.add_channel(*item[1:])
+        elif kind == "rows":
+            writer.append(item[1], item[2])
+        elif kind == "event":
+            writer.event(*item[1:])
+        elif kind == "flush":
+            writer.flush()
+        elif kind == "end":
+            writer.close(item[1])
+            return
+    if writer is not None:  # the run process went away without the end record
+        writer.close({"exit_status": "fail", "reason": "the run process died; log closed by its writer",
+                      "samples": -1, "late_cycles": -1})
+
+
+if __name__ == "__main__":
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    _serve(sys.stdin.buffer)
+    os._exit(0)
