@@ -56,6 +56,9 @@ class SimDriver:
         truth = {"x": X, "p_a": P_A, "p_b": P_B}
         self.sources = [truth.get(rig.sensors[n].measures, -1) for n in self.inputs]
         self.command_v = self.valve.safe_voltage_v
+        u = np.linspace(self.valve.valve.min_voltage_v, self.valve.valve.max_voltage_v, 4001)
+        self._lut_u, self._lut_a = u, np.asarray(self.valve.valve.area(u), dtype=float)  # the valve, tabulated
+        self._area = self._area_for(self.command_v)
         self.writes = 0  # commands written (safe ones included)
         self.last_written: list[tuple[float, float, int]] = []  # (t_s, volts, reads so far), newest last
         self.reads = 0  # read() calls: one per control cycle
@@ -64,12 +67,18 @@ class SimDriver:
         self.opened = self.started = False
         self._stuck: dict[int, float] = {}
 
+    def _area_for(self, volts: float) -> float:
+        u = min(max(volts, self._lut_u[0]), self._lut_u[-1])  # the valve's input saturates
+        return float(np.interp(u, self._lut_u, self._lut_a))
+
     def describe(self):
         return describe_rig_channels(self.rig, self.inputs, self.outputs)
 
     def open(self) -> None:
         self.plant = make_plant(self.rig, self.x0_m, 1)
         self.rng = np.random.default_rng(self.seed)
+        self._normals = np.zeros((0, len(self.inputs)))
+        self._noise_i = 0
         self._true = np.zeros(len(self.inputs))
         self._volts = np.zeros(len(self.inputs))
         # compile/load the kernels now, not in the first control cycle
@@ -102,8 +111,7 @@ class SimDriver:
         elapsed = now - self.t_plant
         if elapsed <= 0.0:
             return
-        area = float(self.valve.valve.area(self.valve.valve.saturate(self.command_v)))
-        self.plant.advance_for(area, -area, elapsed, max(1, int(round(elapsed / SUBSTEP_S))))
+        self.plant.advance_for(self._area, -self._area, elapsed, max(1, int(round(elapsed / SUBSTEP_S))))
         self.t_plant = now
 
     def read(self) -> np.ndarray:
@@ -116,9 +124,14 @@ class SimDriver:
         s = self.plant.s
         for i, src in enumerate(self.sources):
             self._true[i] = s[src] if src >= 0 else 0.0
-        normals = self.rng.standard_normal(len(self.inputs)) if self.noise else np.zeros(len(self.inputs))
-        true_to_volts(self._true, self.table, normals, self._volts)
+        if self._noise_i >= len(self._normals):  # noise drawn a thousand cycles at a time
+            self._normals = self.rng.standard_normal((1000, len(self.inputs))) * (1.0 if self.noise else 0.0)
+            self._noise_i = 0
+        true_to_volts(self._true, self.table, self._normals[self._noise_i], self._volts)
+        self._noise_i += 1
         volts = self._volts.copy()
+        if not self.faults:
+            return volts
         for f in self.faults:
             if t < f.at_s or f.kind in ("push", "stall"):
                 continue
@@ -137,7 +150,9 @@ class SimDriver:
 
     def write(self, commands) -> None:
         self._advance()  # the old command acted until now
-        self.command_v = float(self.valve.valve.saturate(commands[0]))
+        u = float(commands[0])
+        self.command_v = min(max(u, self._lut_u[0]), self._lut_u[-1])
+        self._area = self._area_for(self.command_v)
         self._record(self.command_v)
 
     def safe(self) -> None:
@@ -146,6 +161,7 @@ class SimDriver:
         if self.started:
             self._advance()
         self.command_v = self.valve.safe_voltage_v  # ch. II A1: 5 V closes the valve
+        self._area = self._area_for(self.command_v)
         self.safe_calls += 1
         self._record(self.command_v)
 
