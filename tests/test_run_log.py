@@ -89,3 +89,15 @@ def test_fixed_size_records_allow_bulk_reading(logged_run):
     _, messages, _, _ = _read(path)
     sizes = {len(m.data) for _, m in messages[schemas.STATE_TOPIC]}
     assert sizes == {4 + 8 * len(outcome.result.channels[schemas.STATE_TOPIC])}
+
+
+def test_the_mcap_library_validates_every_crc(logged_run):
+    """Chunk, data-section and summary CRCs, and the attachment CRCs, as the mcap library checks them."""
+    from mcap.stream_reader import StreamReader
+
+    _, path = logged_run
+    with open(path, "rb") as f:
+        records = list(StreamReader(f, validate_crcs=True).records)
+    kinds = {type(r).__name__ for r in records}
+    assert {"Header", "Schema", "Channel", "Message", "Metadata", "Attachment", "DataEnd", "Statistics",
+            "ChunkIndex", "SummaryOffset", "Footer"} <= kinds

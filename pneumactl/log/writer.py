@@ -29,15 +29,14 @@ FLUSH_EVERY_S = 1.0
 class RunLogWriter:
     def __init__(self, path: str | Path, run_metadata: dict, attachments: dict[str, tuple[str, bytes]] | None = None,
                  start_time_ns: int | None = None):
-        from mcap.writer import CompressionType, Writer
+        from .mcap_file import McapFile
 
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.start_time_ns = time.time_ns() if start_time_ns is None else start_time_ns
         self._file = self.path.open("wb")
-        self._mcap = Writer(self._file, chunk_size=CHUNK_SIZE_BYTES, compression=CompressionType.ZSTD,
-                            enable_crcs=True, enable_data_crcs=True)
-        self._mcap.start(profile=schemas.PROFILE, library=f"pneumactl {__version__}")
+        self._mcap = McapFile(self._file, chunk_size=CHUNK_SIZE_BYTES)  # zstd chunks, CRCs on
+        self._mcap.start(schemas.PROFILE, f"pneumactl {__version__}")
         self._mcap.add_metadata(schemas.RUN_METADATA, {k: _text(v) for k, v in run_metadata.items()})
         for name, (media_type, data) in (attachments or {}).items():
             self._mcap.add_attachment(self.start_time_ns, self.start_time_ns, name, media_type, data)
@@ -90,7 +89,7 @@ class RunLogWriter:
                     _, topic, fields, variant = item
                     sid = self._mcap.register_schema(schemas.schema_name(topic, variant), schemas.SCHEMA_ENCODING,
                                                      schemas.ros2msg_text(fields).encode())
-                    cid = self._mcap.register_channel(topic, schemas.MESSAGE_ENCODING, sid)
+                    cid = self._mcap.register_channel(topic, schemas.MESSAGE_ENCODING, sid, fields=len(fields))
                     self._channels[topic] = (cid, fields)
                     self._sequence[cid] = 0
                     self.samples_written[topic] = 0
@@ -120,12 +119,9 @@ class RunLogWriter:
         if rows.ndim != 2 or rows.shape[1] != len(fields):
             raise ValueError(f"{topic}: rows of {rows.shape[1] if rows.ndim == 2 else '?'} values, "
                              f"expected {len(fields)}")
-        times = self.start_time_ns + np.round(rows[:, 0] * 1e9).astype(np.int64)
+        times = (self.start_time_ns + np.round(rows[:, 0] * 1e9).astype(np.int64)).astype(np.uint64)
         seq = self._sequence[cid]
-        add = self._mcap.add_message
-        for i, payload in enumerate(schemas.encode_rows(rows)):
-            t = int(times[i])
-            add(cid, t, payload, t, seq + i)
+        self._mcap.add_rows(cid, times, rows, seq)  # a block of records in one numpy operation
         self._sequence[cid] = seq + len(rows)
         self.samples_written[topic] += len(rows)
         if time.monotonic() - self._last_flush_wall >= FLUSH_EVERY_S:

@@ -1,0 +1,212 @@
+"""A small MCAP writer that builds the records of fixed-size messages a block at a time.
+
+The mcap library's writer costs a few microseconds of Python per message; a run
+log has five messages per control sample, so that alone is over 1 % of a 1 ms
+period.  Here a block of rows becomes its message records in one numpy
+operation (a packed structured array, `tobytes`), and each chunk's message
+index comes from the same offsets.  Everything else follows the MCAP
+specification as the mcap library writes it: header, schemas, channels,
+metadata and attachments at the top level; zstd chunks with CRCs; a data-end
+CRC; a summary with schemas, channels, statistics, chunk, attachment and
+metadata indexes, summary offsets and the footer.  Files are read back by the
+plain mcap library in the tests.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+
+import numpy as np
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 1, 2, 3, 4, 5, 6, 7
+OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX = 8, 9, 10, 11, 12, 13
+OP_SUMMARY_OFFSET, OP_DATA_END = 14, 15
+
+
+def _str(s: str) -> bytes:
+    b = s.encode("utf-8")
+    return struct.pack("<I", len(b)) + b
+
+
+def _map_str(d: dict[str, str]) -> bytes:
+    body = b"".join(_str(k) + _str(v) for k, v in d.items())
+    return struct.pack("<I", len(body)) + body
+
+
+def _record(op: int, content: bytes) -> bytes:
+    return struct.pack("<BQ", op, len(content)) + content
+
+
+def message_dtype(n_fields: int) -> np.dtype:
+    """A message record of a float64-only CDR payload, as one packed numpy record."""
+    return np.dtype([("op", "u1"), ("len", "<u8"), ("channel", "<u2"), ("sequence", "<u4"), ("log_time", "<u8"),
+                     ("publish_time", "<u8"), ("cdr", "u1", (4,)), ("data", "<f8", (n_fields,))])
+
+
+class McapFile:
+    def __init__(self, stream, chunk_size: int = 256 * 1024):
+        import zstandard
+
+        self.f = stream
+        self.chunk_size = chunk_size
+        self.zstd = zstandard.ZstdCompressor()
+        self.pos = 0
+        self.crc = 0
+        self.schemas: list[bytes] = []  # schema records, for the summary
+        self.channels: list[bytes] = []
+        self.chunk_indexes: list[bytes] = []
+        self.attachment_indexes: list[bytes] = []
+        self.metadata_indexes: list[bytes] = []
+        self.counts: dict[int, int] = {}
+        self.message_count = 0
+        self.t_min, self.t_max = None, None
+        self._reset_chunk()
+        self._dtypes: dict[int, np.dtype] = {}
+
+    # --- low level -----------------------------------------------------------------
+
+    def _write(self, data: bytes) -> None:
+        self.f.write(data)
+        self.crc = zlib.crc32(data, self.crc)
+        self.pos += len(data)
+
+    def _reset_chunk(self) -> None:
+        self.buf = bytearray()
+        self.index: dict[int, list[np.ndarray]] = {}
+        self.c_min, self.c_max = None, None
+
+    def _times(self, t_min: int, t_max: int) -> None:
+        self.c_min = t_min if self.c_min is None else min(self.c_min, t_min)
+        self.c_max = t_max if self.c_max is None else max(self.c_max, t_max)
+        self.t_min = t_min if self.t_min is None else min(self.t_min, t_min)
+        self.t_max = t_max if self.t_max is None else max(self.t_max, t_max)
+
+    # --- the writer interface ---------------------------------------------------------
+
+    def start(self, profile: str, library: str) -> None:
+        self._write(MAGIC)
+        self._write(_record(OP_HEADER, _str(profile) + _str(library)))
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        sid = len(self.schemas) + 1
+        rec = _record(OP_SCHEMA, struct.pack("<H", sid) + _str(name) + _str(encoding) + struct.pack("<I", len(data)) + data)
+        self.schemas.append(rec)
+        self._write(rec)
+        return sid
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int, fields: int | None = None) -> int:
+        cid = len(self.channels) + 1
+        rec = _record(OP_CHANNEL, struct.pack("<HH", cid, schema_id) + _str(topic) + _str(message_encoding)
+                      + _map_str({}))
+        self.channels.append(rec)
+        self._write(rec)
+        self.counts[cid] = 0
+        if fields is not None:
+            self._dtypes[cid] = message_dtype(fields)
+        return cid
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        rec = _record(OP_METADATA, _str(name) + _map_str(data))
+        self.metadata_indexes.append(_record(OP_METADATA_INDEX, struct.pack("<QQ", self.pos, len(rec)) + _str(name)))
+        self._write(rec)
+
+    def add_attachment(self, log_time: int, create_time: int, name: str, media_type: str, data: bytes) -> None:
+        body = struct.pack("<QQ", log_time, create_time) + _str(name) + _str(media_type) + struct.pack("<Q", len(data)) + data
+        rec = _record(OP_ATTACHMENT, body + struct.pack("<I", zlib.crc32(body)))
+        self.attachment_indexes.append(_record(OP_ATTACHMENT_INDEX, struct.pack("<QQQQQ", self.pos, len(rec), log_time,
+                                                                               create_time, len(data))
+                                               + _str(name) + _str(media_type)))
+        self._write(rec)
+
+    def add_rows(self, channel_id: int, log_times: np.ndarray, rows: np.ndarray, first_sequence: int) -> None:
+        """Messages of a float64-only channel, one per row, as CDR (header 00 01 00 00)."""
+        n = len(rows)
+        if n == 0:
+            return
+        recs = np.empty(n, dtype=self._dtypes[channel_id])
+        recs["op"] = OP_MESSAGE
+        recs["len"] = recs.dtype.itemsize - 9
+        recs["channel"] = channel_id
+        recs["sequence"] = np.arange(first_sequence, first_sequence + n, dtype=np.uint32)
+        recs["log_time"] = log_times
+        recs["publish_time"] = log_times
+        recs["cdr"] = (0, 1, 0, 0)
+        recs["data"] = rows
+        offsets = len(self.buf) + np.arange(n, dtype=np.uint64) * recs.dtype.itemsize
+        self.buf += recs.tobytes()
+        self.index.setdefault(channel_id, []).append(np.column_stack([log_times.astype(np.uint64), offsets]))
+        self._account(channel_id, n, int(log_times.min()), int(log_times.max()))
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
+        offset = len(self.buf)
+        self.buf += _record(OP_MESSAGE, struct.pack("<HIQQ", channel_id, sequence, log_time, publish_time) + data)
+        self.index.setdefault(channel_id, []).append(np.array([[log_time, offset]], dtype=np.uint64))
+        self._account(channel_id, 1, log_time, log_time)
+
+    def _account(self, cid: int, n: int, t_min: int, t_max: int) -> None:
+        self.counts[cid] += n
+        self.message_count += n
+        self._times(t_min, t_max)
+        if len(self.buf) >= self.chunk_size:
+            self.flush()
+
+    def flush(self) -> None:
+        """Close the open chunk: chunk record, then its message indexes."""
+        if not self.buf:
+            return
+        records = bytes(self.buf)
+        compressed = self.zstd.compress(records)
+        chunk_start = self.pos
+        content = (struct.pack("<QQQI", self.c_min, self.c_max, len(records), zlib.crc32(records)) + _str("zstd")
+                   + struct.pack("<Q", len(compressed)) + compressed)
+        self._write(_record(OP_CHUNK, content))
+        chunk_length = self.pos - chunk_start
+        index_start = self.pos
+        offsets = {}
+        for cid, parts in self.index.items():
+            entries = np.concatenate(parts)
+            entries = entries[np.argsort(entries[:, 0], kind="stable")]  # by log time
+            offsets[cid] = self.pos
+            body = entries.astype("<u8").tobytes()
+            self._write(_record(OP_MESSAGE_INDEX, struct.pack("<HI", cid, len(body)) + body))
+        index_map = b"".join(struct.pack("<HQ", cid, off) for cid, off in offsets.items())
+        self.chunk_indexes.append(_record(OP_CHUNK_INDEX, struct.pack("<QQQQ", self.c_min, self.c_max, chunk_start,
+                                                                       chunk_length)
+                                          + struct.pack("<I", len(index_map)) + index_map
+                                          + struct.pack("<Q", self.pos - index_start) + _str("zstd")
+                                          + struct.pack("<QQ", len(compressed), len(records))))
+        self._reset_chunk()
+        self.f.flush()
+
+    def finish(self) -> None:
+        self.flush()
+        self._write(_record(OP_DATA_END, struct.pack("<I", self.crc)))
+        summary_start = self.pos
+        self.crc = 0  # the footer's CRC covers the summary section
+        groups = []
+        for op, recs in ((OP_SCHEMA, self.schemas), (OP_CHANNEL, self.channels)):
+            start = self.pos
+            for r in recs:
+                self._write(r)
+            if recs:
+                groups.append((op, start, self.pos - start))
+        counts = b"".join(struct.pack("<HQ", cid, n) for cid, n in self.counts.items())
+        stats = struct.pack("<QHIIIIQQ", self.message_count, len(self.schemas), len(self.channels),
+                            len(self.attachment_indexes), len(self.metadata_indexes), len(self.chunk_indexes),
+                            self.t_min or 0, self.t_max or 0) + struct.pack("<I", len(counts)) + counts
+        for op, recs in ((OP_STATISTICS, [_record(OP_STATISTICS, stats)]), (OP_CHUNK_INDEX, self.chunk_indexes),
+                         (OP_ATTACHMENT_INDEX, self.attachment_indexes), (OP_METADATA_INDEX, self.metadata_indexes)):
+            start = self.pos
+            for r in recs:
+                self._write(r)
+            if recs:
+                groups.append((op, start, self.pos - start))
+        summary_offset_start = self.pos
+        for op, start, length in groups:
+            self._write(_record(OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, start, length)))
+        footer_head = struct.pack("<BQQQ", OP_FOOTER, 8 + 8 + 4, summary_start, summary_offset_start)
+        self.crc = zlib.crc32(footer_head, self.crc)
+        self.f.write(footer_head + struct.pack("<I", self.crc) + MAGIC)
+        self.f.flush()
