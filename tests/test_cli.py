@@ -41,6 +41,11 @@ def test_rigs_show(runner, app):
     assert any(v["key"].startswith("valve.main.port_diameter") for v in data["valves"])
 
 
+def test_design_hop_defaults_to_the_papers_case_ii(runner, app):
+    data = json.loads(runner.invoke(app, ["design", "hop", "--json"]).stdout)
+    assert data["inputs"]["t_hop_s"] == 0.4 and data["inputs"]["t_air_s"] == 0.2  # ch. IV §5-6, Case II
+
+
 def test_design_hop_table_and_json(runner, app):
     result = runner.invoke(app, ["design", "hop", "--thop", "0.4", "--tair", "0.2"])
     assert result.exit_code == 0

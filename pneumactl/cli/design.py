@@ -24,8 +24,8 @@ def _results_table(title: str, rows: list[tuple[str, float, str, str]]):
 
 @app.command("hop")
 @handle_errors
-def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping period T_hop [s].")],
-        tair: Annotated[float, typer.Option("--tair", help="Desired flight time T_air [s].")],
+def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping period T_hop [s] (default: Case II of ch. IV §5-6).")] = 0.4,
+        tair: Annotated[float, typer.Option("--tair", help="Desired flight time T_air [s] (default: Case II).")] = 0.2,
         rig: Annotated[str, typer.Option(help="Hopper rig name or recipe path.")] = "bimba-hopper",
         as_json: JSON_OPT = False):
     """Hopper parameters from a desired hop period and flight time (ch. IV, Eq. 15-35)."""
