@@ -63,7 +63,6 @@ class SimDriver:
         self.last_written: list[tuple[float, float, int]] = []  # (t_s, volts, reads so far), newest last
         self.reads = 0  # read() calls: one per control cycle
         self.first_fault_read: int | None = None  # the read that first carried an injected sensor fault
-        self.safe_calls = 0
         self.opened = self.started = False
         self._stuck: dict[int, float] = {}
 
@@ -162,7 +161,6 @@ class SimDriver:
             self._advance()
         self.command_v = self.valve.safe_voltage_v  # ch. II A1: 5 V closes the valve
         self._area = self._area_for(self.command_v)
-        self.safe_calls += 1
         self._record(self.command_v)
 
     def _record(self, volts: float) -> None:

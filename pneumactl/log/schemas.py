@@ -59,14 +59,6 @@ def schema_name(topic: str, variant: str) -> str:
     return f"pneumactl_msgs/msg/{prefix}{camel}"
 
 
-def encode_rows(rows: np.ndarray) -> list[bytes]:
-    """One CDR payload per row of a float64 array."""
-    rows = np.ascontiguousarray(rows, dtype="<f8")
-    width = rows.shape[1] * 8
-    raw = rows.tobytes()
-    return [CDR_LE_HEADER + raw[i:i + width] for i in range(0, len(raw), width)]
-
-
 def decode_payload(data: bytes, n_fields: int) -> np.ndarray:
     if len(data) != 4 + 8 * n_fields or data[:2] != CDR_LE_HEADER[:2]:
         raise ValueError(f"not a {n_fields}-field little-endian CDR float64 record")

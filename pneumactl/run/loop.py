@@ -104,6 +104,7 @@ class _Blocks:
         self.rows = {t: np.zeros((HANDOVER_ROWS, len(f))) for t, f in channels.items()}
         self.n = 0
         self.total = 0
+        self.timing: list[np.ndarray] = []  # every handed-over block of /loop/timing, for the summary
 
     def row(self, topic: str) -> np.ndarray:
         return self.rows[topic][self.n]
@@ -116,6 +117,7 @@ class _Blocks:
 
     def hand_over(self) -> None:
         if self.n:
+            self.timing.append(self.rows[schemas.TIMING_TOPIC][:self.n].copy())
             for topic, rows in self.rows.items():
                 self.writer.append(topic, rows[:self.n])  # copies, then only enqueues
             self.writer.flush()
@@ -175,7 +177,6 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
     term_index = {topic: np.array([controller.term_names.index(f) for f in fields])
                   for topic, fields in controller.log_channels.items()}
     blocks = _Blocks(writer, channels)
-    timing_all: list[np.ndarray] = []
     status, reason, code, latency = "success", "completed", 0, None
     snapshot: dict = {}
     shown = _Display(snapshot) if display else None
@@ -237,8 +238,6 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
             timing[:] = (cycle.t_s, period, t_wake - (t_start + cycle.t_s), t_done - t_wake, float(cycle.late),
                          float(cycle.missed))
             t_prev = t_wake
-            if blocks.n == HANDOVER_ROWS - 1:
-                timing_all.append(blocks.rows[schemas.TIMING_TOPIC].copy())
             blocks.commit()
             snapshot.update(t=cycle.t_s, x=meas[X_M], p_a=meas[P_A], p_b=meas[P_B], period=period,
                             late=interlocks.late_total, x_d=float(controller.terms[0]))
@@ -260,10 +259,8 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
             gc.enable()
         if shown:
             shown.stop()
-        if blocks.n:
-            timing_all.append(blocks.rows[schemas.TIMING_TOPIC][:blocks.n].copy())
         blocks.hand_over()
         writer.close({"exit_status": status, "reason": reason, "samples": blocks.total,
                       "late_cycles": interlocks.late_total})
-    timing_rows = np.vstack(timing_all) if timing_all else np.zeros((0, len(TIMING_FIELDS)))
+    timing_rows = np.vstack(blocks.timing) if blocks.timing else np.zeros((0, len(TIMING_FIELDS)))
     return LiveOutcome(status, reason, code, blocks.total, interlocks.late_total, Path(log_path), latency, timing_rows)
