@@ -85,4 +85,5 @@ def _loop_stats(timing, dt: float) -> dict:
     err = np.abs(timing[1:, 1] - dt)
     return {"period_error_p50_s": float(np.percentile(err, 50)), "period_error_p99_s": float(np.percentile(err, 99)),
             "period_error_p999_s": float(np.percentile(err, 99.9)), "period_error_max_s": float(err.max()),
-            "late_fraction": float(np.mean(timing[:, 4] > 0)), "compute_p99_s": float(np.percentile(timing[:, 3], 99))}
+            "late_fraction": float(np.mean(timing[:, 4] > 0)), "missed_cycles": int(timing[:, 5].sum()),
+            "last_cycle_t_s": float(timing[-1, 0]), "compute_p99_s": float(np.percentile(timing[:, 3], 99))}
