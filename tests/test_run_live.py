@@ -117,7 +117,9 @@ def test_interlocks_trip_to_safe_within_two_cycles(tmp_path, name, faults, text)
     if name in ("nan", "out-of-range", "pressure"):
         assert drv.first_fault_read == reads  # the first cycle that read the fault is the one that tripped
     elif name == "stuck":
-        assert reads - drv.first_fault_read >= 500  # 500 identical readings, then the trip
+        # 500 identical readings, then the trip; the last readings before the fault may have matched
+        # the frozen value by chance (a quantised, lightly noisy transducer at rest)
+        assert 450 <= reads - drv.first_fault_read <= 500
     assert t_safe >= fault.at_s
 
 
