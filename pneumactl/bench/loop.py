@@ -2,19 +2,28 @@
 
     python -m pneumactl.bench.loop [--seconds 20]
 
-Runs `mrac` at 1 kHz through the sim driver twice — the other core idle, then busy
-with a spinning process — and prints the loop period error (|period - 1 ms|)
-p50 / p99 / p99.9 / max and the late-cycle rate; then trips an interlock (a sensor
-dropout) several times and prints the time from the trip to the safe command.
+Runs `mrac` at 1 kHz through the sim driver with the other core idle, then busy
+with a spinning process pinned to it, and prints the loop period error
+(|period - 1 ms|) p50 / p99 / p99.9 / max and the late-cycle rate; then trips an
+interlock (a sensor dropout) several times and prints the time from the trip to the
+safe command.
+
+Beside each loop figure it prints the machine's own floor: the same pacer, at the same
+priority on the same core, with nothing to do.  The two alternate in short rounds so
+that both see the same weather of a shared virtual machine; the ratio says what the
+loop adds to what the machine does anyway.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
+import os
 import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +31,8 @@ import numpy as np
 from ..control.registry import controller_spec
 from ..hw.sim import SimDriver, SimFault
 from ..rig.recipe import load_rig
-from ..run.loop import StopRequest, run_live
+from ..hw.pacing import SleepSpinPacer
+from ..run.loop import StopRequest, _realtime_priority, run_live
 from ..sim.scenario import load_scenario
 
 
@@ -35,28 +45,75 @@ def one_run(seconds: float, d: Path, faults=(), name="run.mcap"):
     return out, drv
 
 
-def stats(outcome, dt=1e-3) -> str:
-    t = outcome.timing
-    err = np.abs(t[1:, 1] - dt) * 1e6
-    late = outcome.late_cycles
-    n = outcome.samples
-    return (f"p50 {np.percentile(err, 50):6.1f} us  p99 {np.percentile(err, 99):6.1f} us  "
-            f"p99.9 {np.percentile(err, 99.9):7.1f} us  max {err.max():8.1f} us  late {late} of {n} cycles "
-            f"({late / n * 100:.3f} %)  compute p99 {np.percentile(t[:, 3], 99) * 1e6:.0f} us")
+def bare_pacer(seconds: float, dt=1e-3) -> np.ndarray:
+    """Timing rows (t, period, ..., late, missed) of the pacer alone, set up as run_live sets up."""
+    restore = _realtime_priority()
+    gc.disable()
+    try:
+        pacer, rows, t_prev = SleepSpinPacer(), [], None
+        pacer.start(dt)
+        while True:
+            cycle = pacer.wait()
+            now = time.perf_counter()
+            if cycle.t_s >= seconds:
+                break
+            rows.append((cycle.t_s, now - t_prev if t_prev is not None else dt, 0.0, 0.0, float(cycle.late),
+                         float(cycle.missed)))
+            t_prev = now
+    finally:
+        gc.enable()
+        restore()
+    return np.array(rows)
+
+
+def summarise(timing: np.ndarray, dt=1e-3) -> dict:
+    err = np.abs(timing[1:, 1] - dt) * 1e6
+    late = int(timing[:, 4].sum() + timing[:, 5].sum())  # as the interlocks count: late flags + missed periods
+    return {"p50": np.percentile(err, 50), "p99": np.percentile(err, 99), "p999": np.percentile(err, 99.9),
+            "max": err.max(), "late": late, "n": len(timing), "compute_p99": np.percentile(timing[:, 3], 99) * 1e6}
+
+
+def line(label: str, s: dict, compute=True) -> str:
+    text = (f"  {label:<30s} p50 {s['p50']:6.1f} us  p99 {s['p99']:6.1f} us  p99.9 {s['p999']:7.1f} us  "
+            f"max {s['max']:8.1f} us  late {s['late']} of {s['n']} ({s['late'] / s['n'] * 100:.3f} %)")
+    return text + (f"  compute p99 {s['compute_p99']:.0f} us" if compute else "")
+
+
+def alternate(seconds: float, rounds: int, d: Path, tag: str) -> tuple[dict, dict]:
+    """`rounds` pairs of (bare pacer, full loop), seconds/rounds each; the rows of each pooled."""
+    floor, loop, stops = [], [], []
+    for i in range(rounds):
+        floor.append(bare_pacer(seconds / rounds))
+        out, _ = one_run(seconds / rounds, d, name=f"{tag}{i}.mcap")
+        loop.append(out.timing)
+        if out.exit_status != "success":  # e.g. the recipe's 25-consecutive-late-cycles interlock
+            stops.append(f"round {i + 1} stopped at {out.samples} cycles: {out.reason}")
+    loop_stats = summarise(np.vstack(loop))
+    loop_stats["stops"] = stops
+    return summarise(np.vstack(floor)), loop_stats
+
+
+def _spinner() -> subprocess.Popen:
+    """A busy process on every core but the loop's (the loop takes the last one)."""
+    cpus = sorted(os.sched_getaffinity(0))
+    others = set(cpus[:-1]) or set(cpus)
+    return subprocess.Popen([sys.executable, "-c", "while True: pass"],
+                            preexec_fn=lambda: os.sched_setaffinity(0, others))
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--trips", type=int, default=7)
+    ap.add_argument("--rounds", type=int, default=4, help="alternations of bare pacer and loop per condition")
     a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         one_run(0.5, d, name="warm.mcap")  # load the compiled kernels
-        idle, _ = one_run(a.seconds, d, name="idle.mcap")
-        busy_proc = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        idle_floor, idle = alternate(a.seconds, a.rounds, d, "idle")
+        busy_proc = _spinner()
         try:
-            busy, _ = one_run(a.seconds, d, name="busy.mcap")
+            busy_floor, busy = alternate(a.seconds, a.rounds, d, "busy")
         finally:
             busy_proc.kill()
         latencies, delays = [], []
@@ -64,9 +121,15 @@ def main(argv: list[str] | None = None) -> None:
             out, drv = one_run(1.0, d, [SimFault("nan", 0.3, "position")], name=f"trip{i}.mcap")
             latencies.append(out.trip_latency_s)
             delays.append(drv.last_written[-1][0] - 0.3)
-    print(f"1 kHz loop on the sim driver, {a.seconds:g} s each (period error = |period - 1 ms|):")
-    print(f"  other core idle: {stats(idle)}")
-    print(f"  other core busy: {stats(busy)}")
+    print(f"1 kHz on the sim driver, {a.seconds:g} s per row in {a.rounds} alternating rounds "
+          f"(period error = |period - 1 ms|; late = > 20 % of a period after the deadline, or missed):")
+    for cond, floor, loop in (("idle", idle_floor, idle), ("busy", busy_floor, busy)):
+        print(line(f"other core {cond}, bare pacer", floor, compute=False))
+        print(line(f"other core {cond}, mrac loop", loop))
+        for stop in loop.get("stops", []):
+            print(f"  {'':30s} {stop}")
+        print(f"  {'':30s} loop / bare pacer: p99 x{loop['p99'] / max(floor['p99'], 1e-9):.2f}, "
+              f"late x{(loop['late'] / loop['n']) / max(floor['late'] / floor['n'], 1e-9):.2f}")
     print(f"interlock trip (position sensor dropout), {a.trips} runs: detection -> safe command written "
           f"median {statistics.median(latencies) * 1e6:.0f} us, max {max(latencies) * 1e6:.0f} us; "
           f"fault onset -> safe command median {statistics.median(delays) * 1e3:.2f} ms, "

@@ -191,6 +191,7 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
     # warm up every compiled kernel of the control path outside the paced loop
     warm = np.full(len(names), 0.0)
     volts_to_si(warm, table, raw)
+    Interlocks(rig, names).check(warm, pipe.update(raw, 0.0, dt), False, 0)  # a throwaway: state untouched
     controller.step(pipe.update(raw, 0.0, dt).copy(), dt)
     controller.reset()
     pipe.reset()
