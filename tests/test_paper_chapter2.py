@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from pneumactl.analyze.metrics import frequency_response, step_metrics, tracking_error, value_before_after
+from pneumactl.rig.recipe import load_rig
 from pneumactl.sim.engine import build, simulate
 from pneumactl.sim.scenario import load_scenario
 
@@ -161,9 +162,12 @@ def test_lyapunov_function_of_eq28_decreases():
 
 def test_step_halving_changes_the_metrics_by_less_than_half_a_percent():
     """200 us RK4 sub-steps (5 kHz) against 100 us: rise times, tracking errors and the force
-    response change by < 0.5 %.  Noise is off so the runs compare sample by sample.  Where
-    the piston sticks is sensitive to the whole trajectory (the adaptation differs by tiny
-    amounts), so steady-state errors are held to 10 um, a tenth of the paper's 0.1 mm."""
+    response change by < 0.5 %.  Noise is off so the runs compare sample by sample.
+    Steady-state errors are read through the 16-bit potentiometer channel, in steps of one
+    ADC code (3.05 um of stroke), and where the piston sticks within a few codes depends on
+    the whole trajectory, not on the step: at 5, 10, 20 and 40 kHz the plateaus differ by
+    0-2 codes with no trend.  So they are held to 2 codes (6.1 um, 6 % of the paper's 0.1 mm)
+    instead of a relative 0.5 %."""
     def metrics_at(rate_khz):
         common = [f"plant.substep_rate_khz={rate_khz}", "plant.sensor_noise=false"]
         steps = _steps(run("step-60mm", *common), after_s=0.0)
@@ -175,11 +179,13 @@ def test_step_halving_changes_the_metrics_by_less_than_half_a_percent():
                                 force.column("/rig/state", "f_a_n"), 20.0, 0.2)
         return steps, tr, fr
 
+    pot = load_rig("festo-slt16").sensors["position"]
+    code_m = pot.lsb_v * abs(pot.si_per_volt)  # one ADC code of the position channel, in metres
     s5, tr5, fr5 = metrics_at(5)
     s10, tr10, fr10 = metrics_at(10)
     for a, b in zip(s5, s10):
         assert a.rise_time_s == pytest.approx(b.rise_time_s, rel=0.005)
-        assert abs(a.steady_state_error_m - b.steady_state_error_m) <= 10e-6
+        assert abs(a.steady_state_error_m - b.steady_state_error_m) <= 2 * code_m + 1e-9
     assert tr5.rms_error_m == pytest.approx(tr10.rms_error_m, rel=0.005)
     assert tr5.max_error_m == pytest.approx(tr10.max_error_m, rel=0.005)
     assert fr5.amplitude_ratio == pytest.approx(fr10.amplitude_ratio, rel=0.005)
