@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from pneumactl.analyze.log_report import analyze
+from pneumactl.hw.pacing import SleepSpinPacer
 from pneumactl.hw.sim import SimDriver, SimFault
 from pneumactl.log import schemas
 from pneumactl.log.reader import read_log
@@ -36,37 +37,80 @@ def tolerant_rig(tmp_path, text_changes=(), late_limit=1000):
     return p
 
 
-def live(tmp_path, duration_s, faults=(), rig=None, scenario="step-60mm", name="live.mcap", overrides=()):
+class VirtualClock:
+    """Time that passes only when the loop sleeps or looks at the clock (1 us per look, a
+    stand-in for the cycle's compute time): the live path, driver, pacer and writer
+    included, run on a timeline that a loaded test machine cannot stretch."""
+
+    def __init__(self, per_call_s=1e-6):
+        self.t, self.per_call_s = 0.0, per_call_s
+
+    def __call__(self) -> float:
+        self.t += self.per_call_s
+        return self.t
+
+    def sleep(self, seconds: float) -> None:
+        self.t += max(seconds, 0.0)
+
+
+def live(tmp_path, duration_s, faults=(), rig=None, scenario="step-60mm", name="live.mcap", overrides=(),
+         virtual_time=False):
     r = load_rig(rig or tolerant_rig(tmp_path))
     sc = load_scenario(scenario, list(overrides))
     from pneumactl.control.registry import controller_spec
 
     ctrl = controller_spec(sc.controller).build(r, sc.controller_settings, sc.reference)
-    drv = SimDriver(r, x0_m=ctrl.reference_at(0.0), seed=1, faults=list(faults))
-    out = run_live(r, sc, ctrl, drv, tmp_path / name, duration_s, StopRequest())
+    timing = {}
+    if virtual_time:
+        clock = VirtualClock()
+        timing = {"clock": clock, "pacer": SleepSpinPacer(clock=clock, sleep=clock.sleep)}
+    drv = SimDriver(r, x0_m=ctrl.reference_at(0.0), seed=1, faults=list(faults), **timing)
+    out = run_live(r, sc, ctrl, drv, tmp_path / name, duration_s, StopRequest(),
+                   **({"clock": timing["clock"]} if virtual_time else {}))
     return out, drv
 
 
-def test_live_mrac_on_the_sim_driver_tracks_like_the_simulation(tmp_path):
+def _offline_steps(duration_s):
+    res = simulate(build(load_scenario("step-60mm", [f"scenario.duration_s={duration_s}"])))
+    return step_metrics(res.column("/rig/state", "t_s"), res.column("/controller/reference", "x_d_m"),
+                        res.column("/rig/state", "x_m"))
+
+
+def test_live_path_on_virtual_time_tracks_like_the_simulation(tmp_path):
+    """The whole live path (driver in volts, pacer, measurement, interlocks, writer process)
+    on a clock only the loop advances: it must reproduce the offline simulation."""
+    out, drv = live(tmp_path, 5.0, virtual_time=True)
+    assert out.exit_status == "success" and out.samples == 5000 and out.late_cycles == 0, out.reason
+    live_steps = analyze(read_log(out.log_path))["chapter2"]["steps"]
+    sim_steps = _offline_steps(5)
+    assert len(live_steps) == len(sim_steps) == 2
+    for a, b in zip(live_steps, sim_steps):
+        assert a["rise_time_s"] == pytest.approx(b.rise_time_s, rel=0.01)
+        # the two draw their sensor noise differently: within 10 codes (30 um) of the potentiometer
+        assert abs(a["steady_state_error_m"] - b.steady_state_error_m) <= 30e-6
+        assert abs(a["steady_state_error_m"]) <= 0.15e-3  # the first two steps, before the estimates settle
+
+
+def test_live_mrac_on_the_wall_clock(tmp_path):
+    """The same on the wall clock: a loaded test machine loses cycles (the live run then really
+    differs), so this checks the run, its log and its timing accounting, and the rise time
+    within the paper's +-25 % band; accuracy is the virtual-time test's."""
     out, drv = live(tmp_path, 5.0)
     assert out.exit_status == "success" and out.exit_code == 0, out.reason
     log = read_log(out.log_path)
     rep = analyze(log)
     assert rep["general"]["complete"] and rep["general"]["exit_status"] == "success"
     live_steps = rep["chapter2"]["steps"]
-    res = simulate(build(load_scenario("step-60mm", ["scenario.duration_s=5"])))
-    sim_steps = step_metrics(res.column("/rig/state", "t_s"), res.column("/controller/reference", "x_d_m"),
-                             res.column("/rig/state", "x_m"))
+    sim_steps = _offline_steps(5)
     assert len(live_steps) == len(sim_steps) == 2
     for a, b in zip(live_steps, sim_steps):
-        # the simulation's accuracy class: within the paper's own +-25 % band of the offline run (late
-        # cycles on a loaded test machine really change the live run)
         assert a["rise_time_s"] == pytest.approx(b.rise_time_s, rel=0.25)
-        assert abs(a["steady_state_error_m"]) <= 0.25e-3
     timing = log.channels[schemas.TIMING_TOPIC]
     assert timing.fields == ("t_s", "period_s", "wake_error_s", "compute_s", "late", "missed")
     assert int(log.metadata[schemas.RUN_END_METADATA]["late_cycles"]) == int(
         timing.rows[:, 4].sum() + timing.rows[:, 5].sum())
+    # every period of the grid up to the last logged cycle was run or counted missed
+    assert len(timing.rows) + int(timing.rows[:, 5].sum()) == round(timing.rows[-1, 0] * 1000) + 1
     assert drv.last_written[-1][1] == 5.0  # the safe command was the last one written
 
 

@@ -29,12 +29,17 @@ OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA, 
 MESSAGE_HEADER_BYTES = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel, sequence, log and publish time
 
 
-def _length_bytes(n: int) -> np.ndarray:
-    return np.frombuffer(struct.pack("<Q", n), dtype=np.uint8)
+CDR_HEADER_BYTES = 4
 
 
-def _u16_bytes(n: int) -> np.ndarray:
-    return np.frombuffer(struct.pack("<H", n), dtype=np.uint8)
+def record_dtype(n_fields: int) -> np.dtype:
+    """A message record of a float64-only ros2msg channel as a numpy structured type: the
+    record header, then the CDR payload (unaligned, which numpy copies out fine)."""
+    payload = MESSAGE_HEADER_BYTES + CDR_HEADER_BYTES
+    return np.dtype({"names": ["opcode", "length", "channel", "log_time"] + [f"f{i}" for i in range(n_fields)],
+                     "formats": ["u1", "<u8", "<u2", "<u8"] + ["<f8"] * n_fields,
+                     "offsets": [0, 1, 9, 15] + [payload + 8 * i for i in range(n_fields)],
+                     "itemsize": payload + 8 * n_fields})
 
 
 @dataclass
@@ -146,6 +151,11 @@ class _Channel:
     out_rows: np.ndarray | None = None
     out_times: np.ndarray | None = None
     filled: int = 0
+    dtype: np.dtype | None = None  # record_dtype(len(fields)) on the fast path
+
+    def __post_init__(self) -> None:
+        if self.fields is not None:
+            self.dtype = record_dtype(len(self.fields))
 
     def add(self, times: np.ndarray, rows: np.ndarray) -> None:
         """Append a block of rows: into the preallocated arrays while they fit, else to a list."""
@@ -167,31 +177,25 @@ class _Channel:
     def out_fields(self) -> tuple[str, ...]:
         return self.fields if self.select is None else tuple(self.fields[i] for i in self.select)
 
-    def add_records(self, block: np.ndarray) -> None:
-        """Message records of this channel as a (n, record bytes) uint8 array: copy the
-        log times and the selected payload columns straight into the output."""
-        n = len(block)
+    def add_records(self, recs: np.ndarray) -> None:
+        """Message records of this channel (a record_dtype array): copy the log times and the
+        selected payload columns straight into the output."""
+        n = len(recs)
         self.count += n
         if self.select == ():
             return
-        payload = block[:, MESSAGE_HEADER_BYTES + 4:]
-        cols = range(payload.shape[1] // 8) if self.select is None else self.select
+        cols = range(len(self.fields)) if self.select is None else self.select
         if self.expected is not None and not self.parts and self.filled + n <= self.expected:
-            if self.out_rows is None:
-                self.out_rows = np.empty((self.expected, len(cols)))
+            if self.out_rows is None:  # column-major: each field is copied into contiguous memory
+                self.out_rows = np.empty((len(cols), self.expected)).T
                 self.out_times = np.empty(self.expected, dtype="<u8")
             sl = slice(self.filled, self.filled + n)
-            dst = self.out_rows[sl].view(np.uint8).reshape(n, -1)
-            if self.select is None:
-                dst[:] = payload
-            else:
-                for j, c in enumerate(cols):
-                    dst[:, 8 * j:8 * j + 8] = payload[:, 8 * c:8 * c + 8]
-            self.out_times[sl].view(np.uint8).reshape(n, 8)[:] = block[:, 15:23]
+            for j, c in enumerate(cols):
+                self.out_rows[sl, j] = recs[f"f{c}"]
+            self.out_times[sl] = recs["log_time"]
             self.filled += n
             return
-        rows = payload.copy().view("<f8")
-        self.add(block[:, 15:23].copy().view("<u8").ravel(), rows if self.select is None else rows[:, list(cols)])
+        self.add(recs["log_time"].copy(), np.column_stack([recs[f"f{c}"] for c in cols]))
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
         if self.out_rows is not None and not self.parts:
@@ -381,24 +385,24 @@ class _Reader:
             self._scan_chunk(memoryview(records), skip=done)
 
     def _fixed(self, buf: np.ndarray, ch: _Channel, idx: np.ndarray) -> bool:
-        """View the channel's records of this chunk as float64 rows; False if they do not fit."""
-        k = len(ch.fields)
-        rec_len = MESSAGE_HEADER_BYTES + 4 + 8 * k
+        """View the channel's records of this chunk as structured rows; False if they do not fit."""
+        dtype = ch.dtype
+        rec_len = dtype.itemsize
         offs = idx[:, 1].astype(np.int64)
         if len(offs) > 1 and np.any(offs[1:] < offs[:-1]):
             offs = np.sort(offs)
         if offs[0] < 0 or offs[-1] + rec_len > len(buf):
             return False
         n = len(offs)
-        if n == 1 or np.all(np.diff(offs) == rec_len):
-            block = buf[offs[0]:offs[0] + n * rec_len].reshape(n, rec_len)  # contiguous: a view
-        else:
-            block = buf[offs[:, None] + np.arange(rec_len)]  # interleaved with other channels: gather
+        if n == 1 or np.all(np.diff(offs) == rec_len):  # contiguous: a view
+            recs = np.frombuffer(buf, dtype=dtype, count=n, offset=int(offs[0]))
+        else:  # interleaved with other channels: gather
+            recs = buf[offs[:, None] + np.arange(rec_len)].view(dtype).ravel()
         # every record must be a message of this channel with the schema's size
-        if not (np.all(block[:, 0] == OP_MESSAGE) and np.all(block[:, 1:9] == _length_bytes(rec_len - 9))
-                and np.all(block[:, 9:11] == _u16_bytes(ch.id))):
+        if not ((recs["opcode"] == OP_MESSAGE).all() and (recs["length"] == rec_len - 9).all()
+                and (recs["channel"] == ch.id).all()):
             return False
-        ch.add_records(block)
+        ch.add_records(recs)
         return True
 
     def _scan_chunk(self, records: memoryview, skip: set[int], definitions_only: bool = False) -> None:
