@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -106,6 +107,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--decode-seconds", type=float, default=60.0, help="log seconds decoded message by message")
     ap.add_argument("--keep", type=Path, help="write the log here and keep it")
     ap.add_argument("--reuse", type=Path, help="use this log (written by an earlier --keep) instead of writing one")
+    ap.add_argument("--rounds", type=int, default=3, help="alternations of analyze and per-message decoding")
     a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as d:
         if a.reuse:
@@ -120,23 +122,31 @@ def main(argv: list[str] | None = None) -> None:
         all_bytes = n * sum(len(f) for f in CHANNELS.values()) * 8
         # what analyze decodes: its columns of three channels, plus a log-time column each
         decoded_bytes = n * sum(len(c) + 1 for c in NEEDED_COLUMNS.values()) * 8
-        wall, rss = time_analyze(path)
+        walls, rates, rss = [], [], 0.0
+        for _ in range(max(1, a.rounds)):  # alternate, so that both see the same machine
+            wall, peak = time_analyze(path)
+            walls.append(wall)
+            rss = max(rss, peak)
+            dec_wall, dec_count = time_per_message(path, a.decode_seconds)
+            rates.append(dec_count / dec_wall)
+        wall, rate = statistics.median(walls), statistics.median(rates)
         t0 = time.perf_counter()
         full = read_log(path)
         full_s = time.perf_counter() - t0
         del full
-        dec_wall, dec_count = time_per_message(path, a.decode_seconds)
-        rate = dec_count / dec_wall
         total_messages = n * len(CHANNELS)
         projected = total_messages / rate
+        written = f"written in {gen_s:.0f} s" if gen_s == gen_s else "reused"
         print(f"log: {a.minutes:g} min at 1 kHz, {n} samples x {len(CHANNELS)} channels, {size / 1e9:.2f} GB on disk "
-              f"(written in {gen_s:.0f} s)")
-        print(f"pneumactl analyze (new process, --json): {wall:.2f} s wall (target <= 5 s for the hour), peak RSS "
+              f"({written})")
+        print(f"pneumactl analyze (new process, --json), median of {len(walls)} "
+              f"({min(walls):.2f}-{max(walls):.2f} s): {wall:.2f} s wall (target <= 5 s for the hour), peak RSS "
               f"{rss / 1e9:.2f} GB = {rss / decoded_bytes:.2f} x the arrays it decodes ({decoded_bytes / 1e9:.2f} GB: "
               f"the columns its report reads; target <= 3 x)")
         print(f"  reading every field of every channel ({all_bytes / 1e9:.2f} GB of arrays) in-process: {full_s:.2f} s")
-        print(f"  = {total_messages / wall / 1e6:.2f} M messages/s ({n / wall / 1e6:.2f} M samples/s per channel)")
-        print(f"mcap per-message decoding: {rate / 1e3:.0f} k messages/s over the first {a.decode_seconds:g} s of log "
+        print(f"  = {total_messages / full_s / 1e6:.2f} M messages/s ({n / full_s / 1e6:.2f} M samples/s per channel)")
+        print(f"mcap per-message decoding, median of {len(rates)}: {rate / 1e3:.0f} k messages/s over the first "
+              f"{a.decode_seconds:g} s of log "
               f"-> {projected:.0f} s for the whole file")
         print(f"analyze is {projected / wall:.0f} x faster than per-message decoding (target >= 10 x)")
 
