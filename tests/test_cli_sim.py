@@ -36,8 +36,9 @@ def test_default_log_path_is_under_runs(runner, app, tmp_path, monkeypatch):
     (["sim", "mrac", "--scenario", "force-20hz"], 2, "is for controller force-smc"),
     (["sim", "pid"], 2, "unknown controller"),
     (["sim", "mrac", "--set", "nonsense"], 2, "expected section.key=value"),
-    (["sim", "mrac", "--set", "controller.kq=1"], 65, "controller.kq: unknown key"),
-    (["sim", "mrac", "--set", "controller.kp=-1"], 65, "controller.kp"),
+    # a bad --set value is the command line's fault (2); the same value in a file is the file's (65, below)
+    (["sim", "mrac", "--set", "controller.kq=1"], 2, "--set 'controller.kq=1': unknown key"),
+    (["sim", "mrac", "--set", "controller.kp=-1"], 2, "--set 'controller.kp=-1': expected a positive number"),
     (["sim", "mrac", "--scenario", "nope"], 65, "no such scenario recipe"),
     (["sim", "mrac", "--rig", "bimba-hopper"], 2, "one 4-way valve"),
 ])
@@ -54,3 +55,13 @@ def test_scenarios_list(runner, app):
     assert {"step-60mm", "step-20mm", "sine-0.5hz", "sine-1hz", "force-1hz", "force-20hz", "payload-step-60mm",
             "payload-sine-0.5hz"} <= names
     assert runner.invoke(app, ["scenarios", "list"]).exit_code == 0
+
+
+def test_a_bad_value_in_a_scenario_file_names_the_file(runner, app, tmp_path):
+    from pneumactl.rig.recipe import recipes_dir
+
+    text = (recipes_dir() / "scenarios" / "step-60mm.toml").read_text().replace("kp = 400", "kp = -400")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    result = runner.invoke(app, ["sim", "mrac", "--scenario", str(bad), "-o", str(tmp_path / "x.mcap")])
+    assert result.exit_code == 65 and f"{bad}: controller.kp: expected a positive number" in result.stderr

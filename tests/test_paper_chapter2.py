@@ -79,6 +79,20 @@ def test_steady_state_error_stays_within_0_1_mm_after_the_payload_change():
         assert abs(s.steady_state_error_m) <= 0.1e-3, s
 
 
+def test_a_step_too_small_for_kp_e_alone_settles_through_the_rest_band_rule():
+    """A 6 mm step: k_p e M = 2.5 N cannot break the piston's Coulomb friction, and by Eq. (34)
+    nothing adapts while it is stuck (sgn x' = 0).  With the scenario's 0.1 mm rest band the
+    Coulomb estimate on the error's side grows until it breaks away, and every step after the
+    first up and down settles to the paper's 0.1 mm; without the rule the piston stays put."""
+    small = ["reference.amplitude_mm=3", "scenario.duration_s=11.66"]  # 7 whole plateaus
+    steps = _steps(run("step-60mm", *small), after_s=FIRST_UP_AND_DOWN_S)
+    assert len(steps) >= 3 and {s.plateau for s in steps} == {"upper", "lower"}
+    for s in steps:
+        assert abs(s.steady_state_error_m) <= 0.1e-3, s
+    stuck = _steps(run("step-60mm", *small, "controller.rest_band_mm=1000"), after_s=FIRST_UP_AND_DOWN_S)
+    assert max(abs(s.steady_state_error_m) for s in stuck) > 5e-3  # a whole 6 mm step not made
+
+
 @pytest.mark.parametrize("name, frequency_hz", [("force-1hz", 1.0), ("force-20hz", 20.0)])
 def test_force_tracking_with_the_rod_fixed(name, frequency_hz):
     res = run(name)

@@ -6,6 +6,12 @@ The outer loop asks the sliding-mode force loop (Eq. 11-16) for
 
 plus gravity compensation at a configurable mass, and adapts the three friction
 estimates with p_hat' = Gamma H^T M^-1 e1, e1 = e' + eta e (Eq. 33-34).
+
+Beyond the paper (each a scenario setting): sat1/sat2 switch only beyond a velocity
+threshold, so sensor noise at rest neither flips the Coulomb terms nor drives the
+adaptation; and a piston stuck on a plateau with |e| above a rest band pushes (and
+adapts the Coulomb estimate) the way the error asks, so that a step too small for
+k_p e alone to break friction still settles.
 """
 
 from __future__ import annotations
@@ -20,7 +26,8 @@ from .references import evaluate, reference_params
 from .smc_force import commanded_mass_flows, force_loop_params, smc_area, valve_lookup
 
 # outer-loop parameters
-(M_MODEL, KP, KV, ETA, GAMMA_V, GAMMA_CPOS, GAMMA_CNEG, GRAVITY_FORCE, W_FDOT, V_THRESHOLD, N_MRAC_PARAM) = range(11)
+(M_MODEL, KP, KV, ETA, GAMMA_V, GAMMA_CPOS, GAMMA_CNEG, GRAVITY_FORCE, W_FDOT, V_THRESHOLD, REST_BAND,
+ N_MRAC_PARAM) = range(12)
 # state
 (F_V_HAT, F_CPOS_HAT, F_CNEG_HAT, F_D_PREV, FDOT_D, STARTED, N_MRAC_STATE) = range(7)
 
@@ -45,6 +52,7 @@ def mrac_step(t, dt, meas, prm, force_prm, ref, state, lut_u, lut_a, terms, ref_
     e = ref_out[0] - x  # e = x_d - x, Eq. (18), ch. II
     edot = ref_out[1] - xdot
     moving = _direction(xdot, prm[V_THRESHOLD])
+    adapt = abs(moving)  # (no adaptation at rest, but for a breakaway below)
     if moving != 0.0:
         sat1 = max(moving, 0.0)  # sat1[sgn(x')] >= 0, Eq. (2), ch. II
         sat2 = min(moving, 0.0)  # sat2[sgn(x')] <= 0
@@ -53,6 +61,13 @@ def mrac_step(t, dt, meas, prm, force_prm, ref, state, lut_u, lut_a, terms, ref_
         # reference asks, so the piston breaks away at once instead of waiting for k_p e
         sat1 = 1.0 if ref_out[1] > 0.0 else 0.0
         sat2 = -1.0 if ref_out[1] < 0.0 else 0.0
+    elif abs(e) > prm[REST_BAND]:
+        # stuck on a plateau outside the rest band (a step too small for k_p e alone to break
+        # away): push the way the error asks and let that side's Coulomb estimate grow by
+        # Eq. (34) until the piston moves -- integral action, bounded to outside the band
+        sat1 = 1.0 if e > 0.0 else 0.0
+        sat2 = -1.0 if e < 0.0 else 0.0
+        adapt = 1.0
     else:
         # at rest on a plateau: the mean of sgn(x') under symmetric velocity noise, which is
         # what the paper's unthresholded sgn averages to; the two estimates' difference then
@@ -80,8 +95,8 @@ def mrac_step(t, dt, meas, prm, force_prm, ref, state, lut_u, lut_a, terms, ref_
     terms[T_MDA], terms[T_MDB] = mdot_a, mdot_b
     # adaptation, Eq. (34), ch. II (explicit Euler over the control period)
     state[F_V_HAT] += dt * prm[GAMMA_V] * xdot * abs(moving) * e1 / m  # (no adaptation at rest)
-    state[F_CPOS_HAT] += dt * prm[GAMMA_CPOS] * sat1 * abs(moving) * e1 / m
-    state[F_CNEG_HAT] += dt * prm[GAMMA_CNEG] * sat2 * abs(moving) * e1 / m
+    state[F_CPOS_HAT] += dt * prm[GAMMA_CPOS] * sat1 * adapt * e1 / m
+    state[F_CNEG_HAT] += dt * prm[GAMMA_CNEG] * sat2 * adapt * e1 / m
     return u_v
 
 
@@ -101,7 +116,7 @@ class MRAC:
                  gamma_coulomb_neg: float, model_mass_kg: float, gravity_comp_mass_kg: float,
                  f_v_hat0_n_s_m: float, f_cpos_hat0_n: float, f_cneg_hat0_n: float, kappa_m2: float, phi_n: float,
                  fdot_filter_hz: float, velocity_threshold_m_s: float, reference_kind: str, reference_offset_m: float,
-                 reference_amplitude_m: float, reference_frequency_hz: float):
+                 reference_amplitude_m: float, reference_frequency_hz: float, rest_band_m: float = math.inf):
         if min(kp, kv, eta, model_mass_kg) <= 0:
             raise ValueError("kp, kv, eta and the model mass must be positive (Eq. 18, 25)")
         self.settings = dict(kp=kp, kv=kv, eta=eta, gamma_viscous=gamma_viscous, gamma_coulomb_pos=gamma_coulomb_pos,
@@ -109,7 +124,7 @@ class MRAC:
                              gravity_comp_mass_kg=gravity_comp_mass_kg, f_v_hat0_n_s_m=f_v_hat0_n_s_m,
                              f_cpos_hat0_n=f_cpos_hat0_n, f_cneg_hat0_n=f_cneg_hat0_n, kappa_m2=kappa_m2, phi_n=phi_n,
                              fdot_filter_hz=fdot_filter_hz, velocity_threshold_m_s=velocity_threshold_m_s,
-                             reference_kind=reference_kind,
+                             rest_band_m=rest_band_m, reference_kind=reference_kind,
                              reference_offset_m=reference_offset_m, reference_amplitude_m=reference_amplitude_m,
                              reference_frequency_hz=reference_frequency_hz)
         self.params = np.zeros(N_MRAC_PARAM)
@@ -120,6 +135,7 @@ class MRAC:
         self.params[GRAVITY_FORCE] = gravity_comp_mass_kg * rig.gravity_along_x_m_s2
         self.params[W_FDOT] = 2.0 * math.pi * fdot_filter_hz
         self.params[V_THRESHOLD] = velocity_threshold_m_s
+        self.params[REST_BAND] = rest_band_m  # inf: the paper's law, no breakaway rule
         self.force_params = force_loop_params(rig, kappa_m2, phi_n)
         self.reference = reference_params(reference_kind, reference_offset_m, reference_amplitude_m,
                                           reference_frequency_hz)

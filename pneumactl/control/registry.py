@@ -3,6 +3,7 @@ schema of their [controller] settings (gains in the scenario recipe)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -27,6 +28,7 @@ def _build_mrac(rig, s: dict, ref: dict):
                 f_v_hat0_n_s_m=s["f_v_hat0"], f_cpos_hat0_n=s["f_cpos_hat0"], f_cneg_hat0_n=s["f_cneg_hat0"],
                 kappa_m2=s["kappa"], phi_n=s["phi"], fdot_filter_hz=s["fdot_filter"],
                 velocity_threshold_m_s=s["velocity_threshold"],
+                rest_band_m=math.inf if s.get("rest_band") is None else s["rest_band"],
                 reference_kind=ref["kind"], reference_offset_m=ref["offset"], reference_amplitude_m=ref["amplitude"],
                 reference_frequency_hz=ref["frequency"])
 
@@ -56,6 +58,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             positive("model_mass", "mass"), non_negative("gravity_comp_mass", "mass"),
             Q("f_v_hat0", "damping"), Q("f_cpos_hat0", "force"), Q("f_cneg_hat0", "force"),
             *_FORCE_LOOP, positive("fdot_filter", "frequency"), non_negative("velocity_threshold", "velocity"),
+            non_negative("rest_band", "length", required=False),  # absent: no breakaway rule at rest
         )),
         _build_mrac),
     "force-smc": ControllerSpec(

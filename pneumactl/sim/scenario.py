@@ -67,8 +67,10 @@ def _parse_value(text: str):
         return text  # a bare word is a string
 
 
-def apply_overrides(doc, overrides: list[str], path) -> None:
-    """``section.key=value`` or ``section.N.key=value`` (N indexes [[event]] tables)."""
+def apply_overrides(doc, overrides: list[str], path) -> dict[str, str]:
+    """``section.key=value`` or ``section.N.key=value`` (N indexes [[event]] tables).
+    Returns the recipe key of each override (as a RecipeError names it) -> the --set text."""
+    applied = {}
     for item in overrides:
         if "=" not in item:
             raise UsageError(f"--set {item!r}: expected section.key=value")
@@ -85,6 +87,9 @@ def apply_overrides(doc, overrides: list[str], path) -> None:
             except (ValueError, IndexError, TypeError):
                 raise UsageError(f"--set {item!r}: no [[{parts[0]}]] number {parts[1]}") from None
         node[parts[-1]] = _parse_value(raw.strip())
+        key = f"{parts[0]}[{parts[1]}].{parts[2]}" if len(parts) == 3 else dotted.strip()
+        applied[key] = item
+    return applied
 
 
 def load_scenario(name_or_path: str | Path, overrides: list[str] | None = None) -> Scenario:
@@ -94,7 +99,20 @@ def load_scenario(name_or_path: str | Path, overrides: list[str] | None = None) 
 
     path = _resolve(name_or_path, "scenarios")
     doc = read_toml(path)
-    apply_overrides(doc, overrides or [], path)
+    applied = apply_overrides(doc, overrides or [], path)
+    try:
+        return _scenario(path, doc)
+    except RecipeError as exc:
+        if exc.key in applied:  # the bad value came from the command line, not the file
+            raise UsageError(f"--set {applied[exc.key]!r}: {exc.expected}") from None
+        raise
+
+
+def _scenario(path: Path, doc) -> Scenario:
+    import tomlkit
+
+    from ..control.registry import CONTROLLERS
+
     controller = doc.get("scenario", {}).get("controller") if hasattr(doc.get("scenario", {}), "get") else None
     if controller not in CONTROLLERS:
         raise RecipeError(path, "scenario.controller", f"expected one of {', '.join(CONTROLLERS)}, got {controller!r}")
