@@ -120,7 +120,7 @@ def _force_limit_rig(tmp_path):
 
 def test_position_interlock(tmp_path):
     # the reference asks for +50 mm, past the 48 mm limit: the run stops on the way there
-    out, drv = live(tmp_path, 3.0, overrides=["reference.offset_mm=20"])
+    out, drv = live(tmp_path, 3.0, overrides=["reference.offset_mm=20"], virtual_time=True)
     assert out.exit_code == 1 and "position" in out.reason and "outside the limits" in out.reason
     t_safe, volts, reads = drv.last_written[-1]
     assert volts == 5.0
@@ -144,7 +144,8 @@ FAULTS = [
 @pytest.mark.parametrize("name, faults, text", FAULTS, ids=[f[0] for f in FAULTS])
 def test_interlocks_trip_to_safe_within_two_cycles(tmp_path, name, faults, text):
     rig = tolerant_rig(tmp_path, late_limit=100 if name == "late" else 1000)  # a 250 ms stall is 250 missed cycles
-    out, drv = live(tmp_path, 3.0, faults, rig=rig)
+    # on the virtual clock but for the stall, which must lose real time
+    out, drv = live(tmp_path, 3.0, faults, rig=rig, virtual_time=name != "late")
     assert out.exit_status == "fail" and out.exit_code == 1 and text in out.reason
     t_safe, volts, reads = drv.last_written[-1]
     assert volts == 5.0
@@ -168,7 +169,8 @@ def test_interlocks_trip_to_safe_within_two_cycles(tmp_path, name, faults, text)
 
 
 def test_force_interlock(tmp_path):
-    out, drv = live(tmp_path, 3.0, [SimFault("offset", 0.5, "pressure_a", 3.0)], rig=_force_limit_rig(tmp_path))
+    out, drv = live(tmp_path, 3.0, [SimFault("offset", 0.5, "pressure_a", 3.0)], rig=_force_limit_rig(tmp_path),
+                    virtual_time=True)
     assert out.exit_code == 1 and "actuator force" in out.reason
     assert drv.last_written[-1][1] == 5.0 and drv.first_fault_read == drv.last_written[-1][2] == out.samples + 1
 
