@@ -61,6 +61,27 @@ def test_first_order_step_closed_form(runner, app, tmp_path):
     assert rep["general"]["complete"] and rep["general"]["samples"] == len(t)
 
 
+def test_a_last_plateau_cut_short_is_not_reported(runner, app, tmp_path):
+    """Steps at 1, 2 and 2.9 s in 3 s of data: the last plateau lasts 0.1 s (a run stopped
+    mid-transient), so only the first two steps are reported."""
+    from pneumactl.analyze.metrics import step_metrics
+
+    tau = 0.05
+    t = np.arange(0, 3.0, 1e-3)
+    edges = [1.0, 2.0, 2.9]
+    x_d = np.select([t >= 2.9, t >= 2.0, t >= 1.0], [0.03, -0.03, 0.03], -0.03)
+    x = x_d.copy()
+    for k, t0 in enumerate(edges):  # first-order towards each new level
+        seg = (t >= t0) & (t < (edges[k + 1] if k + 1 < len(edges) else 9))
+        x[seg] = x_d[seg] - 2 * x_d[seg] * np.exp(-(t[seg] - t0) / tau)
+    steps = step_metrics(t, x_d, x)
+    assert [round(s.t_step_s, 3) for s in steps] == [1.0, 2.0]
+    # closed form: what is left of the 60 mm step over each plateau's last fifth (from 0.72 s on)
+    assert all(abs(s.steady_state_error_m) < 0.06 * math.exp(-0.7 / tau) for s in steps)
+    rep_steps = step_metrics(t[t < 2.95], x_d[t < 2.95], x[t < 2.95])
+    assert len(rep_steps) == 2  # the 50 ms plateau is as cut short
+
+
 def test_second_order_step_closed_form(runner, app, tmp_path):
     zeta, wn = 0.3, 40.0
     t = np.arange(0, 3.0, 1e-3)

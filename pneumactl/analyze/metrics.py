@@ -51,10 +51,19 @@ def _first_crossing(t, y, level, rising) -> float:
 
 def step_metrics(t: np.ndarray, reference: np.ndarray, response: np.ndarray, min_jump: float = 1e-4,
                  steady_fraction: float = 0.2) -> list[StepMetrics]:
-    """Metrics of every complete step of a piecewise-constant reference."""
+    """Metrics of every complete step of a piecewise-constant reference.
+
+    A last plateau cut short by the end of the data (shorter than every plateau before it,
+    the first included) is left out: its "steady-state" error would be mid-transient."""
     steps = find_steps(t, reference, min_jump)
     out = []
     bounds = steps + [len(t)]
+    if len(steps) >= 1 and len(t) > 1:
+        dt = float(np.median(np.diff(t)))
+        edges = np.array([t[0], *t[steps], t[-1] + dt])  # in time: a live log may miss samples
+        durations = np.diff(edges)  # of every plateau, the one before the first step included
+        if durations[-1] < durations[:-1].min() - 2.0 * dt:
+            steps = steps[:-1]
     for j, start in enumerate(steps):
         end = bounds[j + 1]
         if end - start < 10:
