@@ -32,7 +32,7 @@ from ..control.registry import controller_spec
 from ..hw.sim import SimDriver, SimFault
 from ..rig.recipe import load_rig
 from ..hw.pacing import SleepSpinPacer
-from ..run.loop import StopRequest, _realtime_priority, run_live
+from ..run.loop import StopRequest, realtime_priority, run_live
 from ..sim.scenario import load_scenario
 
 
@@ -47,7 +47,7 @@ def one_run(seconds: float, d: Path, faults=(), name="run.mcap"):
 
 def bare_pacer(seconds: float, dt=1e-3) -> np.ndarray:
     """Timing rows (t, period, ..., late, missed) of the pacer alone, set up as run_live sets up."""
-    restore = _realtime_priority()
+    restore = realtime_priority()
     gc.disable()
     try:
         pacer, rows, t_prev = SleepSpinPacer(), [], None

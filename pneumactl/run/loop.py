@@ -49,7 +49,7 @@ class LiveOutcome:
     timing: np.ndarray = field(default_factory=lambda: np.zeros((0, len(TIMING_FIELDS))))
 
 
-def _realtime_priority() -> callable:
+def realtime_priority() -> callable:
     """Ask the OS for real-time scheduling of this process (SCHED_FIFO) on one core; a
     process without the privilege keeps its normal priority.  Returns the undo."""
     import os
@@ -180,7 +180,7 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
     status, reason, code, latency = "success", "completed", 0, None
     snapshot: dict = {}
     shown = _Display(snapshot) if display else None
-    restore_priority = _realtime_priority()  # after the writer process started: it keeps normal priority
+    restore_priority = realtime_priority()  # after the writer process started: it keeps normal priority
     import gc
 
     gc.collect()
