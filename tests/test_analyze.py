@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
 
 from pneumactl.log import schemas
 from pneumactl.log.writer import RunLogWriter
@@ -235,6 +236,8 @@ def test_recover_round_trip(runner, app, chapter2_logs, tmp_path):
     with fixed.open("rb") as f:
         summary = make_reader(f).get_summary()  # a finished, indexed file
         assert summary is not None and summary.chunk_indexes
+        f.seek(0)
+        assert sum(1 for _ in StreamReader(f, validate_crcs=True).records) > 0  # its CRCs hold
         f.seek(0)
         msgs = [(c.topic, m.log_time, m.data) for _, c, m in make_reader(f).iter_messages(log_time_order=False)]
     with open(src, "rb") as f:

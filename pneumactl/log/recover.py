@@ -36,7 +36,7 @@ class _Collect(reader._Reader):
 
 
 def recover(src: str | Path, dst: str | Path) -> dict:
-    from mcap.writer import CompressionType, Writer
+    from .mcap_file import McapFile
 
     src, dst = Path(src), Path(dst)
     if not src.is_file():
@@ -44,8 +44,7 @@ def recover(src: str | Path, dst: str | Path) -> dict:
     if dst.resolve() == src.resolve():
         raise BadInputFile(f"{dst}: the recovered file must not overwrite the damaged one")
     out = dst.open("wb")
-    writer = Writer(out, chunk_size=256 * 1024, compression=CompressionType.ZSTD, enable_crcs=True,
-                    enable_data_crcs=True)
+    writer = McapFile(out)  # the run-log writer: zstd chunks, chunk and data CRCs, a full summary
     writer.start(profile="ros2", library="pneumactl log recover")
     schema_ids: dict[tuple, int] = {}
     channel_ids: dict[int, int] = {}
