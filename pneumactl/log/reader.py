@@ -22,24 +22,11 @@ import numpy as np
 
 from ..errors import BadInputFile
 from . import schemas
+from .mcap_file import message_dtype
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 1, 2, 3, 4, 5, 6, 7
 OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA, OP_DATA_END = 8, 9, 10, 11, 12, 15
-MESSAGE_HEADER_BYTES = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel, sequence, log and publish time
-
-
-CDR_HEADER_BYTES = 4
-
-
-def record_dtype(n_fields: int) -> np.dtype:
-    """A message record of a float64-only ros2msg channel as a numpy structured type: the
-    record header, then the CDR payload (unaligned, which numpy copies out fine)."""
-    payload = MESSAGE_HEADER_BYTES + CDR_HEADER_BYTES
-    return np.dtype({"names": ["opcode", "length", "channel", "log_time"] + [f"f{i}" for i in range(n_fields)],
-                     "formats": ["u1", "<u8", "<u2", "<u8"] + ["<f8"] * n_fields,
-                     "offsets": [0, 1, 9, 15] + [payload + 8 * i for i in range(n_fields)],
-                     "itemsize": payload + 8 * n_fields})
 
 
 @dataclass
@@ -151,11 +138,11 @@ class _Channel:
     out_rows: np.ndarray | None = None
     out_times: np.ndarray | None = None
     filled: int = 0
-    dtype: np.dtype | None = None  # record_dtype(len(fields)) on the fast path
+    dtype: np.dtype | None = None  # the writer's message_dtype(len(fields)): the fast path's record
 
     def __post_init__(self) -> None:
         if self.fields is not None:
-            self.dtype = record_dtype(len(self.fields))
+            self.dtype = message_dtype(len(self.fields))
 
     def add(self, times: np.ndarray, rows: np.ndarray) -> None:
         """Append a block of rows: into the preallocated arrays while they fit, else to a list."""
@@ -178,24 +165,25 @@ class _Channel:
         return self.fields if self.select is None else tuple(self.fields[i] for i in self.select)
 
     def add_records(self, recs: np.ndarray) -> None:
-        """Message records of this channel (a record_dtype array): copy the log times and the
+        """Message records of this channel (a message_dtype array): copy the log times and the
         selected payload columns straight into the output."""
         n = len(recs)
         self.count += n
         if self.select == ():
             return
         cols = range(len(self.fields)) if self.select is None else self.select
+        data = recs["data"]  # (n, fields) float64, unaligned view into the chunk
         if self.expected is not None and not self.parts and self.filled + n <= self.expected:
             if self.out_rows is None:  # column-major: each field is copied into contiguous memory
                 self.out_rows = np.empty((len(cols), self.expected)).T
                 self.out_times = np.empty(self.expected, dtype="<u8")
             sl = slice(self.filled, self.filled + n)
             for j, c in enumerate(cols):
-                self.out_rows[sl, j] = recs[f"f{c}"]
+                self.out_rows[sl, j] = data[:, c]
             self.out_times[sl] = recs["log_time"]
             self.filled += n
             return
-        self.add(recs["log_time"].copy(), np.column_stack([recs[f"f{c}"] for c in cols]))
+        self.add(recs["log_time"].copy(), data[:, list(cols)])
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
         if self.out_rows is not None and not self.parts:
@@ -399,7 +387,7 @@ class _Reader:
         else:  # interleaved with other channels: gather
             recs = buf[offs[:, None] + np.arange(rec_len)].view(dtype).ravel()
         # every record must be a message of this channel with the schema's size
-        if not ((recs["opcode"] == OP_MESSAGE).all() and (recs["length"] == rec_len - 9).all()
+        if not ((recs["op"] == OP_MESSAGE).all() and (recs["len"] == rec_len - 9).all()
                 and (recs["channel"] == ch.id).all()):
             return False
         ch.add_records(recs)
