@@ -1,334 +1,323 @@
-"""The vendor adapters against stand-ins of the APIs they call: each stand-in module
-records its calls, so the tests check what is called, with which arguments, in
-which order — including the NI watchdog and the safe writes at the end."""
+"""The vendor adapters against the vendors' own packages (nidaqmx, labjack-ljm, uldaq),
+with only the native layer underneath replaced (tests/vendor_devices.py).  Each test
+says what the real device would do and checks the adapter's answer."""
 
-import enum
 import sys
-import types
 
 import numpy as np
 import pytest
 
+from pneumactl.errors import UsageError
 from pneumactl.hw.base import HardwareUnavailable
 from pneumactl.hw.factory import make_driver
-from pneumactl.rig.recipe import load_rig
+from pneumactl.physics.valves import SolenoidState
+from pneumactl.rig.recipe import load_rig, recipes_dir
+from vendor_devices import LjmLibrary, NiBoard, UlLibrary, import_uldaq_with, restore_uldaq, uldaq_modules
 
 
-class Calls(list):
-    def names(self):
-        return [c[0] for c in self]
+@pytest.fixture(autouse=True)
+def _uldaq_imported_over_a_stand_in_is_forgotten():
+    saved = uldaq_modules()
+    yield
+    restore_uldaq(saved)
 
 
-# --- nidaqmx -------------------------------------------------------------------
-
-
-def fake_nidaqmx(calls: Calls, missed_at: set[int] = frozenset()):
-    mod = types.ModuleType("nidaqmx")
-    constants = types.ModuleType("nidaqmx.constants")
-    errors = types.ModuleType("nidaqmx.errors")
-    system = types.ModuleType("nidaqmx.system")
-    watchdog = types.ModuleType("nidaqmx.system.watchdog")
-
-    class AcquisitionType(enum.Enum):
-        HW_TIMED_SINGLE_POINT = 12522
-
-    class WatchdogAOExpirState(enum.Enum):
-        VOLTAGE = 10322
-
-    class DaqError(Exception):
-        def __init__(self, msg, error_code):
-            super().__init__(msg)
-            self.error_code = error_code
-
-    constants.AcquisitionType, constants.WatchdogAOExpirState = AcquisitionType, WatchdogAOExpirState
-    errors.DaqError = DaqError
-
-    class Chans:
-        def __init__(self, task, kind):
-            self.task, self.kind = task, kind
-
-        def add_ai_voltage_chan(self, chan, min_val, max_val):
-            calls.append(("add_ai_voltage_chan", self.task.name, chan, min_val, max_val))
-            self.task.n += 1
-
-        def add_ao_voltage_chan(self, chan, min_val, max_val):
-            calls.append(("add_ao_voltage_chan", self.task.name, chan, min_val, max_val))
-
-        def add_do_chan(self, lines):
-            calls.append(("add_do_chan", self.task.name, lines))
-
-    class Timing:
-        def __init__(self, task):
-            self.task = task
-
-        def cfg_samp_clk_timing(self, rate, sample_mode):
-            calls.append(("cfg_samp_clk_timing", self.task.name, rate, sample_mode))
-
-    class InStream:
-        def __init__(self, task):
-            self.task = task
-
-        @property
-        def total_samp_per_chan_acquired(self):
-            # the board skips one sample clock after the third cycle
-            return self.task.cycle + (1 if self.task.cycle >= 4 else 0)
-
-    class Task:
-        def __init__(self, name=""):
-            self.name, self.n, self.cycle = name, 0, 0
-            self.in_stream = InStream(self)
-            calls.append(("Task", name))
-            self.ai_channels = self.ao_channels = self.do_channels = Chans(self, "")
-            self.timing = Timing(self)
-
-        def start(self):
-            calls.append(("start", self.name))
-
-        def wait_for_next_sample_clock(self, timeout):
-            self.cycle += 1
-            calls.append(("wait_for_next_sample_clock", self.name))
-            if self.cycle in missed_at:
-                raise DaqError("missed", -209802)
-            return False
-
-        def read(self):
-            calls.append(("read", self.name))
-            return [5.0, 2.0, 2.0][:self.n]  # mid-stroke, 2 bar gauge in both chambers
-
-        def write(self, values):
-            calls.append(("write", self.name, list(values)))
-
-        def close(self):
-            calls.append(("close", self.name))
-
-    class AOExpirationState:
-        def __init__(self, physical_channel, expiration_state, output_type):
-            self.physical_channel, self.expiration_state, self.output_type = (physical_channel, expiration_state,
-                                                                              output_type)
-
-    class WatchdogTask:
-        def __init__(self, device_name, timeout):
-            calls.append(("WatchdogTask", device_name, timeout))
-
-        def cfg_watchdog_ao_expir_states(self, states):
-            calls.append(("cfg_watchdog_ao_expir_states",
-                          [(s.physical_channel, s.expiration_state, s.output_type.name) for s in states]))
-
-        def start(self):
-            calls.append(("watchdog.start",))
-
-        def reset_timer(self):
-            calls.append(("watchdog.reset_timer",))
-
-        def close(self):
-            calls.append(("watchdog.close",))
-
-    mod.Task, mod.constants, mod.errors, mod.system = Task, constants, errors, system
-    watchdog.WatchdogTask, watchdog.AOExpirationState = WatchdogTask, AOExpirationState
-    system.watchdog = watchdog
-    return {"nidaqmx": mod, "nidaqmx.constants": constants, "nidaqmx.errors": errors, "nidaqmx.system": system,
-            "nidaqmx.system.watchdog": watchdog}
-
-
-def _cycle(drv, n, command=6.0):
+def _cycles(drv, n, command):
     drv.start(1e-3)
     out = []
     for _ in range(n):
         c = drv.wait()
         out.append((c, drv.read()))
-        drv.write([command])
-    drv.close()
+        drv.write(command)
     return out
 
 
-def test_nidaqmx_call_sequence_with_watchdog(monkeypatch):
-    calls = Calls()
-    for name, m in fake_nidaqmx(calls, missed_at={3}).items():
-        monkeypatch.setitem(sys.modules, name, m)
-    rig = load_rig("festo-slt20")  # AI and AO on the one NI card
-    drv = make_driver("recipe", rig)
-    assert drv.name == "nidaqmx"
+def _rig_with(tmp_path, name, replacements):
+    text = (recipes_dir() / "rigs" / f"{name}.toml").read_text()
+    for old, new in replacements:
+        assert old in text
+        text = text.replace(old, new)
+    p = tmp_path / f"{name}-rewired.toml"
+    p.write_text(text)
+    return load_rig(p)
+
+
+# --- NI-DAQmx -------------------------------------------------------------------------
+
+
+def test_nidaqmx_hwtsp_reads_pace_the_loop_and_the_watchdog_guards_the_valve(monkeypatch):
+    """festo-slt20 (ch. III §4): one PCI-6031E for inputs and the valve's analog output."""
+    board = NiBoard(volts=[5.0, 2.0, 3.0, 4.0])
+    board.install(monkeypatch)
+    rig = load_rig("festo-slt20")
+    drv = make_driver("nidaqmx", rig)
     drv.open()
-    cycles = _cycle(drv, 5)
-    n = calls.names()
-    # configure: AI channels with the recipe's ranges, AO safe before anything runs, watchdog to the safe voltage
-    assert ("add_ai_voltage_chan", "pneumactl-ai", "Dev1/ai0", -10.0, 10.0) in calls
-    assert sum(1 for c in calls if c[0] == "add_ai_voltage_chan") == len(rig.sensors)
-    assert ("add_ao_voltage_chan", "pneumactl-ao", "Dev1/ao0", 0.0, 10.0) in calls
-    assert calls[n.index("write")] == ("write", "pneumactl-ao", [5.0])
-    assert ("WatchdogTask", "Dev1", 0.05) in calls
-    assert ("cfg_watchdog_ao_expir_states", [("Dev1/ao0", 5.0, "VOLTAGE")]) in calls
-    assert n.index("write") < n.index("WatchdogTask") < n.index("cfg_samp_clk_timing")
-    # activate: hardware-timed single point at the control rate, then the watchdog
-    assert ("cfg_samp_clk_timing", "pneumactl-ai", 1000.0, sys.modules["nidaqmx.constants"].AcquisitionType.HW_TIMED_SINGLE_POINT) in calls
-    assert n.index("cfg_samp_clk_timing") < n.index("start") < n.index("watchdog.start")
-    # each cycle: wait for the sample clock, read, write, feed the watchdog
-    loop = n[n.index("watchdog.start") + 1:]
-    assert loop[:4] == ["wait_for_next_sample_clock", "read", "write", "watchdog.reset_timer"]
-    assert [c.late for c, _ in cycles] == [False, False, True, True, False]  # DAQmx's missed clock; a skipped count
-    assert [c.missed for c, _ in cycles] == [0, 0, 0, 1, 0]
-    assert [round(c.t_s, 6) for c, _ in cycles] == [0.0, 0.001, 0.002, 0.004, 0.005]
-    assert np.allclose(cycles[0][1], [5.0, 2.0, 2.0, 5.0][:len(rig.sensors)][:3])
-    # close: safe voltage written, then every task closed
-    tail = calls[-4:]
-    assert tail[0] == ("write", "pneumactl-ao", [5.0])
-    assert [c[0] for c in tail[1:]] == ["watchdog.close", "close", "close"]
+    i = board.interp
+    ai_task = next(h for h, t in board.tasks.items() if t["name"] == "pneumactl-ai")
+    assert board.tasks[ai_task]["ai"] == [rig.sensors[n].channel for n in drv.inputs]  # one task, every sensor
+    assert board.writes("ao")[0] == (5.0,)  # safe before the watchdog or any clock starts
+    assert ("watchdog", "Dev1", 0.05) in board.log
+    assert ("watchdog_ao", "Dev1/ao0", (5.0,)) in board.log
+    assert drv.watchdog.startswith("hardware watchdog on Dev1")
+    cycles = _cycles(drv, 4, [7.5])
+    from nidaqmx.constants import AcquisitionType
+
+    assert board.tasks[ai_task]["mode"] == AcquisitionType.HW_TIMED_SINGLE_POINT.value
+    assert board.tasks[ai_task]["rate"] == 1000.0
+    assert i.read_analog_f64.call_count == 4  # one native read per cycle, and it is the wait
+    assert [c.t_s for c, _ in cycles] == pytest.approx([0.0, 1e-3, 2e-3, 3e-3])
+    assert not any(c.late for c, _ in cycles)
+    np.testing.assert_array_equal(cycles[0][1], [5.0, 2.0, 3.0, 4.0])
+    assert board.writes("ao")[-1] == (7.5,)
+    i.get_read_attribute_uint64.assert_not_called()  # no per-cycle property queries on time
+    assert i.control_watchdog_task.call_count == 4  # reset once per written cycle
+    drv.close()
+    assert board.writes("ao")[-1] == (5.0,)
+    assert {e[1] for e in board.log if e[0] == "clear"} >= {"pneumactl-ai", "pneumactl-ao"}
 
 
-def test_nidaqmx_missing_package_is_hardware_unavailable(monkeypatch):
-    monkeypatch.setitem(sys.modules, "nidaqmx", None)
+@pytest.mark.parametrize("kind", ["error", "warning"])
+def test_nidaqmx_late_read_is_a_late_cycle_with_the_missed_clocks_counted(monkeypatch, kind):
+    """DAQmx reports a read that came after its sample clock: -209800 as an error, or 209800 as
+    a warning where late errors are converted; the board's count says two clocks passed."""
+    board = NiBoard(late={2: (kind, 209800, 2)})
+    board.install(monkeypatch)
     drv = make_driver("nidaqmx", load_rig("festo-slt20"))
-    with pytest.raises(HardwareUnavailable, match=r"pip install 'pneumactl\[ni\]'") as info:
+    drv.open()
+    cycles = _cycles(drv, 4, [6.0])
+    late = [c for c, _ in cycles]
+    assert [c.late for c in late] == [False, False, True, False]
+    assert late[2].missed == 2 and late[2].t_s == pytest.approx(4e-3) and late[3].t_s == pytest.approx(5e-3)
+    assert board.interp.get_read_attribute_uint64.call_count == 1  # asked only for the late cycle
+    if kind == "error":
+        assert np.isnan(cycles[2][1]).all()  # no sample: the dropout interlock decides
+    else:
+        assert np.isfinite(cycles[2][1]).all()  # a warning still delivers the sample
+    drv.close()
+
+
+def test_nidaqmx_other_read_error_is_a_driver_fault(monkeypatch):
+    from pneumactl.hw.base import DriverFault
+
+    board = NiBoard(late={1: ("error", 200279, 0)})  # -200279: samples no longer available
+    board.install(monkeypatch)
+    drv = make_driver("nidaqmx", load_rig("festo-slt20"))
+    drv.open()
+    with pytest.raises(DriverFault, match="NI-DAQmx"):
+        _cycles(drv, 3, [6.0])
+    drv.close()
+    assert board.writes("ao")[-1] == (5.0,)
+
+
+def test_nidaqmx_solenoids_one_channel_per_line(monkeypatch, tmp_path):
+    """The hopper of ch. IV §6: two 3-position solenoids, four DO lines on the PCI-6031E."""
+    from nidaqmx.constants import LineGrouping
+
+    board = NiBoard()
+    board.install(monkeypatch)
+    drv = make_driver("nidaqmx", load_rig("bimba-hopper"))
+    drv.open()
+    do_task = next(t for t in board.tasks.values() if t["name"] == "pneumactl-do")
+    assert do_task["do"] == [(f"Dev1/port0/line{k}", LineGrouping.CHAN_PER_LINE.value) for k in range(4)]
+    assert board.writes("do")[0] == (False, True, False, True)  # both valves exhaust: the recipe's safe state
+    low, high = 10214, 10192  # nidaqmx.constants.Level
+    assert ("watchdog_do", "Dev1/port0/line0:3",  # nidaqmx flattens the four lines
+            (low, high, low, high)) in board.log
+    _cycles(drv, 2, [int(SolenoidState.CHARGE), int(SolenoidState.SEAL)])
+    assert board.writes("do")[-1] == (True, False, False, False)
+    drv.close()
+    assert board.writes("do")[-1] == (False, True, False, True)
+
+
+def test_nidaqmx_device_without_watchdog_runs_and_says_so(monkeypatch):
+    board = NiBoard(watchdog=False)
+    board.install(monkeypatch)
+    drv = make_driver("nidaqmx", load_rig("festo-slt20"))
+    drv.open()
+    assert drv.watchdog.startswith("none: Dev1 refused a watchdog")
+    _cycles(drv, 2, [6.0])
+    board.interp.control_watchdog_task.assert_not_called()
+    drv.close()
+    assert board.writes("ao")[-1] == (5.0,)
+
+
+def test_nidaqmx_open_fails_half_way_and_the_real_error_is_reported(monkeypatch):
+    """The AO task is made, then the AI channel is refused (wrong device): close() must not hide it."""
+    from nidaqmx.errors import DaqError
+
+    board = NiBoard()
+    board.install(monkeypatch)
+    board.interp.create_ai_voltage_chan.side_effect = DaqError("Device identifier is invalid.", -200220)
+    drv = make_driver("nidaqmx", load_rig("festo-slt20"))
+    with pytest.raises(HardwareUnavailable, match="Device identifier is invalid") as info:
         drv.open()
+    assert info.value.exit_code == 69
+    drv.close()  # idempotent after a failed open
+
+
+def test_nidaqmx_runtime_absent_is_exit_69(monkeypatch):
+    NiBoard(present=False).install(monkeypatch)
+    with pytest.raises(HardwareUnavailable, match="Could not find an installation of NI-DAQmx") as info:
+        make_driver("nidaqmx", load_rig("festo-slt20")).open()
     assert info.value.exit_code == 69
 
 
-# --- uldaq ----------------------------------------------------------------------
+def test_nidaqmx_package_missing_is_exit_69(monkeypatch):
+    monkeypatch.setitem(sys.modules, "nidaqmx", None)
+    with pytest.raises(HardwareUnavailable, match=r"pip install 'pneumactl\[ni\]'") as info:
+        make_driver("nidaqmx", load_rig("festo-slt20")).open()
+    assert info.value.exit_code == 69
 
 
-def fake_uldaq(calls: Calls, n_devices=1):
-    mod = types.ModuleType("uldaq")
+def test_nidaqmx_adapter_calling_a_method_the_package_lacks_fails(monkeypatch):
+    """The old adapter's `Task.wait_for_next_sample_clock` does not exist in nidaqmx: with the
+    real package under the test, such a call is an AttributeError, not a green test."""
+    import nidaqmx
 
-    class E(enum.Enum):
-        ANY = 1
-        SINGLE_ENDED = 2
-        BIP10VOLTS = 3
-        UNI10VOLTS = 4
-        DEFAULT = 5
+    board = NiBoard()
+    board.install(monkeypatch)
+    task = nidaqmx.Task("probe")
+    assert not hasattr(task, "wait_for_next_sample_clock")
+    with pytest.raises(AttributeError):
+        board.interp.wait_for_next_sample_clock(task._handle, 1.0)  # nor does its interpreter
 
-    mod.InterfaceType = mod.AiInputMode = mod.Range = mod.AOutFlag = mod.AInFlag = E
 
-    class AO:
-        def a_out(self, channel, rng, flag, value):
-            calls.append(("a_out", channel, rng.name, value))
-
-    class AI:
-        def a_in(self, channel, mode, rng, flag):
-            calls.append(("a_in", channel))
-            return 5.0
-
-    class DaqDevice:
-        def __init__(self, descriptor):
-            calls.append(("DaqDevice", descriptor))
-
-        def connect(self):
-            calls.append(("connect",))
-
-        def get_ao_device(self):
-            return AO()
-
-        def get_ai_device(self):
-            return AI()
-
-        def disconnect(self):
-            calls.append(("disconnect",))
-
-        def release(self):
-            calls.append(("release",))
-
-    mod.DaqDevice = DaqDevice
-    mod.get_daq_device_inventory = lambda interface: [f"device{i}" for i in range(n_devices)]
-    return mod
+# --- the chapter II rig: NI inputs, Measurement Computing outputs ------------------------
 
 
 def test_composite_ni_inputs_and_mcc_outputs_as_on_the_chapter_2_rig(monkeypatch):
-    calls = Calls()
-    for name, m in fake_nidaqmx(calls).items():
-        monkeypatch.setitem(sys.modules, name, m)
-    monkeypatch.setitem(sys.modules, "uldaq", fake_uldaq(calls))
-    rig = load_rig("festo-slt16")  # PCI-6031E in, PCIM-DDA06/16 out (ch. II §5)
-    drv = make_driver("recipe", rig)
+    board, lib = NiBoard(volts=[5.0, 2.0, 3.0]), UlLibrary()
+    board.install(monkeypatch)
+    import_uldaq_with(lib, monkeypatch)
+    drv = make_driver("recipe", load_rig("festo-slt16"))  # PCI-6031E in, PCIM-DDA06/16 out (ch. II §5)
     assert drv.name == "nidaqmx+uldaq"
     drv.open()
-    n = calls.names()
-    assert n.index("connect") < n.index("Task")  # outputs opened (and made safe) before the inputs
-    assert calls[n.index("a_out")] == ("a_out", 0, "UNI10VOLTS", 5.0)
-    _cycle(drv, 3, command=7.5)
-    assert ("a_out", 0, "UNI10VOLTS", 7.5) in calls
-    assert "WatchdogTask" not in n  # no NI analog outputs, so no NI watchdog
-    tail = calls.names()[-6:]
-    assert calls[calls.names().index("disconnect") - 1] == ("a_out", 0, "UNI10VOLTS", 5.0)
-    assert "release" in tail and "close" in tail
+    assert lib.writes()[0] == (0, 1005, 5.0)  # valve closed on the 0-10 V range before any input opens
+    assert drv.watchdog.startswith("none: uldaq")
+    _cycles(drv, 3, [7.5])
+    assert lib.writes()[-1] == (0, 1005, 7.5)
+    board.interp.create_watchdog_timer_task_ex.assert_not_called()  # no NI outputs to guard
+    drv.close()
+    assert lib.writes()[-1] == (0, 1005, 5.0)
+    assert [c[0] for c in lib.calls[-2:]] == ["DisconnectDaqDevice", "ReleaseDaqDevice"]
+
+
+# --- uldaq ------------------------------------------------------------------------------
 
 
 def test_uldaq_board_not_found(monkeypatch):
-    monkeypatch.setitem(sys.modules, "uldaq", fake_uldaq(Calls(), n_devices=0))
+    import_uldaq_with(UlLibrary(devices=0), monkeypatch)
     from pneumactl.hw.uldaq_driver import UldaqDriver
 
-    rig = load_rig("festo-slt16")
     with pytest.raises(HardwareUnavailable, match="board 0 not found"):
-        UldaqDriver(rig, (), ("main",), paced=False).open()
+        UldaqDriver(load_rig("festo-slt16"), (), ("main",), paced=False).open()
 
 
-# --- labjack --------------------------------------------------------------------
+def test_uldaq_board_without_analog_outputs_is_exit_69(monkeypatch):
+    """get_ao_device() returns None on a board without that subsystem."""
+    lib = UlLibrary(has_ao=False)
+    import_uldaq_with(lib, monkeypatch)
+    from pneumactl.hw.uldaq_driver import UldaqDriver
+
+    with pytest.raises(HardwareUnavailable, match="has no analog outputs") as info:
+        UldaqDriver(load_rig("festo-slt16"), (), ("main",), paced=False).open()
+    assert info.value.exit_code == 69
+    assert lib.calls[-1] == ("ReleaseDaqDevice",)
 
 
-def fake_labjack(calls: Calls, skipped_at: set[int] = frozenset()):
-    pkg = types.ModuleType("labjack")
-    ljm = types.ModuleType("labjack.ljm")
-    state = {"i": 0}
-
-    def openS(t, c, i):
-        calls.append(("openS", t, c, i))
-        return 7
-
-    def startInterval(handle, us):
-        calls.append(("startInterval", handle, us))
-
-    def waitForNextInterval(handle):
-        state["i"] += 1
-        calls.append(("waitForNextInterval", handle))
-        return 2 if state["i"] in skipped_at else 0
-
-    def eReadNames(h, n, names):
-        calls.append(("eReadNames", h, n, list(names)))
-        return [5.0] * n
-
-    def eWriteNames(h, n, names, values):
-        calls.append(("eWriteNames", h, n, list(names), list(values)))
-
-    ljm.openS, ljm.startInterval, ljm.waitForNextInterval = openS, startInterval, waitForNextInterval
-    ljm.eReadNames, ljm.eWriteNames = eReadNames, eWriteNames
-    ljm.cleanInterval = lambda handle: calls.append(("cleanInterval", handle))
-    ljm.close = lambda h: calls.append(("close", h))
-    pkg.ljm = ljm
-    return pkg
+def test_uldaq_picks_a_range_the_board_has(monkeypatch, tmp_path):
+    """Inputs on the board's narrowest range covering the sensor (+-10 V here), outputs on 0-10 V;
+    a board offering only +-5 V cannot serve a 0-10 V valve."""
+    rig = _rig_with(tmp_path, "festo-slt16", [('"Dev1/ai0"', '"board0/ai0"'), ('"Dev1/ai1"', '"board0/ai1"'),
+                                              ('"Dev1/ai2"', '"board0/ai2"')])
+    lib = UlLibrary(volts=4.0)
+    import_uldaq_with(lib, monkeypatch)
+    drv = make_driver("uldaq", rig)
+    drv.open()
+    cycles = _cycles(drv, 2, [6.0])
+    np.testing.assert_array_equal(cycles[0][1], [4.0, 4.0, 4.0])
+    assert {c[2] for c in lib.calls if c[0] == "AIn"} == {5}  # BIP10VOLTS
+    drv.close()
+    import_uldaq_with(UlLibrary(ao_ranges=(6,)), monkeypatch)
+    with pytest.raises(HardwareUnavailable, match="no output range"):
+        make_driver("uldaq", rig).open()
 
 
-def test_labjack_call_sequence_and_interval_pacing(monkeypatch, tmp_path):
-    calls = Calls()
-    monkeypatch.setitem(sys.modules, "labjack", fake_labjack(calls, skipped_at={2}))
-    from pneumactl.rig.recipe import recipes_dir
+# --- LabJack LJM ------------------------------------------------------------------------
 
-    text = (recipes_dir() / "rigs" / "festo-slt16.toml").read_text()
-    for old, new in (('"Dev1/ai0"', '"AIN0"'), ('"Dev1/ai1"', '"AIN1"'), ('"Dev1/ai2"', '"AIN2"'),
-                     ('channel = "board0/ao0"', 'channel = "DAC0"')):
-        text = text.replace(old, new)
-    p = tmp_path / "lj.toml"
-    p.write_text(text)
-    rig = load_rig(p)
+
+def _labjack_slt16(tmp_path):
+    return _rig_with(tmp_path, "festo-slt16", [('"Dev1/ai0"', '"AIN0"'), ('"Dev1/ai1"', '"AIN1"'),
+                                               ('"Dev1/ai2"', '"AIN2"'), ('channel = "board0/ao0"', 'channel = "DAC0"'),
+                                               ('driver = "uldaq"', 'driver = "labjack"'),
+                                               ('driver = "nidaqmx"', 'driver = "labjack"')])
+
+
+def test_labjack_interval_pacing_reads_and_writes_through_ljm(monkeypatch, tmp_path):
+    lib = LjmLibrary(skip_at={1: 2})  # the second wait finds two intervals skipped
+    lib.install(monkeypatch)
+    drv = make_driver("labjack", _labjack_slt16(tmp_path))
+    drv.open()
+    assert lib.calls[0] == ("OpenS", b"ANY", b"ANY", b"ANY")
+    assert lib.writes()[0] == (["DAC0"], [5.0])  # safe at open
+    cycles = _cycles(drv, 4, [6.5])
+    assert ("StartInterval", 1, 1000) in lib.calls
+    assert ("eReadNames", ["AIN0", "AIN1", "AIN2"]) in lib.calls
+    np.testing.assert_array_equal(cycles[0][1], [1.0, 2.0, 3.0])
+    assert [c.missed for c, _ in cycles] == [0, 0, 2, 0] and cycles[2][0].late
+    assert cycles[3][0].t_s == pytest.approx(5e-3)
+    drv.close()
+    assert lib.calls[-3:] == [("eWriteNames", ["DAC0"], [5.0]), ("CleanInterval", 1), ("Close", 7)]
+
+
+def test_labjack_drives_solenoid_lines(monkeypatch, tmp_path):
+    rig = _rig_with(tmp_path, "bimba-hopper", [(f'"Dev1/port0/line{k}"', f'"FIO{k}"') for k in range(4)]
+                    + [(f'"Dev1/ai{k}"', f'"AIN{k}"') for k in range(4)] + [('"nidaqmx"', '"labjack"')])
+    lib = LjmLibrary()
+    lib.install(monkeypatch)
     drv = make_driver("labjack", rig)
     drv.open()
-    cycles = _cycle(drv, 3, command=6.5)
-    n = calls.names()
-    assert calls[0] == ("openS", "ANY", "ANY", "ANY")
-    assert calls[1] == ("eWriteNames", 7, 1, ["DAC0"], [5.0])  # safe at open
-    assert ("startInterval", 1, 1000) in calls
-    assert ("eReadNames", 7, 3, ["AIN0", "AIN1", "AIN2"]) in calls
-    assert ("eWriteNames", 7, 1, ["DAC0"], [6.5]) in calls
-    assert [c.missed for c, _ in cycles] == [0, 2, 0] and cycles[1][0].late
-    assert calls[-3:] == [("eWriteNames", 7, 1, ["DAC0"], [5.0]), ("cleanInterval", 1), ("close", 7)]
-
-
-def test_labjack_drives_solenoid_lines(monkeypatch):
-    calls = Calls()
-    monkeypatch.setitem(sys.modules, "labjack", fake_labjack(calls))
-    from pneumactl.physics.valves import SolenoidState
-
-    rig = load_rig("bimba-hopper")
-    drv = make_driver("labjack", rig)
-    drv.open()
-    assert calls[1] == ("eWriteNames", 7, 4, ["Dev1/port0/line0", "Dev1/port0/line1", "Dev1/port0/line2",
-                                               "Dev1/port0/line3"], [0.0, 1.0, 0.0, 1.0])  # both exhaust: safe
+    assert lib.writes()[0] == (["FIO0", "FIO1", "FIO2", "FIO3"], [0.0, 1.0, 0.0, 1.0])  # both exhaust: safe
     drv.write([int(SolenoidState.CHARGE), int(SolenoidState.SEAL)])
-    assert calls[-1][4] == [1.0, 0.0, 0.0, 0.0]
+    assert lib.writes()[-1] == (["FIO0", "FIO1", "FIO2", "FIO3"], [1.0, 0.0, 0.0, 0.0])
+    drv.close()
+
+
+def test_labjack_refuses_ni_channel_names(monkeypatch):
+    """--driver labjack on a rig wired for NI: the recipe key is named, nothing reaches LJM."""
+    lib = LjmLibrary()
+    lib.install(monkeypatch)
+    with pytest.raises(UsageError, match=r"sensors\.\w+\.channel: 'Dev1/ai\d' is not an analog input") as info:
+        make_driver("labjack", load_rig("bimba-hopper")).open()
+    assert info.value.exit_code == 2
+    assert lib.calls == []
+
+
+def test_labjack_library_absent_is_exit_69(monkeypatch):
+    import labjack.ljm.ljm as ljm_mod
+
+    monkeypatch.setattr(ljm_mod, "_staticLib", None)  # what ljm leaves when libLabJackM.so will not load
+    with pytest.raises(HardwareUnavailable, match="LabJack LJM") as info:
+        make_driver("labjack", load_rig("festo-slt20")).open()
+    assert info.value.exit_code == 69
+
+
+def test_labjack_no_device_is_exit_69(monkeypatch, tmp_path):
+    LjmLibrary(devices=0).install(monkeypatch)
+    with pytest.raises(HardwareUnavailable, match="cannot open a device"):
+        make_driver("labjack", _labjack_slt16(tmp_path)).open()
+
+
+# --- channel names at recipe load ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("old,new,key", [
+    ('channel = "Dev1/ai0"', 'channel = "ai0"', "sensors.position.channel"),
+    ('channel = "board0/ao0"', 'channel = "Dev1/ao0"', "valve[0].channel"),
+])
+def test_a_channel_not_named_as_its_driver_names_it_is_exit_65(tmp_path, old, new, key):
+    from pneumactl.errors import RecipeError
+
+    with pytest.raises(RecipeError) as info:
+        _rig_with(tmp_path, "festo-slt16", [(old, new)])
+    assert info.value.key == key and info.value.exit_code == 65

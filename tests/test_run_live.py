@@ -180,8 +180,12 @@ def _run_cmd(tmp_path, duration="20"):
             duration, "-o", str(tmp_path / "sig.mcap"), "--json"]
 
 
-@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-@pytest.mark.parametrize("background", [False, True], ids=["foreground", "background-sigint-ignored"])
+@pytest.mark.parametrize("sig, code, background", [
+    (signal.SIGINT, 130, False), (signal.SIGTERM, 143, False), (signal.SIGINT, 130, True),
+    (signal.SIGTERM, 143, True),
+    (signal.SIGHUP, 129, False),  # the SSH session or terminal went away
+    (signal.SIGQUIT, 131, False),  # Ctrl-\, whose default would dump core with the valve where it was
+], ids=["SIGINT", "SIGTERM", "SIGINT-background-sigint-ignored", "SIGTERM-background", "SIGHUP", "SIGQUIT"])
 def test_signals_stop_cleanly(tmp_path, sig, code, background):
     def ignore_sigint():  # what a shell's `cmd &` does to a background job
         signal.signal(signal.SIGINT, signal.SIG_IGN)

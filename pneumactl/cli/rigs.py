@@ -54,3 +54,52 @@ def show(rig: Annotated[str, typer.Argument(help="Rig name or path to a rig reci
     for k, v, u, h in derived:
         t.add_row(f"[cyan]{k}[/cyan]", fmt(v), u, f"[cyan]derived: {h}[/cyan]")
     console().print(t)
+
+
+@app.command("check")
+@handle_errors
+def check(rig: Annotated[str, typer.Argument(help="Rig name or path to a rig recipe (.toml).")],
+          driver: Annotated[str, typer.Option(help="sim (the embedded simulated rig), recipe (the recipe's own "
+                                                   "drivers), nidaqmx, uldaq or labjack.")] = "sim",
+          as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False):
+    """Preflight before a live run: open every device, read each sensor, write each valve's safe
+    state, time the loop and report the output watchdog; close cleanly.
+
+    Exit codes: 0 all sensors inside their range, 1 a sensor outside it, 69 a package, library
+    or device missing."""
+    from rich.markup import escape
+
+    from ..hw.factory import make_driver
+    from ..rig.recipe import load_rig
+    from ..run.preflight import display_value, preflight
+
+    r = load_rig(rig)
+    result = preflight(r, make_driver(driver, r, at_rest=True))
+    if as_json:
+        print_json(result.to_json())
+    else:
+        con = console()
+        t = table(f"{r.name} through {result.driver}: sensors (mean of the first readings)",
+                  ["sensor", "channel", "volts", "value", "unit", "output span", "verdict"])
+        for s in result.sensors:
+            value, unit = display_value(s.quantity, s.value_si)
+            t.add_row(s.name, escape(s.channel), f"{s.volts_mean_v:.4f} V", f"{value:.3f}", escape(unit),
+                      f"{s.span_v[0]:g}..{s.span_v[1]:g} V",
+                      "inside" if s.in_range else f"[red]outside ({s.volts_min_v:.3f}..{s.volts_max_v:.3f} V)[/red]")
+        con.print(t)
+        v = table("valves: safe state written", ["valve", "channel", "safe state"])
+        for vb in result.valves:
+            v.add_row(vb["name"], escape(vb["channel"]), escape(vb["safe"]))
+        con.print(v)
+        con.print(f"loop: I/O per cycle p50 {result.io_p50_s * 1e6:.0f} us, p99 {result.io_p99_s * 1e6:.0f} us "
+                  f"(achievable about {result.achievable_rate_hz:,.0f} Hz); paced at {r.control_rate_hz:g} Hz for "
+                  f"{result.timed_cycles} cycles: period p50 {result.period_p50_s * 1e6:.0f} us, "
+                  f"{result.late_cycles} late, {result.missed_cycles} missed")
+        colour = "green" if result.watchdog_present else "yellow"
+        con.print(f"output watchdog: [{colour}]{escape(result.watchdog)}[/{colour}]")
+        for n in result.notes:
+            con.print(f"note: {escape(n)}")
+    if not result.ok:
+        bad = ", ".join(s.name for s in result.sensors if not s.in_range)
+        typer.echo(f"pneumactl: error: sensor(s) outside their output range: {bad}", err=True)
+        raise typer.Exit(1)

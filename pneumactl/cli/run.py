@@ -23,7 +23,8 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
         as_json: Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object.")] = False):
     """Run CONTROLLER live at the rig's control rate; log to MCAP; stop safely on any interlock or signal.
 
-    Exit codes: 0 done, 1 interlock or driver fault, 69 driver unavailable, 130/143 SIGINT/SIGTERM."""
+    Exit codes: 0 done, 1 interlock or driver fault, 69 driver unavailable, 129/130/131/143
+    SIGHUP/SIGINT/SIGQUIT/SIGTERM (the outputs are put safe first in every case)."""
     from ..analyze.log_report import NEEDED_COLUMNS, analyze
     from ..control.registry import controller_spec
     from ..hw.factory import make_driver

@@ -10,6 +10,10 @@ class CompositeDriver:
         self.name = f"{inputs_driver.name}+{outputs_driver.name}"
         self.inputs, self.outputs = inputs_driver.inputs, outputs_driver.outputs
 
+    @property
+    def watchdog(self) -> str:
+        return getattr(self.o, "watchdog", "none (the output driver does not say)")
+
     def describe(self):
         return self.i.describe() + self.o.describe()
 

@@ -35,18 +35,30 @@ class SimFault:
     _done: bool = field(default=False, repr=False)
 
 
+def models_rig(rig) -> bool:
+    """Whether the simulated rig has a plant for this rig (today: one cylinder, one 4-way proportional valve)."""
+    return len(rig.valves) == 1 and rig.valves[0].connection == "4-way" and rig.valves[0].safe_state is None
+
+
 class SimDriver:
     name = "sim"
+    watchdog = "none needed (simulated rig: the driver itself puts the outputs safe)"
 
     def __init__(self, rig, x0_m: float = 0.0, seed: int = 0, noise: bool = True, faults: list[SimFault] | None = None,
-                 clock=time.perf_counter, pacer: SleepSpinPacer | None = None):
+                 clock=time.perf_counter, pacer: SleepSpinPacer | None = None, at_rest: bool = False):
+        """``at_rest``: a rig without a plant model yet is served standing still (positions 0,
+        chambers at atmosphere, no contact force), enough for `rigs check`, never for a run."""
         self.rig = rig
         self.inputs = tuple(rig.sensors)
         self.outputs = tuple(vb.name for vb in rig.valves)
-        if len(rig.valves) != 1 or rig.valves[0].connection != "4-way":
+        self.modelled = models_rig(rig)
+        if not self.modelled and not at_rest:
             from ..errors import UsageError
 
             raise UsageError(f"rig {rig.name}: the sim driver models one 4-way valve on one cylinder")
+        if not self.modelled:
+            self._init_at_rest(seed, noise, clock, pacer)
+            return
         self.x0_m, self.seed, self.noise = x0_m, seed, noise
         self.faults = list(faults or [])
         self.clock = clock
@@ -66,6 +78,16 @@ class SimDriver:
         self.opened = self.started = False
         self._stuck: dict[int, float] = {}
 
+    def _init_at_rest(self, seed, noise, clock, pacer) -> None:
+        self.seed, self.noise, self.faults, self.clock = seed, noise, [], clock
+        self.pacer = pacer or SleepSpinPacer(clock=clock)
+        self.table = scaling_table(self.rig, self.inputs)
+        p_atm = self.rig.air.p_atm_pa
+        rest = {"p_a": p_atm, "p_b": p_atm}  # the safe states vent or seal at atmosphere
+        self._rest_values = np.array([rest.get(self.rig.sensors[n].measures, 0.0) for n in self.inputs])
+        self.writes, self.reads, self.last_written = 0, 0, []
+        self.opened = self.started = False
+
     def _area_for(self, volts: float) -> float:
         u = min(max(volts, self._lut_u[0]), self._lut_u[-1])  # the valve's input saturates
         return float(np.interp(u, self._lut_u, self._lut_a))
@@ -74,12 +96,16 @@ class SimDriver:
         return describe_rig_channels(self.rig, self.inputs, self.outputs)
 
     def open(self) -> None:
-        self.plant = make_plant(self.rig, self.x0_m, 1)
         self.rng = np.random.default_rng(self.seed)
         self._normals = np.zeros((0, len(self.inputs)))
         self._noise_i = 0
         self._true = np.zeros(len(self.inputs))
         self._volts = np.zeros(len(self.inputs))
+        if not self.modelled:
+            self.plant = None
+            self.opened = True
+            return
+        self.plant = make_plant(self.rig, self.x0_m, 1)
         # compile/load the kernels now, not in the first control cycle
         saved = self.plant.s.copy()
         self.plant.advance_for(0.0, 0.0, SUBSTEP_S, 1)
@@ -106,6 +132,8 @@ class SimDriver:
         return cycle
 
     def _advance(self) -> None:
+        if self.plant is None:
+            return
         now = self.clock()
         elapsed = now - self.t_plant
         if elapsed <= 0.0:
@@ -120,9 +148,12 @@ class SimDriver:
         for f in self.faults:
             if f.kind == "push" and t >= f.at_s:
                 self.plant.set_external_force(f.value)
-        s = self.plant.s
-        for i, src in enumerate(self.sources):
-            self._true[i] = s[src] if src >= 0 else 0.0
+        if self.plant is None:
+            self._true[:] = self._rest_values
+        else:
+            s = self.plant.s
+            for i, src in enumerate(self.sources):
+                self._true[i] = s[src] if src >= 0 else 0.0
         if self._noise_i >= len(self._normals):  # noise drawn a thousand cycles at a time
             self._normals = self.rng.standard_normal((1000, len(self.inputs))) * (1.0 if self.noise else 0.0)
             self._noise_i = 0
@@ -148,6 +179,9 @@ class SimDriver:
         return volts
 
     def write(self, commands) -> None:
+        if self.plant is None:  # at rest: the commands are taken, nothing moves
+            self._record(float(commands[0]))
+            return
         self._advance()  # the old command acted until now
         u = float(commands[0])
         self.command_v = min(max(u, self._lut_u[0]), self._lut_u[-1])
@@ -156,6 +190,10 @@ class SimDriver:
 
     def safe(self) -> None:
         if not self.opened:
+            return
+        if self.plant is None:
+            vb = self.rig.valves[0]
+            self._record(vb.safe_voltage_v if vb.safe_state is None else float(int(vb.safe_state)))
             return
         if self.started:
             self._advance()

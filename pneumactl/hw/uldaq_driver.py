@@ -2,59 +2,126 @@
 PCIM-DDA06/16 analog-output board of the ch. II rig.
 
 uldaq offers no hardware-timed single-point mode, so a board that paces the loop
-uses the sleep-then-spin pacer; as an output-only board beside another input
-board it is written once per cycle.  Channels are "board<N>/ao<k>" / "board<N>/ai<k>".
+uses the sleep-then-spin pacer; as an output-only board beside another input board
+it is written once per cycle.  Channels are "board<N>/ai<k>" / "board<N>/ao<k>", N
+being the index in uldaq's device inventory.  Each channel gets the narrowest range
+the board itself reports (`get_ranges`) that covers the recipe's span; a board
+without the subsystem a recipe asks for (`get_ai_device()` / `get_ao_device()` give
+None), a channel it does not have or a span none of its ranges covers is exit 69
+with the reason.  uldaq exposes no output watchdog: a loop that stops leaves the
+analog outputs where they were (said in `rigs check` and in a run's start event).
 """
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
-from .base import Cycle, HardwareUnavailable, describe_rig_channels, vendor_import
+from ..rig.channels import check_rig_channels_for
+from .base import Cycle, DriverFault, HardwareUnavailable, describe_rig_channels, vendor_import
 from .pacing import SleepSpinPacer
 
 
 def _parse(channel: str) -> tuple[int, str, int]:
     board, ch = channel.split("/")
-    kind = "ao" if ch.startswith("ao") else "ai"
-    return int(board.removeprefix("board")), kind, int(ch[2:])
+    return int(board.removeprefix("board")), ch[:2], int(ch[2:])
+
+
+def range_span_v(rng) -> tuple[float, float]:
+    """The volts a uldaq `Range` covers, from its name (BIP10VOLTS: -10..10, UNI2PT5VOLTS: 0..2.5)."""
+    m = re.fullmatch(r"(BIP|UNI)(\d*)(?:PT(\d+))?VOLTS", rng.name)
+    if m is None:
+        return (np.nan, np.nan)
+    v = float(f"{m.group(2) or 0}.{m.group(3) or 0}")
+    return (-v, v) if m.group(1) == "BIP" else (0.0, v)
+
+
+def narrowest_range(ranges, lo_v: float, hi_v: float):
+    """The smallest of a board's ranges that holds lo..hi volts, or None."""
+    fits = [r for r in ranges if range_span_v(r)[0] <= lo_v + 1e-9 and range_span_v(r)[1] >= hi_v - 1e-9]
+    return min(fits, key=lambda r: range_span_v(r)[1] - range_span_v(r)[0]) if fits else None
 
 
 class UldaqDriver:
     name = "uldaq"
+    watchdog = "none: uldaq boards have no output watchdog - a stopped loop leaves the analog outputs as last written"
 
     def __init__(self, rig, sensors: tuple[str, ...], valves: tuple[str, ...], paced: bool = True):
         self.rig, self.inputs, self.outputs = rig, tuple(sensors), tuple(valves)
         self.bindings = [vb for vb in rig.valves if vb.name in self.outputs]
-        if any(vb.safe_state is not None for vb in self.bindings):
-            raise HardwareUnavailable("the uldaq driver drives proportional valves only (no solenoid lines)")
         self.paced = paced
         self.pacer = SleepSpinPacer()
         self.device = self.ai = self.ao = None
+        self._ai_args: list[tuple] = []
+        self._ao_args: list[tuple] = []
 
     def describe(self):
         return describe_rig_channels(self.rig, self.inputs, self.outputs)
 
     def open(self) -> None:
-        ul = self.ul = vendor_import("uldaq", "mcc")
+        self.ul = ul = vendor_import("uldaq", "mcc")
+        check_rig_channels_for("uldaq", self.rig, self.inputs, self.outputs)
+        channels = [self.rig.sensors[n].channel for n in self.inputs] + [vb.channel for vb in self.bindings]
+        boards = sorted({_parse(c)[0] for c in channels})
+        if len(boards) != 1:
+            raise HardwareUnavailable(f"uldaq: one board per driver, the recipe uses boards {boards}")
+        (board,) = boards
         try:
             devices = ul.get_daq_device_inventory(ul.InterfaceType.ANY)
-            boards = {_parse(c)[0] for c in [self.rig.sensors[n].channel for n in self.inputs]
-                      + [vb.channel for vb in self.bindings]}
-            if len(boards) != 1:
-                raise HardwareUnavailable(f"uldaq: one board per driver, the recipe uses {sorted(boards)}")
-            (board,) = boards
             if board >= len(devices):
                 raise HardwareUnavailable(f"uldaq: board {board} not found ({len(devices)} device(s) present)")
             self.device = ul.DaqDevice(devices[board])
             self.device.connect()
-            self.ai = self.device.get_ai_device() if self.inputs else None
-            self.ao = self.device.get_ao_device() if self.bindings else None
+            if self.inputs:
+                self.ai = self.device.get_ai_device()
+                if self.ai is None:
+                    raise HardwareUnavailable(f"uldaq: {devices[board].product_name} has no analog inputs")
+                self._ai_args = self._input_args()
+            if self.bindings:
+                self.ao = self.device.get_ao_device()
+                if self.ao is None:
+                    raise HardwareUnavailable(f"uldaq: {devices[board].product_name} has no analog outputs")
+                self._ao_args = self._output_args()
+            self.safe()
         except HardwareUnavailable:
+            self._release()
             raise
-        except Exception as exc:  # ULException: no library, no device
-            raise HardwareUnavailable(f"uldaq: cannot open the device: {exc}") from None
-        self.safe()
+        except ul.ULException as exc:  # no device, device busy, bad channel
+            self._release()
+            raise HardwareUnavailable(f"uldaq: cannot open board {board}: {exc}") from None
+
+    def _input_args(self) -> list[tuple]:
+        ul, info = self.ul, self.ai.get_info()
+        mode = ul.AiInputMode.SINGLE_ENDED
+        n_chans, ranges = info.get_num_chans_by_mode(mode), info.get_ranges(mode)
+        args = []
+        for name in self.inputs:
+            s = self.rig.sensors[name]
+            ch = _parse(s.channel)[2]
+            if ch >= n_chans:
+                raise HardwareUnavailable(f"uldaq: {s.channel} does not exist ({n_chans} single-ended inputs)")
+            rng = narrowest_range(ranges, s.adc_low_v, s.adc_high_v)
+            if rng is None:
+                raise HardwareUnavailable(f"uldaq: no input range of the board covers {s.adc_low_v:g}..{s.adc_high_v:g} V "
+                                          f"(sensors.{name}; it has {', '.join(r.name for r in ranges)})")
+            args.append((ch, mode, rng, ul.AInFlag.DEFAULT))
+        return args
+
+    def _output_args(self) -> list[tuple]:
+        ul, info = self.ul, self.ao.get_info()
+        n_chans, ranges = info.get_num_chans(), info.get_ranges()
+        args = []
+        for vb in self.bindings:
+            ch = _parse(vb.channel)[2]
+            if ch >= n_chans:
+                raise HardwareUnavailable(f"uldaq: {vb.channel} does not exist ({n_chans} analog outputs)")
+            rng = narrowest_range(ranges, vb.valve.min_voltage_v, vb.valve.max_voltage_v)
+            if rng is None:
+                raise HardwareUnavailable(f"uldaq: no output range of the board covers {vb.valve.min_voltage_v:g}.."
+                                          f"{vb.valve.max_voltage_v:g} V (valve {vb.name})")
+            args.append((ch, rng, ul.AOutFlag.DEFAULT))
+        return args
 
     def start(self, period_s: float) -> None:
         self.pacer.start(period_s)
@@ -63,21 +130,37 @@ class UldaqDriver:
         return self.pacer.wait()
 
     def read(self) -> np.ndarray:
-        ul = self.ul
-        return np.array([self.ai.a_in(_parse(self.rig.sensors[n].channel)[2], ul.AiInputMode.SINGLE_ENDED,
-                                      ul.Range.BIP10VOLTS, ul.AInFlag.DEFAULT) for n in self.inputs])
+        try:
+            return np.array([self.ai.a_in(*a) for a in self._ai_args])
+        except self.ul.ULException as exc:
+            raise DriverFault(f"uldaq: {exc}") from None
 
     def write(self, commands) -> None:
-        ul = self.ul
-        for vb, c in zip(self.bindings, commands):
-            self.ao.a_out(_parse(vb.channel)[2], ul.Range.UNI10VOLTS, ul.AOutFlag.DEFAULT, float(vb.valve.saturate(c)))
+        try:
+            for (ch, rng, flag), vb, c in zip(self._ao_args, self.bindings, commands):
+                self.ao.a_out(ch, rng, flag, float(vb.valve.saturate(c)))
+        except self.ul.ULException as exc:
+            raise DriverFault(f"uldaq: {exc}") from None
 
     def safe(self) -> None:
-        if self.ao is None:
+        if self.ao is None or not self._ao_args:
             return
-        ul = self.ul
-        for vb in self.bindings:
-            self.ao.a_out(_parse(vb.channel)[2], ul.Range.UNI10VOLTS, ul.AOutFlag.DEFAULT, vb.safe_voltage_v)
+        for (ch, rng, flag), vb in zip(self._ao_args, self.bindings):
+            self.ao.a_out(ch, rng, flag, vb.safe_voltage_v)
+
+    def _release(self) -> None:
+        if self.device is None:
+            return
+        try:
+            if self.device.is_connected():
+                self.device.disconnect()
+        except Exception:  # releasing is best effort once the outputs are safe
+            pass
+        try:
+            self.device.release()
+        except Exception:
+            pass
+        self.device = self.ai = self.ao = None
 
     def close(self) -> None:
         if self.device is None:
@@ -85,8 +168,4 @@ class UldaqDriver:
         try:
             self.safe()
         finally:
-            try:
-                self.device.disconnect()
-            finally:
-                self.device.release()
-                self.device = self.ai = self.ao = None
+            self._release()

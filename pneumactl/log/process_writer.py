@@ -69,6 +69,28 @@ class ProcessLogWriter:
     def flush(self) -> None:
         self._q.put(("flush",))
 
+    def alive(self) -> bool:
+        """False once the child process has ended or the feeder could not reach it."""
+        return self._error is None and self._proc.poll() is None
+
+    def why_dead(self) -> str:
+        code = self._proc.poll()
+        if code is not None and code < 0:
+            import signal as _signal
+
+            return f"killed by {_signal.Signals(-code).name}"
+        if code is not None:
+            return f"exit code {code}"
+        return f"feeding it failed: {self._error}"
+
+    def abandon(self) -> None:
+        """The child is gone: stop feeding it (what it wrote stays for `pneumactl log recover`)."""
+        try:
+            self._proc.stdin.close()
+        except (OSError, ValueError):
+            pass
+        self._feeder.join(timeout=1.0)
+
     def close(self, run_end: dict) -> None:
         self._q.put(("end", run_end))
         self._feeder.join(timeout=60)

@@ -421,6 +421,7 @@ def load_rig(name_or_path: str | Path) -> Rig:
         sensors[name] = Sensor(name, s["quantity"], s["measures"], s["model"], s["driver"], s["channel"],
                                s["volts_low"], s["volts_high"], s["value_low"], s["value_high"], s["adc_bits"],
                                s["adc_low"], s["adc_high"], s["noise_rms"])
+    _check_own_channels(path, sensors, valves)
     geometry = CylinderGeometry(cyl["bore"], cyl["rod"], cyl["stroke"], cyl["dead_volume_a"], cyl["dead_volume_b"])
     ground = None
     if any(e.key.startswith("ground.") for e in entries):
@@ -438,6 +439,18 @@ def load_rig(name_or_path: str | Path) -> Rig:
         limits=Limits(lim["x_min"], lim["x_max"], lim["p_max"], lim.get("f_max"), lim["max_consecutive_late_cycles"],
                       lim["max_stuck_cycles"]),
         entries=tuple(entries))
+
+
+def _check_own_channels(path, sensors: dict, valves: list) -> None:
+    """Each channel must be a name of the driver the recipe gives it (exit 65 naming the key)."""
+    from types import SimpleNamespace
+
+    from .channels import channel_problem, rig_channel_keys
+
+    for key, driver, role, channel in rig_channel_keys(SimpleNamespace(sensors=sensors, valves=valves)):
+        problem = channel_problem(driver, role, channel)
+        if problem:
+            raise RecipeError(path, key, problem)
 
 
 def derived_values(rig: Rig) -> list[tuple[str, float, str, str]]:

@@ -79,14 +79,19 @@ def realtime_priority() -> callable:
     return restore
 
 
+# Every signal that would end the process stops the loop instead, so the outputs are put
+# safe first: SIGINT (Ctrl-C), SIGTERM (kill, systemd), SIGHUP (the SSH session or terminal
+# went away) and SIGQUIT (Ctrl-\\, whose default action dumps core).  Exit 128 + signal.
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT") if hasattr(signal, n))
+
+
 def install_signal_handlers(stop: StopRequest) -> dict:
-    """SIGINT and SIGTERM stop the loop cleanly — installed explicitly, since a process
-    started in the background inherits SIGINT ignored."""
+    """Installed explicitly, since a process started in the background inherits SIGINT ignored."""
     def handler(signum, _frame):
         stop.signum = signum
 
     previous = {}
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in STOP_SIGNALS:
         previous[sig] = signal.signal(sig, handler)
     return previous
 
@@ -94,6 +99,10 @@ def install_signal_handlers(stop: StopRequest) -> dict:
 def restore_signal_handlers(previous: dict) -> None:
     for sig, h in previous.items():
         signal.signal(sig, h)
+
+
+class WriterDied(RuntimeError):
+    """The log writer process is gone: nothing more of this run can be recorded."""
 
 
 class _Blocks:
@@ -116,6 +125,8 @@ class _Blocks:
             self.hand_over()
 
     def hand_over(self) -> None:
+        if not self.writer.alive():
+            raise WriterDied(self.writer.why_dead())
         if self.n:
             self.timing.append(self.rows[schemas.TIMING_TOPIC][:self.n].copy())
             for topic, rows in self.rows.items():
@@ -195,7 +206,11 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
     controller.step(pipe.update(raw, 0.0, dt).copy(), dt)
     controller.reset()
     pipe.reset()
-    writer.event(0.0, schemas.INFO, f"live run of {controller.name} on {rig.name} through {driver.name} started")
+    watchdog = getattr(driver, "watchdog", "none (the driver does not say)")
+    writer.event(0.0, schemas.INFO, f"live run of {controller.name} on {rig.name} through {driver.name} started; "
+                                    f"output watchdog: {watchdog}")
+    if str(watchdog).startswith("none:"):
+        writer.event(0.0, schemas.WARNING, f"no hardware output watchdog ({watchdog})")
     if shown:
         shown.start()
     t_prev = None
@@ -242,12 +257,16 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
             blocks.commit()
             snapshot.update(t=cycle.t_s, x=meas[X_M], p_a=meas[P_A], p_b=meas[P_B], period=period,
                             late=interlocks.late_total, x_d=float(controller.terms[0]))
+    except WriterDied as exc:
+        status, reason, code = "fail", f"the log writer died ({exc}); the log ends early", 1
     except Exception as exc:
         status, reason, code = "fail", f"{type(exc).__name__}: {exc}", 1
         writer.event(t_last, schemas.FATAL, reason)
     finally:
-        driver.safe()  # whatever happened: valves closed before anything else
-        driver.close()
+        try:
+            driver.safe()  # whatever happened: valves closed before anything else
+        finally:
+            driver.close()
         t_end = max(t_last, blocks.total * dt)
         if status == "abort":
             writer.event(t_end, schemas.WARNING, reason)
@@ -260,8 +279,16 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
             gc.enable()
         if shown:
             shown.stop()
-        blocks.hand_over()
-        writer.close({"exit_status": status, "reason": reason, "samples": blocks.total,
-                      "late_cycles": interlocks.late_total})
+        if writer.alive():
+            try:
+                blocks.hand_over()
+            except WriterDied as exc:
+                status, reason, code = "fail", f"the log writer died ({exc}); the log ends early", 1
+        run_end = {"exit_status": status, "reason": reason, "samples": blocks.total,
+                   "late_cycles": interlocks.late_total}
+        if writer.alive():
+            writer.close(run_end)
+        else:
+            writer.abandon()
     timing_rows = np.vstack(blocks.timing) if blocks.timing else np.zeros((0, len(TIMING_FIELDS)))
     return LiveOutcome(status, reason, code, blocks.total, interlocks.late_total, Path(log_path), latency, timing_rows)
