@@ -78,21 +78,32 @@ def test_nidaqmx_hwtsp_reads_pace_the_loop_and_the_watchdog_guards_the_valve(mon
 
 @pytest.mark.parametrize("kind", ["error", "warning"])
 def test_nidaqmx_late_read_is_a_late_cycle_with_the_missed_clocks_counted(monkeypatch, kind):
-    """DAQmx reports a read that came after its sample clock: -209800 as an error, or 209800 as
-    a warning where late errors are converted; the board's count says two clocks passed."""
+    """DAQmx reports a read that came after its sample clock, two clocks late: as error -209800
+    (the adapter reads once more, which waits for the next clock: a third missed clock), or as
+    warning 209800 where late errors are converted (the sample is good)."""
     board = NiBoard(late={2: (kind, 209800, 2)})
     board.install(monkeypatch)
     drv = make_driver("nidaqmx", load_rig("festo-slt20"))
     drv.open()
     cycles = _cycles(drv, 4, [6.0])
     late = [c for c, _ in cycles]
+    missed = 3 if kind == "error" else 2
     assert [c.late for c in late] == [False, False, True, False]
-    assert late[2].missed == 2 and late[2].t_s == pytest.approx(4e-3) and late[3].t_s == pytest.approx(5e-3)
+    assert late[2].missed == missed and late[2].t_s == pytest.approx((2 + missed) * 1e-3)
+    assert late[3].t_s == pytest.approx((3 + missed) * 1e-3)
+    assert board.interp.read_analog_f64.call_count == (5 if kind == "error" else 4)
     assert board.interp.get_read_attribute_uint64.call_count == 1  # asked only for the late cycle
-    if kind == "error":
-        assert np.isnan(cycles[2][1]).all()  # no sample: the dropout interlock decides
-    else:
-        assert np.isfinite(cycles[2][1]).all()  # a warning still delivers the sample
+    assert np.isfinite(cycles[2][1]).all()  # a sample on the clock, either way
+    drv.close()
+
+
+def test_nidaqmx_late_twice_in_a_row_gives_no_sample(monkeypatch):
+    board = NiBoard(late={1: ("error", 209800, 0), 2: ("error", 209800, 0)})
+    board.install(monkeypatch)
+    drv = make_driver("nidaqmx", load_rig("festo-slt20"))
+    drv.open()
+    cycles = _cycles(drv, 2, [6.0])
+    assert cycles[1][0].late and np.isnan(cycles[1][1]).all()  # the dropout interlock trips on it
     drv.close()
 
 

@@ -5,8 +5,9 @@ mode a read waits for the board's next sample clock and returns the sample taken
 it, so `wait` *is* the read: the loop is paced by the hardware, not by the PC.  The
 package has no wrapper for DAQmxWaitForNextSampleClock, and needs none.  A late loop
 is reported by the read itself — as an error (or, where the task converts late errors,
-a warning) with one of the codes in `LATE_CODES` — and only then is the board's
-acquired-sample count read, to say how many clocks were missed.
+a warning) with one of the codes in `LATE_CODES`.  After a late error the read is
+repeated once, which waits for the next clock and so resynchronises the loop; only
+then is the board's acquired-sample count read, to say how many clocks were missed.
 
 Reads and writes go through the stream readers and writers, one native call each
 (`Task.read`/`Task.write` query a dozen task properties per call).  Proportional valves
@@ -133,7 +134,6 @@ class NidaqmxDriver:
         if self.ai is not None:
             self.ai.timing.cfg_samp_clk_timing(1.0 / period_s,
                                                sample_mode=self.constants.AcquisitionType.HW_TIMED_SINGLE_POINT)
-            # the first read checks the buffer's shape against the task; after that it is ours to keep right
             self.ai.start()
         for wd in self.watchdogs:
             wd.start()
@@ -145,18 +145,14 @@ class NidaqmxDriver:
         if self.ai is None:
             raise DriverFault("NI-DAQmx: a driver without analog inputs cannot pace the loop")
         late = False
-        timeout = 10 * self.period + 1.0
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", self.errors.DaqWarning)
-            try:
-                self._reader.read_one_sample(self._buf, timeout=timeout)
-                if self.k == 0:
-                    self._reader.verify_array_shape = False
-            except self.errors.DaqError as exc:
-                if abs(exc.error_code) not in LATE_CODES:
-                    raise DriverFault(f"NI-DAQmx: {_first_line(exc)}") from None
+            if not self._read_on_clock():
+                # the loop fell behind and DAQmx refused the sample: read again, which waits
+                # for the next clock and resynchronises (that clock is counted as missed)
                 late = True
-                self._buf[:] = np.nan  # no sample for this cycle: the dropout interlock decides
+                if not self._read_on_clock():
+                    self._buf[:] = np.nan  # still late: no sample this cycle, the dropout interlock decides
         for w in caught:
             if isinstance(w.message, self.errors.DaqWarning) and abs(w.message.error_code) in LATE_CODES:
                 late = True  # the task converted the late error into a warning: the sample is good
@@ -175,6 +171,17 @@ class NidaqmxDriver:
         t = self.k * self.period
         self.k += 1
         return Cycle(t, late or missed > 0, missed)
+
+    def _read_on_clock(self) -> bool:
+        """One HWTSP read into the buffer; False when DAQmx reports it late as an error."""
+        try:
+            self._reader.read_one_sample(self._buf, timeout=10 * self.period + 1.0)
+        except self.errors.DaqError as exc:
+            if abs(exc.error_code) not in LATE_CODES:
+                raise DriverFault(f"NI-DAQmx: {_first_line(exc)}") from None
+            return False
+        self._reader.verify_array_shape = False  # checked against the task once; the buffer never changes
+        return True
 
     def read(self) -> np.ndarray:
         return self._buf.copy()
