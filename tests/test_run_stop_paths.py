@@ -117,3 +117,17 @@ def test_the_log_writer_dying_ends_the_run_in_the_safe_state(tmp_path):
     assert out.exit_code == 1 and "log writer died" in out.reason and "SIGKILL" in out.reason
     assert drv.last_written[-1][1] == SAFE_V
     assert out.samples < 400  # stopped at the next hand-over, not at the end of the 5 s
+
+
+class NoWatchdog(SimDriver):
+    """A rig whose analog outputs have no hardware watchdog (as a Measurement Computing board)."""
+
+    watchdog = "none: uldaq boards have no output watchdog"
+
+
+def test_a_run_without_an_output_watchdog_says_so_at_its_start(tmp_path):
+    r, sc, ctrl, drv, clock = _setup(tmp_path, NoWatchdog)
+    run_live(r, sc, ctrl, drv, tmp_path / "n.mcap", 0.2, StopRequest(), clock=clock)
+    events = read_log(tmp_path / "n.mcap").events
+    assert "output watchdog: none: uldaq" in events[0]["message"]
+    assert any(e["level"] == schemas.WARNING and "no hardware output watchdog" in e["message"] for e in events[:3])
