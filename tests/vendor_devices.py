@@ -297,19 +297,21 @@ class UlLibrary:
         self.calls.append(("ReleaseDaqDevice",))
         return 0
 
-    def _ulAIGetInfo(self, handle, item, index, ref):
+    @staticmethod
+    def _subsystem_info(item, index, ref, counts, range_item, ranges):
+        """ulAIGetInfo / ulAOGetInfo: a count, or the index-th supported range, into a long long."""
         item = int(item)
-        table = {AI_NUM_CHANS_BY_MODE: self.ai_chans, AI_NUM_SE_RANGES: len(self.ai_ranges)}
-        v = self.ai_ranges[index] if item == AI_SE_RANGE else table[item]
+        v = ranges[index] if item == range_item else counts[item]
         ctypes.cast(ref, ctypes.POINTER(ctypes.c_longlong)).contents.value = v
         return 0
 
+    def _ulAIGetInfo(self, handle, item, index, ref):
+        counts = {AI_NUM_CHANS_BY_MODE: self.ai_chans, AI_NUM_SE_RANGES: len(self.ai_ranges)}
+        return self._subsystem_info(item, index, ref, counts, AI_SE_RANGE, self.ai_ranges)
+
     def _ulAOGetInfo(self, handle, item, index, ref):
-        item = int(item)
-        table = {AO_NUM_CHANS: self.ao_chans, AO_NUM_RANGES: len(self.ao_ranges)}
-        v = self.ao_ranges[index] if item == AO_RANGE else table[item]
-        ctypes.cast(ref, ctypes.POINTER(ctypes.c_longlong)).contents.value = v
-        return 0
+        counts = {AO_NUM_CHANS: self.ao_chans, AO_NUM_RANGES: len(self.ao_ranges)}
+        return self._subsystem_info(item, index, ref, counts, AO_RANGE, self.ao_ranges)
 
     def _ulAIn(self, handle, channel, mode, rng, flags, data_ref):
         if int(rng) not in self.ai_ranges:

@@ -126,7 +126,7 @@ class _Blocks:
 
     def hand_over(self) -> None:
         if not self.writer.alive():
-            raise WriterDied(self.writer.why_dead())
+            raise WriterDied(f"the log writer died ({self.writer.why_dead()}); the log ends early")
         if self.n:
             self.timing.append(self.rows[schemas.TIMING_TOPIC][:self.n].copy())
             for topic, rows in self.rows.items():
@@ -258,7 +258,7 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
             snapshot.update(t=cycle.t_s, x=meas[X_M], p_a=meas[P_A], p_b=meas[P_B], period=period,
                             late=interlocks.late_total, x_d=float(controller.terms[0]))
     except WriterDied as exc:
-        status, reason, code = "fail", f"the log writer died ({exc}); the log ends early", 1
+        status, reason, code = "fail", str(exc), 1
     except Exception as exc:
         status, reason, code = "fail", f"{type(exc).__name__}: {exc}", 1
         writer.event(t_last, schemas.FATAL, reason)
@@ -279,11 +279,10 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
             gc.enable()
         if shown:
             shown.stop()
-        if writer.alive():
-            try:
-                blocks.hand_over()
-            except WriterDied as exc:
-                status, reason, code = "fail", f"the log writer died ({exc}); the log ends early", 1
+        try:
+            blocks.hand_over()
+        except WriterDied as exc:
+            status, reason, code = "fail", str(exc), 1
         run_end = {"exit_status": status, "reason": reason, "samples": blocks.total,
                    "late_cycles": interlocks.late_total}
         if writer.alive():
