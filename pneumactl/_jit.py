@@ -27,5 +27,28 @@ def _cache_dir() -> None:
 _cache_dir()
 
 from numba import njit  # noqa: E402  (after the cache folder is chosen)
+from numba.core import event  # noqa: E402
+
+
+class _SayCompilingOnce(event.Listener):
+    """numba fires `numba:compile` only when a kernel is really compiled (not on a cache hit):
+    say so once on stderr, so the first command after an install or upgrade does not look hung."""
+
+    said = False
+
+    def on_start(self, ev) -> None:
+        if not _SayCompilingOnce.said:
+            _SayCompilingOnce.said = True
+            import sys
+
+            sys.stderr.write("pneumactl: compiling the simulation kernels for this version "
+                             "(once, about 10 s; later runs load them from the cache)\n")
+            sys.stderr.flush()
+
+    def on_end(self, ev) -> None:
+        pass
+
+
+event.register("numba:compile", _SayCompilingOnce())
 
 __all__ = ["njit"]

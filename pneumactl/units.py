@@ -155,3 +155,17 @@ def split_suffix(key: str, bases: set[str]) -> tuple[str, str] | None:
     if best is None:
         return None
     return best, key[len(best) + 1 :]
+
+
+# How an SI suffix is written for a person to read (tables; JSON keeps the suffix itself).
+_SYMBOLS = {
+    "m": "m", "m2": "m²", "m3": "m³", "kg": "kg", "n": "N", "pa": "Pa", "s": "s", "hz": "Hz",
+    "v": "V", "k": "K", "m_s": "m/s", "m_s2": "m/s²", "n_s_m": "N s/m", "n_m": "N/m",
+    "kg_s": "kg/s", "m3_s": "m³/s", "m3_s_pa": "m³/(s Pa)", "j_kg_k": "J/(kg K)",
+    "kg_m3": "kg/m³", "m_v": "m/V", "j": "J", "w": "W", "deg": "deg", "pct": "%",
+}
+
+
+def unit_symbol(suffix: str) -> str:
+    """`n_s_m` -> `N s/m`, `pa` -> `Pa`: the unit as printed, never a lowercased suffix."""
+    return _SYMBOLS.get(suffix, suffix)

@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import EXIT_DATA_LOSS
-from .common import console, fmt, handle_errors, print_json, table
+from .common import new_app, styled, console, fmt, handle_errors, print_json, table
 from .report_view import print_chapter2
 
 
@@ -55,9 +55,10 @@ def _print_report(rep: dict) -> None:
     con = console()
     g = rep["general"]
     status = g["exit_status"] or "unfinished"
-    con.print(f"[bold]{g['file']}[/bold]: {g['controller']} on {g['rig']}, scenario {g['scenario']}, "
-              f"driver {g['driver']}")
-    con.print(f"  {g['duration_s']:.3f} s, {g['samples']} samples, late cycles {g['late_cycles']}, "
+    con.print(styled((g["file"], "bold"), f": {g['controller']} on {g['rig']}, scenario {g['scenario']}, "
+              f"driver {g['driver']}"))
+    late = "not recorded" if g["late_cycles"] is None else g["late_cycles"]
+    con.print(f"  {g['duration_s']:.3f} s, {g['samples']} samples, late cycles {late}, "
               f"exit status {status} ({g['reason']})")
     if not g["complete"]:
         lost = []
@@ -67,23 +68,40 @@ def _print_report(rep: dict) -> None:
             lost.append(f"{g['chunks_lost']} chunk(s) lost ({g['messages_lost']} messages)")
         if g["unreadable_bytes"]:
             lost.append(f"{g['unreadable_bytes']} unreadable trailing bytes")
-        con.print("  [yellow]partial:[/yellow] " + ("; ".join(lost) or "see issues")
-                  + "".join(f"\n    - {i['message']}" for i in g["issues"]))
+        con.print(styled("  ", ("partial:", "yellow"), " " + ("; ".join(lost) or "see issues")
+                          + "".join(f"\n    - {i['message']}" for i in g["issues"])))
     for e in g["events"]:
         con.print(f"  event {e['t_s']:.3f} s: {e['message']}")
     print_chapter2(con, rep.get("chapter2", {}))
+
+
+# how a comparison metric is shown: its SI suffix -> (unit as printed, factor from SI);
+# lengths in mm and rise times in ms, as in the per-run tables
+_DISPLAY_UNITS = {"_m": ("mm", 1e3), "_s": ("s", 1.0), "_pct": ("%", 1.0), "_deg": ("deg", 1.0),
+                  "_n": ("N", 1.0), "_n_s_m": ("N s/m", 1.0)}
+
+
+def metric_label(key: str) -> tuple[str, float]:
+    """`max_tracking_error_m` -> ("max_tracking_error [mm]", 1e3)."""
+    if key == "mean_rise_time_s":
+        return "mean_rise_time [ms]", 1e3
+    for suffix, (unit, factor) in sorted(_DISPLAY_UNITS.items(), key=lambda kv: -len(kv[0])):
+        if key.endswith(suffix):
+            return f"{key[:-len(suffix)]} [{unit}]", factor
+    return key, 1.0
 
 
 def _print_comparison(logs: list[Path], cmp: dict) -> None:
     names = [p.name for p in logs]
     t = table("Comparison (differences from the first log)", ["metric", *names, *[f"{n} - {names[0]}" for n in names[1:]]])
     for key, values in cmp["metrics"].items():
+        label, factor = metric_label(key)
         diffs = cmp["differences_from_first"][key]
-        t.add_row(key, *[fmt(v, 5) for v in values], *[fmt(d, 4) if not math.isnan(d) else "-" for d in diffs])
+        t.add_row(label, *[fmt(v * factor, 5) for v in values], *[fmt(d * factor, 4) for d in diffs])
     console().print(t)
 
 
-log_app = typer.Typer(help="Run-log tools: recover a damaged log.", no_args_is_help=True)
+log_app = new_app(help="Run-log tools: recover a damaged log.", no_args_is_help=True)
 
 
 @log_app.command("recover")

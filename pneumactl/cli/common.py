@@ -19,6 +19,16 @@ def fail(message: str, code: int) -> typer.Exit:
     return typer.Exit(code)
 
 
+def quiet_end_of_pipe() -> typer.Exit:
+    """Point stdout at /dev/null so the interpreter's final flush cannot fail again; exit 0."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    return typer.Exit(0)
+
+
 def handle_errors(command: Callable) -> Callable:
     """Turn domain errors into one line on stderr and their exit code — never a traceback."""
 
@@ -28,6 +38,8 @@ def handle_errors(command: Callable) -> Callable:
             return command(*args, **kwargs)
         except (typer.Exit, typer.Abort):
             raise
+        except BrokenPipeError:  # `pneumactl ... | head`: the reader had enough, a normal end
+            raise quiet_end_of_pipe() from None
         except PneumactlError as exc:
             raise fail(str(exc), exc.exit_code) from None
         except KeyboardInterrupt:
@@ -59,9 +71,29 @@ def print_json(obj: Any) -> None:
 
 
 def console(stderr: bool = False):
+    """A console that prints text as written: markup off, so a unit such as `[ms]` or `[kPa]`
+    in a header, a recipe value or a path is never taken for a style tag. Colour goes through
+    `styled()` instead."""
     from rich.console import Console
 
-    return Console(stderr=stderr, highlight=False)
+    class _Console(Console):
+        def on_broken_pipe(self) -> None:  # rich's own exits 1; a closed pipe is a normal end
+            self.quiet = True
+            raise BrokenPipeError
+
+    return _Console(stderr=stderr, highlight=False, markup=False)
+
+
+def styled(*parts):
+    """One line from plain strings and (text, style) pairs, e.g. styled(("warning:", "yellow"), " ", msg)."""
+    from rich.text import Text
+
+    return Text.assemble(*parts)
+
+
+def new_app(**kwargs) -> typer.Typer:
+    """A typer app whose help is printed as written (no rich markup: `[s]` and `[kPa]` stay)."""
+    return typer.Typer(rich_markup_mode=None, **kwargs)
 
 
 def table(title: str, columns: list[str]):
@@ -78,15 +110,16 @@ def table(title: str, columns: list[str]):
     return t
 
 
-def fmt(x: float, digits: int = 6) -> str:
-    if x is None:
-        return "-"
-    if isinstance(x, float) and not math.isfinite(x):
-        return str(x)
+def fmt(x: float, digits: int = 6, missing: str = "-") -> str:
+    """A number for a table; None and NaN (not measured) print as `missing`, never `nan`."""
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return missing
+    if isinstance(x, float) and math.isinf(x):
+        return "inf" if x > 0 else "-inf"
     return f"{x:.{digits}g}"
 
 
 def warn_lines(warnings: list[str]) -> None:
     c = console(stderr=True)
     for w in warnings:
-        c.print(f"[yellow]warning:[/yellow] {w}")
+        c.print(styled(("warning:", "yellow"), " ", w))

@@ -7,9 +7,9 @@ from typing import Annotated
 import typer
 
 from ..errors import UsageError
-from .common import console, fmt, handle_errors, print_json, table, warn_lines
+from .common import new_app, styled, console, fmt, handle_errors, print_json, table, warn_lines
 
-app = typer.Typer(help="Design calculators: hopper (ch. IV §3), oscillator (ch. IV A1), impedance (ch. III A2).",
+app = new_app(help="Design calculators: hopper (ch. IV §3), oscillator (ch. IV A1), impedance (ch. III A2).",
                   no_args_is_help=True)
 
 JSON_OPT = Annotated[bool, typer.Option("--json", help="One JSON object on stdout (keys documented in docs/json.md).")]
@@ -66,7 +66,7 @@ def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping
     if d.warnings:
         warn_lines(d.warnings)
     else:
-        con.print("[green]feasible:[/green] pressures within atmosphere..supply, motion within the stroke")
+        con.print(styled(("feasible:", "green"), " pressures within atmosphere..supply, motion within the stroke"))
 
 
 @app.command("oscillator")

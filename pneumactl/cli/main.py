@@ -9,9 +9,10 @@ from __future__ import annotations
 import typer
 
 from .. import __version__
+from .common import new_app, quiet_end_of_pipe
 from . import analyze, design, rigs, run, scenarios, sim, valve
 
-app = typer.Typer(
+app = new_app(
     name="pneumactl",
     help="Design, tune, simulate and run controllers on pneumatic servo rigs (Zhu's dissertation).",
     no_args_is_help=True,
@@ -43,7 +44,10 @@ def root(version: bool = typer.Option(False, "--version", callback=_version, is_
 
 
 def main() -> None:
-    app()
+    try:
+        app()
+    except BrokenPipeError:  # while printing help or a usage error into a closed pipe
+        raise SystemExit(quiet_end_of_pipe().exit_code) from None
 
 
 if __name__ == "__main__":

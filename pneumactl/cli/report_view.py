@@ -24,7 +24,7 @@ def print_chapter2(con, c2: dict) -> None:
     if "estimates" in c2:
         t = table("Adaptive estimates", ["estimate", "final", "within 5 % from [s]"])
         for name, e in c2["estimates"].items():
-            t.add_row(name, fmt(e["final_value"], 4), fmt(e["time_to_band_s"], 3))
+            t.add_row(name, fmt(e["final_value"], 4), fmt(e["time_to_band_s"], 3, missing="never"))
         con.print(t)
     for pc in c2.get("payload_changes", []):
         t = table(f"Payload change at {pc['t_s']:g} s", ["estimate", "before", "after", "shift"])

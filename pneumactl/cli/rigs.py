@@ -6,9 +6,9 @@ from typing import Annotated
 
 import typer
 
-from .common import console, fmt, handle_errors, print_json, table
+from .common import new_app, styled, console, fmt, handle_errors, print_json, table
 
-app = typer.Typer(help="List rig recipes and show their values in SI, with sources.", no_args_is_help=True)
+app = new_app(help="List rig recipes and show their values in SI, with sources.", no_args_is_help=True)
 
 
 @app.command("list")
@@ -34,6 +34,7 @@ def show(rig: Annotated[str, typer.Argument(help="Rig name or path to a rig reci
          as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False):
     """Every value of a rig recipe resolved to SI, with its source."""
     from ..rig.recipe import derived_values, load_rig
+    from ..units import unit_symbol
 
     r = load_rig(rig)
     rows = [(e.key, e.value, e.si_suffix, e.source, e.written) for e in r.entries]
@@ -50,9 +51,9 @@ def show(rig: Annotated[str, typer.Argument(help="Rig name or path to a rig reci
         return
     t = table(f"{r.name}: {r.title}\n{r.path}", ["key", "value", "unit", "source"])
     for k, v, u, s, _ in rows + valve_rows:
-        t.add_row(k, fmt(v) if isinstance(v, float) else str(v), u, s)
+        t.add_row(k, fmt(v) if isinstance(v, float) else str(v), unit_symbol(u), s)
     for k, v, u, h in derived:
-        t.add_row(f"[cyan]{k}[/cyan]", fmt(v), u, f"[cyan]derived: {h}[/cyan]")
+        t.add_row(styled((k, "cyan")), fmt(v), unit_symbol(u), styled((f"derived: {h}", "cyan")))
     console().print(t)
 
 
@@ -67,8 +68,6 @@ def check(rig: Annotated[str, typer.Argument(help="Rig name or path to a rig rec
 
     Exit codes: 0 all sensors inside their range, 1 a sensor outside it, 69 a package, library
     or device missing."""
-    from rich.markup import escape
-
     from ..hw.factory import make_driver
     from ..rig.recipe import load_rig
     from ..run.preflight import display_value, preflight
@@ -83,22 +82,22 @@ def check(rig: Annotated[str, typer.Argument(help="Rig name or path to a rig rec
                   ["sensor", "channel", "volts", "value", "unit", "output span", "verdict"])
         for s in result.sensors:
             value, unit = display_value(s.quantity, s.value_si)
-            t.add_row(s.name, escape(s.channel), f"{s.volts_mean_v:.4f} V", f"{value:.3f}", escape(unit),
+            t.add_row(s.name, s.channel, f"{s.volts_mean_v:.4f} V", f"{value:.3f}", unit,
                       f"{s.span_v[0]:g}..{s.span_v[1]:g} V",
-                      "inside" if s.in_range else f"[red]outside ({s.volts_min_v:.3f}..{s.volts_max_v:.3f} V)[/red]")
+                      "inside" if s.in_range else styled((f"outside ({s.volts_min_v:.3f}..{s.volts_max_v:.3f} V)", "red")))
         con.print(t)
         v = table("valves: safe state written", ["valve", "channel", "safe state"])
         for vb in result.valves:
-            v.add_row(vb["name"], escape(vb["channel"]), escape(vb["safe"]))
+            v.add_row(vb["name"], vb["channel"], vb["safe"])
         con.print(v)
         con.print(f"loop: I/O per cycle p50 {result.io_p50_s * 1e6:.0f} us, p99 {result.io_p99_s * 1e6:.0f} us "
                   f"(achievable about {result.achievable_rate_hz:,.0f} Hz); paced at {r.control_rate_hz:g} Hz for "
                   f"{result.timed_cycles} cycles: period p50 {result.period_p50_s * 1e6:.0f} us, "
                   f"{result.late_cycles} late, {result.missed_cycles} missed")
         colour = "green" if result.watchdog_present else "yellow"
-        con.print(f"output watchdog: [{colour}]{escape(result.watchdog)}[/{colour}]")
+        con.print(styled("output watchdog: ", (result.watchdog, colour)))
         for n in result.notes:
-            con.print(f"note: {escape(n)}")
+            con.print(f"note: {n}")
     if not result.ok:
         bad = ", ".join(s.name for s in result.sensors if not s.in_range)
         typer.echo(f"pneumactl: error: sensor(s) outside their output range: {bad}", err=True)

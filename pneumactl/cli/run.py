@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import UsageError
-from .common import console, handle_errors, print_json
+from .common import styled, console, handle_errors, print_json
 from .report_view import print_chapter2
 from .sim import DEFAULT_SCENARIO
 
@@ -64,8 +64,8 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
         print_json(summary)
     else:
         con = console()
-        con.print(f"[bold]{controller}[/bold] on {r.name} through {drv.name}, scenario {sc.name}: "
-                  f"{outcome.samples} cycles, {outcome.late_cycles} late, {outcome.exit_status} ({outcome.reason})")
+        con.print(styled((controller, "bold"), f" on {r.name} through {drv.name}, scenario {sc.name}: "
+                  f"{outcome.samples} cycles, {outcome.late_cycles} late, {outcome.exit_status} ({outcome.reason})"))
         lp = summary["loop"]
         if lp:
             con.print(f"loop period error p50 {lp['period_error_p50_s'] * 1e6:.0f} us, p99 {lp['period_error_p99_s'] * 1e6:.0f} us, "

@@ -7,9 +7,9 @@ from typing import Annotated
 
 import typer
 
-from .common import console, handle_errors, print_json, table
+from .common import new_app, console, handle_errors, print_json, table
 
-app = typer.Typer(help="List scenarios; regenerate the sample logs.", no_args_is_help=True)
+app = new_app(help="List scenarios; regenerate the sample logs.", no_args_is_help=True)
 
 # scenario -> duration of its sample log [s]: short enough to keep the repository small,
 # long enough to show what the figure shows (the payload runs change the mass at 10 s)

@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import UsageError
-from .common import console, handle_errors, print_json
+from .common import styled, console, handle_errors, print_json
 from .report_view import print_chapter2
 
 DEFAULT_SCENARIO = {"mrac": "step-60mm", "force-smc": "force-20hz"}
@@ -50,14 +50,27 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
 
 
 class _LazyProgress:
-    """A progress bar on stderr that appears only once a run has taken over a second."""
+    """Progress on stderr once a run has taken over a second: a bar on a terminal, otherwise
+    (a pipe, a CI log, a batch job) a plain line every few seconds."""
+
+    PLAIN_EVERY_S = 5.0
 
     def __init__(self, label: str):
+        import sys
+
         self.label, self.t0, self.bar, self.task = label, time.perf_counter(), None, None
+        self.tty = sys.stderr.isatty()
+        self.next_line_s = 1.0
 
     def update(self, done: int, total: int) -> None:
+        elapsed = time.perf_counter() - self.t0
+        if not self.tty:
+            if elapsed >= self.next_line_s and total:
+                self.next_line_s = elapsed + self.PLAIN_EVERY_S
+                typer.echo(f"pneumactl: {self.label}: {100.0 * done / total:.0f} % after {elapsed:.0f} s", err=True)
+            return
         if self.bar is None:
-            if time.perf_counter() - self.t0 < 1.0:
+            if elapsed < 1.0:
                 return
             from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -74,7 +87,7 @@ class _LazyProgress:
 
 def _print_summary(s: dict) -> None:
     con = console()
-    con.print(f"[bold]{s['controller']}[/bold] on {s['rig']}, scenario {s['scenario']}: {s['duration_s']:g} s simulated, "
-              f"{s['samples']} samples in {s['wall_time_s']:.2f} s ({s['exit_status']})")
+    con.print(styled((s["controller"], "bold"), f" on {s['rig']}, scenario {s['scenario']}: {s['duration_s']:g} s simulated, "
+              f"{s['samples']} samples in {s['wall_time_s']:.2f} s ({s['exit_status']})"))
     con.print(f"log: {s['log']}")
     print_chapter2(con, s["report"])

@@ -8,9 +8,9 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import UsageError
-from .common import console, fmt, handle_errors, print_json, table
+from .common import new_app, console, fmt, handle_errors, print_json, table
 
-app = typer.Typer(help="Valve characterisation (ch. II Addendum A1).", no_args_is_help=True)
+app = new_app(help="Valve characterisation (ch. II Addendum A1).", no_args_is_help=True)
 
 
 def shipped_table() -> Path:

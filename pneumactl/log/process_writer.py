@@ -127,7 +127,7 @@ def _serve(stream) -> None:
             return
     if writer is not None:  # the run process went away without the end record
         writer.close({"exit_status": "fail", "reason": "the run process died; log closed by its writer",
-                      "samples": -1, "late_cycles": -1})
+                      "samples": None, "late_cycles": None})  # not known here
 
 
 if __name__ == "__main__":

@@ -147,7 +147,7 @@ class _Display(threading.Thread):
             s = self.snapshot
             sys.stderr.write(f"\r t {s.get('t', 0):7.2f} s  x {s.get('x', 0) * 1e3:7.2f} mm  "
                              f"x_d {s.get('x_d', 0) * 1e3:7.2f} mm  p_a {s.get('p_a', 0) / 1e5:5.2f}  "
-                             f"p_b {s.get('p_b', 0) / 1e5:5.2f} bar  period {s.get('period', 0) * 1e6:6.0f} us  "
+                             f"p_b {s.get('p_b', 0) / 1e5:5.2f} bar abs  period {s.get('period', 0) * 1e6:6.0f} us  "
                              f"late {s.get('late', 0)}  ")
             sys.stderr.flush()
 
