@@ -232,7 +232,8 @@ def test_recover_round_trip(runner, app, chapter2_logs, tmp_path):
     broken.write_bytes(Path(src).read_bytes()[:offsets[-5] + 50])
     fixed = tmp_path / "fixed.mcap"
     result = runner.invoke(app, ["log", "recover", str(broken), "-o", str(fixed)])
-    assert result.exit_code == 0, result.output
+    assert result.exit_code == 3, result.output  # written, and the data the source lost is said
+    assert "had lost data" in result.stderr
     with fixed.open("rb") as f:
         summary = make_reader(f).get_summary()  # a finished, indexed file
         assert summary is not None and summary.chunk_indexes
@@ -242,10 +243,14 @@ def test_recover_round_trip(runner, app, chapter2_logs, tmp_path):
         msgs = [(c.topic, m.log_time, m.data) for _, c, m in make_reader(f).iter_messages(log_time_order=False)]
     with open(src, "rb") as f:
         orig = [(c.topic, m.log_time, m.data) for _, c, m in make_reader(f).iter_messages(log_time_order=False)]
+    # the recovered file says what was lost, in an event at its end
+    *msgs, (topic, _, said) = msgs
+    assert topic == schemas.EVENTS_TOPIC and b"recovered with data lost" in said
     # every message of every complete chunk survives, in order: the recovered file is a prefix of the original
     assert len(msgs) > 0.8 * len(orig)
     assert msgs == orig[:len(msgs)]
     rep = analyze_json(runner, app, fixed, code=3)  # complete file, but the run had not recorded its end
     assert rep["general"]["exit_status"] is None and rep["general"]["samples"] > 20000
+    assert any(i["kind"] == "recovered" for i in rep["general"]["issues"])
     bad = runner.invoke(app, ["log", "recover", str(tmp_path / "missing.mcap"), "-o", str(fixed)])
     assert bad.exit_code == 65

@@ -76,11 +76,13 @@ def test_design_hop_warnings_go_to_stderr(runner, app, tmp_path):
     path = tmp_path / "hopper.toml"
     path.write_text(text)
     result = runner.invoke(app, ["design", "hop", "--thop", "0.4", "--tair", "0.2", "--rig", str(path)])
-    assert result.exit_code == 0
-    assert "below atmosphere" in result.stderr
-    data = json.loads(runner.invoke(app, ["design", "hop", "--thop", "0.4", "--tair", "0.2", "--rig", str(path),
-                                          "--json"]).stdout)
-    assert any("below atmosphere" in w for w in data["warnings"])
+    assert result.exit_code == 2  # infeasible: the numbers are printed, the limit named, exit 2
+    assert "T2, compression period" in result.stdout
+    assert "cannot be built" in result.stderr and "below atmosphere" in result.stderr
+    as_json = runner.invoke(app, ["design", "hop", "--thop", "0.4", "--tair", "0.2", "--rig", str(path), "--json"])
+    assert as_json.exit_code == 2
+    data = json.loads(as_json.stdout)
+    assert data["feasible"] is False and any("below atmosphere" in w for w in data["warnings"])
 
 
 def test_design_oscillator(runner, app):

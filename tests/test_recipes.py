@@ -109,7 +109,8 @@ def test_unknown_rig_name(runner, app):
 def test_user_recipe_path_works_wherever_a_name_does(tmp_path, runner, app):
     path = _variant(tmp_path, "mine", 'name = "festo-slt16"', 'name = "my-rig"')
     assert runner.invoke(app, ["rigs", "show", str(path)]).exit_code == 0
-    assert runner.invoke(app, ["design", "impedance", "--rig", str(path), "--json"]).exit_code == 0
+    # 40 N would need P_bd below atmosphere on the SLT-16 (exit 2); 20 N can be built
+    assert runner.invoke(app, ["design", "impedance", "--rig", str(path), "--fd", "20", "--json"]).exit_code == 0
 
 
 def test_gauge_and_absolute_units_agree(tmp_path):

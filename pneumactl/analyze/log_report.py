@@ -78,7 +78,7 @@ def general(log: RunLog) -> dict:
         "late_cycles": _int(end.get("late_cycles")) if end else None,
         "exit_status": end.get("exit_status") if end else None,
         "reason": end.get("reason") if end else "no pneumactl.run_end record: the run did not finish",
-        "complete": log.complete and end is not None and not log.issues,
+        "complete": log.complete and end is not None and not log.issues and _finished(end),
         "issues": [i.to_json() for i in log.issues],
         "chunks_read": log.chunks_read, "chunks_lost": log.chunks_lost, "messages_lost": log.messages_lost,
         "unreadable_bytes": log.file_bytes - log.readable_bytes if not log.complete else 0,
@@ -86,6 +86,13 @@ def general(log: RunLog) -> dict:
         "channels": {topic: {"fields": list(c.all_fields), "samples": int(c.count), "fast_path": c.fast}
                      for topic, c in log.channels.items()},
     }
+    recovered = log.metadata.get("pneumactl.recovered")
+    if recovered is not None and str(recovered.get("lossless", "false")).lower() != "true":
+        # a `log recover` copy: complete as a file, but the run it holds lost data
+        out["complete"] = False
+        out["recovered_from"] = recovered.get("source")
+        out["issues"].append({"kind": "recovered", "message": "recovered from a damaged log: "
+                              + "; ".join(i.get("message", "") for i in _json_list(recovered.get("issues")))})
     samples_end = _int(end.get("samples")) if end else None
     if samples_end is not None and samples_end > len(t):
         out["samples_missing"] = samples_end - int(len(t))
@@ -102,6 +109,19 @@ def _event(e: dict, log: RunLog) -> dict:
             "message": e.get("message")}
 
 
+def _json_list(text) -> list:
+    try:
+        value = json.loads(text or "[]")
+    except (TypeError, ValueError):
+        return []
+    return [v for v in value if isinstance(v, dict)] if isinstance(value, list) else []
+
+
+def _finished(end: dict) -> bool:
+    """False for a run_end its writer wrote after the run process died (the run did not end)."""
+    return str(end.get("run_finished", "true")).lower() != "false"
+
+
 def _float(v) -> float | None:
     try:
         return float(v)
@@ -116,7 +136,19 @@ def _int(v) -> int | None:
         return None
 
 
+def require_run_log(log: RunLog) -> None:
+    """An MCAP file from another program (no run metadata, none of the contract's topics) is
+    bad input, not a partial run."""
+    ours = {schemas.STATE_TOPIC, schemas.REFERENCE_TOPIC, schemas.COMMAND_TOPIC}
+    if not {schemas.RUN_METADATA, "pneumactl.recovered"} & set(log.metadata) and not ours & set(log.channels):
+        from ..errors import BadInputFile
+
+        raise BadInputFile(f"{log.path}: not a pneumactl run log (no {schemas.RUN_METADATA} metadata and none of "
+                           f"the topics {', '.join(sorted(ours))})")
+
+
 def analyze(log: RunLog) -> dict:
+    require_run_log(log)
     report = {"general": general(log)}
     ch = Channels(log.table())
     for name, section in SECTIONS:

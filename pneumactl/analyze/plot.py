@@ -20,57 +20,88 @@ def _col(log: RunLog, topic: str, name: str):
     return c.rows[:, c.fields.index(name)]
 
 
+def _kind(log: RunLog) -> str | None:
+    if _col(log, schemas.REFERENCE_TOPIC, "x_d_m") is not None and _col(log, schemas.STATE_TOPIC, "x_m") is not None:
+        return "position"
+    if _col(log, schemas.REFERENCE_TOPIC, "f_d_n") is not None and _col(log, schemas.STATE_TOPIC, "f_a_n") is not None:
+        return "force"
+    return None
+
+
 def plot_logs(logs: list[RunLog], path: str | Path) -> Path:
+    """Panels for each kind of run present (position runs: position, error, estimates; force
+    runs: force, error); each log is drawn in the panels of its kind."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    first = logs[0]
-    position = _col(first, schemas.REFERENCE_TOPIC, "x_d_m") is not None
-    estimates = [e for e in ESTIMATE_LABELS if _col(first, schemas.ESTIMATE_TOPIC, e) is not None]
-    n = 2 + (len(estimates) if position else 0)
-    fig, axes = plt.subplots(n, 1, figsize=(8, 2.0 + 1.6 * n), sharex=True)
-    for log in logs:
-        label = Path(log.path).name
+    kinds = [_kind(log) for log in logs]
+    estimates = [e for e in ESTIMATE_LABELS
+                 if any(k == "position" and _col(log, schemas.ESTIMATE_TOPIC, e) is not None
+                        for log, k in zip(logs, kinds))]
+    panels: list[tuple[str, str]] = []  # (kind, what)
+    if "position" in kinds:
+        panels += [("position", "x"), ("position", "error")] + [("position", e) for e in estimates]
+    if "force" in kinds:
+        panels += [("force", "f"), ("force", "error")]
+    if not panels:
+        from ..errors import BadInputFile
+
+        raise BadInputFile("--plot: no log holds a position or force reference with its response")
+    n = len(panels)
+    fig, axes = plt.subplots(n, 1, figsize=(8, 2.0 + 1.6 * n), sharex=True, squeeze=False)
+    ax_of = {panel: ax for panel, ax in zip(panels, axes[:, 0])}
+    drawn_reference: set[str] = set()
+    for log, kind in zip(logs, kinds):
         t = _col(log, schemas.STATE_TOPIC, "t_s")
-        if t is None:
+        if kind is None or t is None:
             continue
-        if position:
+        label = Path(log.path).name
+        if kind == "position":
             ref, x = _col(log, schemas.REFERENCE_TOPIC, "x_d_m"), _col(log, schemas.STATE_TOPIC, "x_m")
-            k = min(len(ref), len(x))
-            axes[0].plot(t[:k], x[:k] * 1e3, lw=1.0, label=f"x ({label})")
-            axes[0].plot(t[:k], ref[:k] * 1e3, "k--", lw=0.8, label="x_d" if log is first else None)
-            axes[1].plot(t[:k], (ref[:k] - x[:k]) * 1e3, lw=0.8, label=label)
-            for ax, name in zip(axes[2:], estimates):
+            k = min(len(ref), len(x), len(t))
+            ax_of["position", "x"].plot(t[:k], x[:k] * 1e3, lw=1.0, label=f"x ({label})")
+            ax_of["position", "x"].plot(t[:k], ref[:k] * 1e3, "k--", lw=0.8,
+                                        label=None if "x" in drawn_reference else "x_d")
+            ax_of["position", "error"].plot(t[:k], (ref[:k] - x[:k]) * 1e3, lw=0.8, label=label)
+            drawn_reference.add("x")
+            for name in estimates:
                 est_t, est = _col(log, schemas.ESTIMATE_TOPIC, "t_s"), _col(log, schemas.ESTIMATE_TOPIC, name)
                 if est is not None:
-                    ax.plot(est_t, est, lw=1.0, label=label)
+                    ax_of["position", name].plot(est_t, est, lw=1.0, label=label)
         else:
             f_d, f_a = _col(log, schemas.REFERENCE_TOPIC, "f_d_n"), _col(log, schemas.STATE_TOPIC, "f_a_n")
-            if f_d is None or f_a is None:
-                continue
-            k = min(len(f_d), len(f_a))
-            axes[0].plot(t[:k], f_a[:k], lw=1.0, label=f"F_a ({label})")
-            axes[0].plot(t[:k], f_d[:k], "k--", lw=0.8, label="F_d" if log is first else None)
-            axes[1].plot(t[:k], f_a[:k] - f_d[:k], lw=0.8, label=label)
-    if position:
-        axes[0].set_ylabel("position [mm]")
-        axes[1].set_ylabel("error x_d - x [mm]")
-        for ax, name in zip(axes[2:], estimates):
-            ax.set_ylabel(ESTIMATE_LABELS[name], fontsize=8)
-    else:
-        axes[0].set_ylabel("actuator force [N]")
-        axes[1].set_ylabel("F_a - F_d [N]")
-    for ax in axes:
+            k = min(len(f_d), len(f_a), len(t))
+            ax_of["force", "f"].plot(t[:k], f_a[:k], lw=1.0, label=f"F_a ({label})")
+            ax_of["force", "f"].plot(t[:k], f_d[:k], "k--", lw=0.8, label=None if "f" in drawn_reference else "F_d")
+            ax_of["force", "error"].plot(t[:k], f_a[:k] - f_d[:k], lw=0.8, label=label)
+            drawn_reference.add("f")
+    labels = {("position", "x"): "position [mm]", ("position", "error"): "error x_d - x [mm]",
+              ("force", "f"): "actuator force [N]", ("force", "error"): "F_a - F_d [N]"}
+    for panel, ax in ax_of.items():
+        ax.set_ylabel(labels.get(panel) or ESTIMATE_LABELS[panel[1]], fontsize=8 if panel[1] in ESTIMATE_LABELS else None)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, loc="best")
-    axes[-1].set_xlabel("time [s]")
-    run = first.metadata.get(schemas.RUN_METADATA, {})
-    axes[0].set_title(f"{run.get('controller', '?')} on {run.get('rig', '?')}, {run.get('scenario', '?')}")
+        if panel[1] in ("x", "f"):
+            ax.legend(fontsize=7, loc="best")
+    axes[-1, 0].set_xlabel("time [s]")
+    run = logs[0].metadata.get(schemas.RUN_METADATA, {})
+    title = f"{run.get('controller', '?')} on {run.get('rig', '?')}, {run.get('scenario', '?')}"
+    axes[0, 0].set_title(title if len(logs) == 1 else f"{len(logs)} runs, the first: {title}")
     fig.tight_layout()
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    if out.is_dir():
+        plt.close(fig)
+        from ..errors import UsageError
+
+        raise UsageError(f"--plot {out}: is a folder; give a picture file name such as {out / 'runs.png'}")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out, dpi=110)
+    except (OSError, ValueError) as exc:
+        from ..errors import UsageError
+
+        raise UsageError(f"--plot {out}: cannot write the picture: {getattr(exc, 'strerror', None) or exc}") from None
+    finally:
+        plt.close(fig)
     return out

@@ -7,6 +7,8 @@ tracking, adaptive estimates, payload changes.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..log import schemas
@@ -37,53 +39,79 @@ def _reference_kind(x_d: np.ndarray) -> str:
 
 
 def _period_s(t: np.ndarray, x_d: np.ndarray) -> float:
-    """Fundamental period of a periodic reference from its zero crossings about the mean."""
+    """Fundamental period of a periodic reference from its crossings of the mid-level: twice
+    the median spacing of all crossings (up and down), so two seconds of a 1 Hz sine that
+    crosses upward only once still give 1 s. NaN when the reference crosses fewer than twice."""
     centred = x_d - 0.5 * (x_d.max() + x_d.min())
-    ups = np.flatnonzero((centred[:-1] < 0) & (centred[1:] >= 0))
-    if len(ups) >= 2:
-        return float(np.median(np.diff(t[ups])))
-    return float(t[-1] - t[0])
+    above = centred >= 0
+    i = np.flatnonzero(above[:-1] != above[1:])
+    if len(i) < 2:
+        return math.nan
+    # each crossing time interpolated between the two samples around it
+    t_cross = t[i] + (t[i + 1] - t[i]) * centred[i] / (centred[i] - centred[i + 1])
+    return float(2.0 * np.median(np.diff(t_cross)))
+
+
+# fewer samples than this and a section is not computed (a note says why instead)
+MIN_SAMPLES = 3
 
 
 def chapter2_report(ch: Channels, payload_changes_s: list[float] | None = None) -> dict:
     out: dict = {}
+    notes: list[str] = []
     st, ref, est = schemas.STATE_TOPIC, schemas.REFERENCE_TOPIC, schemas.ESTIMATE_TOPIC
     if ch.has(ref, "x_d_m") and ch.has(st, "x_m"):
         t, x_d, x = ch.col(ref, "t_s"), ch.col(ref, "x_d_m"), ch.col(st, "x_m")
         n = min(len(t), len(x))
         t, x_d, x = t[:n], x_d[:n], x[:n]
-        kind = _reference_kind(x_d)
-        if kind == "steps":
+        kind = _reference_kind(x_d) if n >= MIN_SAMPLES else "too short"
+        if kind == "too short":
+            notes.append(f"position: {n} sample(s) logged, too few for a step or tracking report")
+        elif kind == "steps":
             steps = metrics.step_metrics(t, x_d, x)
             out["steps"] = [s.to_json() for s in steps]
+            if not steps:
+                notes.append("steps: no complete step in the log")
             for plateau in ("upper", "lower"):
                 errs = [abs(s.steady_state_error_m) for s in steps if s.plateau == plateau]
                 if errs:
                     out[f"max_steady_state_error_{plateau}_m"] = max(errs)
         elif kind == "periodic":
             period = _period_s(t, x_d)
-            out["tracking"] = metrics.tracking_error(t, x_d, x, after_s=t[0] + period).to_json()
-            out["tracking"]["period_s"] = period
+            if math.isfinite(period) and t[-1] - t[0] > period:
+                out["tracking"] = metrics.tracking_error(t, x_d, x, after_s=t[0] + period).to_json()
+                out["tracking"]["period_s"] = period
+            else:
+                notes.append("tracking: the log holds less than one period of the reference after the first")
     if ch.has(ref, "f_d_n") and ch.has(st, "f_a_n") and not ch.has(ref, "x_d_m"):
         t, f_d, f_a = ch.col(ref, "t_s"), ch.col(ref, "f_d_n"), ch.col(st, "f_a_n")
         n = min(len(t), len(f_a))
-        period = _period_s(t[:n], f_d[:n])
-        if period > 0 and t[n - 1] - t[0] > period:
-            fr = metrics.frequency_response(t[:n], f_d[:n], f_a[:n], 1.0 / period, after_s=t[0] + min(period, 0.2))
+        period = _period_s(t[:n], f_d[:n]) if n >= MIN_SAMPLES else math.nan
+        after = t[0] + min(period, 0.2) if math.isfinite(period) else math.nan
+        if math.isfinite(period) and period > 0 and t[n - 1] - after >= period:
+            fr = metrics.frequency_response(t[:n], f_d[:n], f_a[:n], 1.0 / period, after_s=after)
             out["force_tracking"] = fr.to_json()
             out["force_tracking"]["amplitude_error_pct"] = abs(fr.amplitude_ratio - 1.0) * 100.0
+        else:
+            notes.append(f"force tracking: {n} sample(s) hold less than one whole period of the reference "
+                         "(or the reference is not periodic)")
     if all(ch.has(est, e) for e in ESTIMATES):
         t = ch.col(est, "t_s")
-        out["estimates"] = {e: metrics.estimate_convergence(t, ch.col(est, e), e).to_json() for e in ESTIMATES}
-        for tc in payload_changes_s or []:
+        if len(t) < MIN_SAMPLES:
+            notes.append(f"estimates: {len(t)} sample(s) logged, too few for a convergence report")
+        else:
+            out["estimates"] = {e: metrics.estimate_convergence(t, ch.col(est, e), e).to_json() for e in ESTIMATES}
+        for tc in (payload_changes_s or []) if len(t) >= MIN_SAMPLES else []:
             window = min(1.0, max(tc - t[0], 0.0))
-            if window <= 0:
+            if window <= 0 or tc >= t[-1]:
                 continue
             shifts = {}
             for e in ESTIMATES:
                 before, after = metrics.value_before_after(t, ch.col(est, e), tc, window)
                 shifts[e] = {"before": before, "after": after, "shift": after - before}
             out.setdefault("payload_changes", []).append({"t_s": tc, "estimates": shifts})
+    if notes:
+        out["notes"] = notes
     return out
 
 

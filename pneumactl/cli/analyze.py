@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from ..errors import EXIT_DATA_LOSS
+from ..errors import EXIT_DATA_LOSS, BadInputFile, UsageError
 from .common import new_app, styled, console, fmt, handle_errors, print_json, table
 from .report_view import print_chapter2
 
@@ -107,11 +106,24 @@ log_app = new_app(help="Run-log tools: recover a damaged log.", no_args_is_help=
 @log_app.command("recover")
 @handle_errors
 def recover(broken: Annotated[Path, typer.Argument(metavar="BROKEN.mcap", help="A truncated or damaged log.")],
-            output: Annotated[Path, typer.Option("-o", "--output", metavar="FIXED.mcap", help="Where to write the complete file.")]):
-    """Rewrite everything readable in a damaged log into a complete, indexed MCAP file."""
+            output: Annotated[Path, typer.Option("-o", "--output", metavar="FIXED.mcap", help="Where to write the complete file.")],
+            force: Annotated[bool, typer.Option("--force", help="Replace an existing file.")] = False):
+    """Rewrite everything readable in a damaged log into a complete, indexed MCAP file.
+
+    Exit code 3 when the source had lost data (the recovered file records what was lost)."""
+    from ..log.paths import claim_log_path
     from ..log.recover import recover as do_recover
 
+    if output.exists() and output.resolve() == broken.resolve():
+        raise UsageError(f"-o {output}: the recovered file must not overwrite the damaged one")
+    if not broken.is_file():
+        raise BadInputFile(f"{broken}: no such file")
+    output = claim_log_path(output, "recovered", broken.stem, force)
     s = do_recover(broken, output)
     console().print(f"wrote {output}: {s['messages']} messages from {s['chunks_read']} intact chunk(s); "
                     f"{s['chunks_lost']} chunk(s) lost ({s['messages_lost']} messages counted by their index)"
                     + ("" if s["complete_source"] else "; the source had no summary (truncated)"))
+    if not s["lossless"]:
+        typer.echo(f"pneumactl: warning: {broken} had lost data; {output} says so (metadata pneumactl.recovered "
+                   "and an event), and analyze reads it as partial", err=True)
+        raise typer.Exit(EXIT_DATA_LOSS)

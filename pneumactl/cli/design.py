@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated
 
 import typer
@@ -13,6 +14,24 @@ app = new_app(help="Design calculators: hopper (ch. IV §3), oscillator (ch. IV 
                   no_args_is_help=True)
 
 JSON_OPT = Annotated[bool, typer.Option("--json", help="One JSON object on stdout (keys documented in docs/json.md).")]
+
+
+def _require_finite(**options: float | list[float]) -> None:
+    """nan and inf are not designs: refuse them by the option's name."""
+    for name, value in options.items():
+        for v in value if isinstance(value, list) else [value]:
+            if not math.isfinite(v):
+                raise UsageError(f"--{name} must be a finite number, not {v:g}")
+
+
+def _end_infeasible(problems: list[str]) -> None:
+    """A design that cannot be built is exit 2 (after its numbers were printed or given as
+    JSON): the first problem on the error line, any others as warnings."""
+    if not problems:
+        return
+    warn_lines(problems[1:])
+    typer.echo(f"pneumactl: error: the design cannot be built: {problems[0]}", err=True)
+    raise typer.Exit(2)
 
 
 def _results_table(title: str, rows: list[tuple[str, float, str, str]]):
@@ -32,6 +51,7 @@ def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping
     from ..design.hopper import HopperInputs, design_hopper
     from ..rig.recipe import load_rig
 
+    _require_finite(thop=thop, tair=tair)
     r = load_rig(rig)
     if r.load.foot_mass_kg is None:
         raise UsageError(f"rig {r.name} has no load.foot_mass: it is not a hopper")
@@ -45,7 +65,9 @@ def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping
     if as_json:
         out = d.to_json()
         out["rig"] = r.name
+        out["feasible"] = not d.warnings
         print_json(out)
+        _end_infeasible(d.warnings)
         return
     rows = [
         ("T2, compression period", d.t2_s, "s", "root of Eq. (34)"),
@@ -63,10 +85,9 @@ def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping
                              "(ch. IV §3)", rows))
     con.print(f"M = {inp.m_housing_kg:g} kg, m = {inp.m_piston_kg:g} kg, V_mida = {inp.v_mid_a_m3 * 1e6:.3f} cm3, "
               f"V_midb = {inp.v_mid_b_m3 * 1e6:.3f} cm3, supply {inp.p_supply_pa / 1e3:.1f} kPa abs")
-    if d.warnings:
-        warn_lines(d.warnings)
-    else:
+    if not d.warnings:
         con.print(styled(("feasible:", "green"), " pressures within atmosphere..supply, motion within the stroke"))
+    _end_infeasible(d.warnings)
 
 
 @app.command("oscillator")
@@ -79,7 +100,11 @@ def oscillator(pa0: Annotated[float, typer.Option("--pa0", help="Equilibrium pre
     from ..design.oscillator import OscillatorInputs, design_oscillator
     from ..rig.recipe import load_rig
 
+    _require_finite(pa0=pa0, xmax=xmax)
     r = load_rig(rig)
+    if r.orientation != "horizontal":
+        raise UsageError(f"rig {r.name} is {r.orientation}: the oscillator design (ch. IV A1, Eq. 13 with g = 0) "
+                         "is for a horizontal cylinder")
     c = r.cylinder
     inp = OscillatorInputs(r.load.total_mass_kg, c.a_a_m2, c.a_b_m2, c.v_mid_a_m3, c.v_mid_b_m3,
                            r.air.heat_capacity_ratio, r.air.p_atm_pa, r.air.p_supply_pa, pa0, xmax, c.stroke_m / 2.0)
@@ -87,7 +112,9 @@ def oscillator(pa0: Annotated[float, typer.Option("--pa0", help="Equilibrium pre
     if as_json:
         out = d.to_json()
         out["rig"] = r.name
+        out["feasible"] = not d.warnings
         print_json(out)
+        _end_infeasible(d.warnings)
         return
     rows = [
         ("P_b0", d.pb0_pa / 1e3, "kPa abs", "static balance, Eq. (74)"),
@@ -98,7 +125,7 @@ def oscillator(pa0: Annotated[float, typer.Option("--pa0", help="Equilibrium pre
     ]
     console().print(_results_table(f"Oscillator design for P_a0 = {pa0 / 1e3:g} kPa, x_max = {xmax * 1e3:g} mm "
                                    f"on {r.name}, M = {inp.mass_kg:g} kg (ch. IV A1)", rows))
-    warn_lines(d.warnings)
+    _end_infeasible(d.warnings)
 
 
 @app.command("impedance")
@@ -114,6 +141,7 @@ def impedance(fd: Annotated[list[float], typer.Option("--fd", help="Desired actu
     from ..design.impedance import chamber_setpoints, impedance_target
     from ..rig.recipe import load_rig
 
+    _require_finite(fd=fd, psum=psum, zeta=zeta, wn=wn, mass=mass)
     if zeta <= 0 or wn <= 0 or any(m <= 0 for m in mass):
         raise UsageError("--zeta, --wn and every --mass must be positive")
     if psum <= 0:
@@ -134,7 +162,8 @@ def impedance(fd: Annotated[list[float], typer.Option("--fd", help="Desired actu
                                               "a_a_m2": c.a_a_m2, "a_b_m2": c.a_b_m2, "p_atm_pa": r.air.p_atm_pa},
                     "setpoints": [p.to_json() for p in points],
                     "targets": [{"m_kg": t.m_kg, "b_n_s_m": t.b_n_s_m, "k_n_m": t.k_n_m} for t in targets],
-                    "warnings": warnings})
+                    "warnings": warnings, "feasible": not warnings})
+        _end_infeasible(warnings)
         return
     con = console()
     t = table(f"Chamber pressure set-points on {r.name}, P_sum = {psum / 1e3:g} kPa (Eq. 57, ch. III)",
@@ -147,4 +176,4 @@ def impedance(fd: Annotated[list[float], typer.Option("--fd", help="Desired actu
     for tg in targets:
         t.add_row(fmt(tg.m_kg), fmt(tg.b_n_s_m), fmt(tg.k_n_m))
     con.print(t)
-    warn_lines(warnings)
+    _end_infeasible(warnings)

@@ -31,3 +31,5 @@ def print_chapter2(con, c2: dict) -> None:
         for name, s in pc["estimates"].items():
             t.add_row(name, fmt(s["before"], 4), fmt(s["after"], 4), fmt(s["shift"], 4))
         con.print(t)
+    for note in c2.get("notes", []):
+        con.print(f"  not reported: {note}")

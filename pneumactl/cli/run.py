@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -18,7 +19,8 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
         driver: Annotated[str, typer.Option(help="sim (the embedded simulated rig), recipe (the recipe's [daq] drivers), nidaqmx, uldaq or labjack.")] = "sim",
         scenario: Annotated[Optional[str], typer.Option(help="Scenario: reference and gains (pneumactl scenarios list).")] = None,
         duration: Annotated[Optional[float], typer.Option(help="Run length [s] (default: the scenario's).")] = None,
-        output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Log path (default runs/<time>-<controller>-<scenario>.mcap).")] = None,
+        output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Log file, or a folder for the default name (default runs/<time>-<controller>-<scenario>.mcap).")] = None,
+        force: Annotated[bool, typer.Option("--force", help="Replace an existing log file.")] = False,
         set_: Annotated[Optional[list[str]], typer.Option("--set", metavar="SECTION.KEY=VALUE", help="Override a scenario value; repeatable.")] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object.")] = False):
     """Run CONTROLLER live at the rig's control rate; log to MCAP; stop safely on any interlock or signal.
@@ -31,27 +33,31 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     from ..log.reader import read_log
     from ..rig.recipe import load_rig
     from ..run.loop import StopRequest, install_signal_handlers, restore_signal_handlers, run_live
-    from ..sim.run import default_log_path
-    from ..sim.scenario import load_scenario
+    from ..log.paths import claim_log_path, release_if_empty
+    from ..sim.scenario import check_fits_rig, load_scenario
 
     spec = controller_spec(controller)
     sc = load_scenario(scenario or DEFAULT_SCENARIO.get(controller, ""), set_ or [])
     if sc.controller != controller:
         raise UsageError(f"scenario {sc.name} is for controller {sc.controller}, not {controller}")
     r = load_rig(rig or sc.rig)
+    check_fits_rig(sc, r)
     ctrl = spec.build(r, sc.controller_settings, sc.reference)
     x0 = ctrl.reference_at(0.0) if hasattr(ctrl, "reference_at") else 0.0
     drv = make_driver(driver, r, x0_m=x0, seed=sc.seed)
-    path = output or default_log_path(controller, sc.name)
     length = sc.duration_s if duration is None else duration
-    if length <= 0:
-        raise UsageError("--duration must be positive")
+    if not (length > 0 and math.isfinite(length)):
+        raise UsageError(f"--duration must be a positive number of seconds, not {length:g}")
+    path = claim_log_path(output, controller, sc.name, force)
     stop = StopRequest()
     previous = install_signal_handlers(stop)
     try:
         import sys
 
         outcome = run_live(r, sc, ctrl, drv, path, length, stop, display=sys.stderr.isatty() and not as_json)
+    except BaseException:
+        release_if_empty(path)
+        raise
     finally:
         restore_signal_handlers(previous)
     report = analyze(read_log(path, columns=NEEDED_COLUMNS))

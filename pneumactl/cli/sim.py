@@ -18,23 +18,30 @@ DEFAULT_SCENARIO = {"mrac": "step-60mm", "force-smc": "force-20hz"}
 def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc.")],
         rig: Annotated[Optional[str], typer.Option(help="Rig name or recipe path (default: the scenario's rig).")] = None,
         scenario: Annotated[Optional[str], typer.Option(help="Scenario name or path (pneumactl scenarios list).")] = None,
-        output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Log path (default runs/<time>-<controller>-<scenario>.mcap).")] = None,
+        output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Log file, or a folder for the default name (default runs/<time>-<controller>-<scenario>.mcap).")] = None,
+        force: Annotated[bool, typer.Option("--force", help="Replace an existing log file.")] = False,
         set_: Annotated[Optional[list[str]], typer.Option("--set", metavar="SECTION.KEY=VALUE", help="Override a scenario value, e.g. controller.kp=500; repeatable.")] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object.")] = False):
-    """Simulate CONTROLLER on a rig for a scenario; write an MCAP log and print a summary."""
+    """Simulate CONTROLLER on a rig for a scenario; write an MCAP log and print a summary.
+
+    Exit code 1 when the simulated plant leaves its physical range (the log keeps the run up to there)."""
     from ..analyze.report import from_result
     from ..control.registry import controller_spec
-    from ..sim.run import default_log_path, run_simulation
+    from ..log.paths import claim_log_path, release_if_empty
+    from ..sim.run import run_simulation
     from ..sim.scenario import load_scenario
 
     controller_spec(controller)
     sc = load_scenario(scenario or DEFAULT_SCENARIO.get(controller, ""), set_ or [])
     if sc.controller != controller:
         raise UsageError(f"scenario {sc.name} is for controller {sc.controller}, not {controller}")
-    path = output or default_log_path(controller, sc.name)
+    path = claim_log_path(output, controller, sc.name, force)
     progress = _LazyProgress(f"{controller} {sc.name}")
     try:
         outcome = run_simulation(sc, rig, path, progress.update)
+    except BaseException:
+        release_if_empty(path)
+        raise
     finally:
         progress.stop()
     report = from_result(outcome.result)
@@ -45,8 +52,11 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
                "exit_status": outcome.exit_status, "reason": outcome.reason, "report": report}
     if as_json:
         print_json(summary)
-        return
-    _print_summary(summary)
+    else:
+        _print_summary(summary)
+    if outcome.exit_status == "fail":
+        typer.echo(f"pneumactl: error: {outcome.reason}; the log keeps the run up to there", err=True)
+        raise typer.Exit(1)
 
 
 class _LazyProgress:

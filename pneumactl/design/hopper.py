@@ -71,12 +71,20 @@ def hop_period_residual(t2_s: float, inp: HopperInputs) -> float:
     return 2.0 * t1 + inp.t_air_s + t2_s - inp.t_hop_s  # Eq. (34), ch. IV
 
 
+# hop periods the design is computed for: far beyond them Eq. (26)-(35) only overflow
+T_HOP_RANGE_S = (1e-3, 1e3)
+
+
 def solve_t2(inp: HopperInputs) -> float:
     """The compression period T2 that satisfies Eq. (34), ch. IV (bracketed root)."""
     from scipy.optimize import brentq
 
     if inp.t_air_s <= 0.0 or inp.t_hop_s <= 0.0:
         raise UsageError("T_hop and T_air must be positive")
+    if not T_HOP_RANGE_S[0] <= inp.t_hop_s <= T_HOP_RANGE_S[1] or inp.t_air_s < T_HOP_RANGE_S[0] / 10:
+        raise UsageError(f"T_hop = {inp.t_hop_s:g} s, T_air = {inp.t_air_s:g} s: a hop period is designed between "
+                         f"{T_HOP_RANGE_S[0]:g} s and {T_HOP_RANGE_S[1]:g} s, with a flight of at least "
+                         f"{T_HOP_RANGE_S[0] / 10:g} s")
     if inp.t_air_s >= inp.t_hop_s:
         raise UsageError(f"T_air ({inp.t_air_s:g} s) must be shorter than T_hop ({inp.t_hop_s:g} s): "
                          "the foot must spend some of each hop on the ground")

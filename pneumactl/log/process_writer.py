@@ -127,7 +127,8 @@ def _serve(stream) -> None:
             return
     if writer is not None:  # the run process went away without the end record
         writer.close({"exit_status": "fail", "reason": "the run process died; log closed by its writer",
-                      "samples": None, "late_cycles": None})  # not known here
+                      "samples": None, "late_cycles": None,  # not known here
+                      "run_finished": False})  # `analyze` reads this log as partial
 
 
 if __name__ == "__main__":

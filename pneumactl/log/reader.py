@@ -237,7 +237,10 @@ class _Reader:
             if head != MAGIC:
                 raise BadInputFile(f"{self.path}: not an MCAP file (no MCAP magic at the start)")
             crc = zlib.crc32(head)
-            self.expected_counts = _summary_counts(f, size)
+            summary = _read_summary(f, size)
+            self.expected_counts = summary.counts
+            for opcode, content in summary.definitions:  # so a damaged definition in the data loses nothing
+                self._record(opcode, content, -1)
             f.seek(len(MAGIC))
             pos = len(MAGIC)
             readable = pos
@@ -250,31 +253,58 @@ class _Reader:
                         self._truncated(pos, size, clean=True)
                     break
                 opcode, length = header[0], struct.unpack_from("<Q", header, 1)[0]
-                if length > size - pos - 9:
-                    self._truncated(pos, size)
-                    break
+                if length > size - pos - 9 or not OP_HEADER <= opcode <= OP_DATA_END:
+                    if not self._skip_damage(f, pos, size, f"a record header at byte {pos} is damaged",
+                                             else_truncated=True):
+                        self._truncated(pos, size)
+                        break
+                    pos = f.tell()
+                    continue
                 if opcode == OP_DATA_END:
                     content = f.read(length)
                     expected = struct.unpack_from("<I", content, 0)[0] if length >= 4 else 0
-                    if expected and expected != crc:
+                    if expected and expected != crc and not self.issues:
                         self.issues.append(Issue("crc", "data section CRC mismatch: some record is damaged"))
                     self.complete = True
                     readable = pos + 9 + length
+                    if summary.problem:
+                        self.issues.append(Issue("summary", summary.problem))
                     break
                 content = f.read(length)
                 crc = zlib.crc32(content, zlib.crc32(header, crc))
                 try:
                     self._record(opcode, content, pos)
                 except (struct.error, UnicodeDecodeError, ValueError) as exc:
-                    self.issues.append(Issue("corrupt", f"record at byte {pos} (opcode {opcode}) is damaged: {exc}"))
+                    why = f"record at byte {pos} (opcode {opcode}) is damaged: {exc}"
                     if opcode != OP_CHUNK:
-                        break
+                        if not self._skip_damage(f, pos, size, why):
+                            break
+                        pos = f.tell()
+                        continue
+                    self.issues.append(Issue("corrupt", why))
                 pos += 9 + length
                 readable = pos
         self._finish_chunk()
         if not self.channels and not self.metadata:
+            if any(i.kind != "truncated" for i in self.issues):
+                raise BadInputFile(f"{self.path}: damaged beyond reading: {self.issues[0].message}")
             raise BadInputFile(f"{self.path}: MCAP file with no channels or metadata: not a pneumactl run log")
         return self._assemble(size, readable)
+
+    def _skip_damage(self, f, pos: int, size: int, why: str, else_truncated: bool = False) -> bool:
+        """After a damaged record, go on at the next intact chunk (found by its header, whose
+        lengths must agree with each other); False when there is none (with ``else_truncated``
+        the caller then reports a file cut short rather than damage)."""
+        self._finish_chunk()
+        found = _next_chunk(f, pos + 1, size)
+        if found is None:
+            if not else_truncated:
+                self.issues.append(Issue("corrupt", f"{why}; nothing intact after it"))
+            return False
+        self.issues.append(Issue("corrupt", f"{why}; {found - pos} bytes skipped to the next intact chunk "
+                                            f"at byte {found}"))
+        f.seek(found)
+        return True
 
     def _truncated(self, pos: int, size: int, clean: bool = False) -> None:
         lost = size - pos
@@ -471,37 +501,75 @@ class _Reader:
                       size, readable, self.chunks_read, self.chunks_lost, self.messages_lost)
 
 
-def _summary_counts(f, size: int) -> dict[int, int]:
-    """Messages per channel from the summary's Statistics record; {} when there is none
-    (a truncated file) or it does not parse.  Only used to preallocate."""
+@dataclass
+class _Summary:
+    counts: dict[int, int] = field(default_factory=dict)  # messages per channel, to preallocate
+    definitions: list[tuple[int, bytes]] = field(default_factory=list)  # schema and channel records
+    problem: str = ""  # what is wrong with the footer or summary, "" when intact
+
+
+def _read_summary(f, size: int) -> _Summary:
+    """The footer and summary section: the statistics' message counts and the schema and
+    channel records (used only when the summary's CRC holds), or what is wrong with them."""
     footer_len = 1 + 8 + 20 + len(MAGIC)
     if size < len(MAGIC) + footer_len:
-        return {}
+        return _Summary(problem="the file ends without its footer")
     try:
         f.seek(size - footer_len)
         tail = f.read(footer_len)
         if tail[-len(MAGIC):] != MAGIC or tail[0] != OP_FOOTER:
-            return {}
-        summary_start = struct.unpack_from("<Q", tail, 9)[0]
-        if not 0 < summary_start < size:
-            return {}
+            return _Summary(problem="the file does not end with an MCAP footer and magic (cut short or damaged)")
+        summary_start, _, summary_crc = struct.unpack_from("<QQI", tail, 9)
+        if summary_start == 0:
+            return _Summary()
+        if not len(MAGIC) < summary_start < size - footer_len:
+            return _Summary(problem="the footer points outside the file")
         f.seek(summary_start)
         data = f.read(size - footer_len - summary_start)
+        if summary_crc and zlib.crc32(tail[:1 + 8 + 16], zlib.crc32(data)) != summary_crc:
+            return _Summary(problem="the summary section fails its CRC (damaged after the data)")
+        out = _Summary()
         p = 0
         while p + 9 <= len(data):
             op, length = data[p], struct.unpack_from("<Q", data, p + 1)[0]
-            if op == OP_STATISTICS:
+            if op in (OP_SCHEMA, OP_CHANNEL):
+                out.definitions.append((op, bytes(data[p + 9:p + 9 + length])))
+            elif op == OP_STATISTICS:
                 b = _Buf(data, p + 9 + 8 + 2 + 4 * 4 + 8 + 8)
                 end = b.u32() + b.p
-                counts = {}
                 while b.p < end:
                     cid = b.u16()
-                    counts[cid] = b.u64()
-                return counts
+                    out.counts[cid] = b.u64()
             p += 9 + length
+        return out
     except (struct.error, OSError):
-        return {}
-    return {}
+        return _Summary(problem="the summary section does not parse")
+
+
+_CHUNK_FIXED = struct.Struct("<QQQIi")  # start, end, uncompressed size, crc, compression length
+
+
+def _next_chunk(f, start: int, size: int, block: int = 1 << 20) -> int | None:
+    """Offset of the next plausible chunk record at or after ``start``: opcode 6 whose record
+    length equals its header plus its compressed size, with a known compression."""
+    pos = start
+    while pos < size:
+        f.seek(pos)
+        data = f.read(block + 64)
+        i = data.find(bytes([OP_CHUNK]))
+        while i != -1 and i < block:
+            if i + 9 + _CHUNK_FIXED.size <= len(data):
+                length = struct.unpack_from("<Q", data, i + 1)[0]
+                *_, comp_len = _CHUNK_FIXED.unpack_from(data, i + 9)
+                at = i + 9 + _CHUNK_FIXED.size
+                if comp_len in (0, 3, 4) and at + comp_len + 8 <= len(data) and pos + i + 9 + length <= size:
+                    comp = data[at:at + comp_len]
+                    n = struct.unpack_from("<Q", data, at + comp_len)[0]
+                    if comp in (b"", b"lz4", b"zstd") and length == _CHUNK_FIXED.size + comp_len + 8 + n:
+                        return pos + i
+            i = data.find(bytes([OP_CHUNK]), i + 1)
+        pos += block
+    return None
 
 
 def _numeric_table(items):

@@ -13,7 +13,7 @@ import json
 from pathlib import Path
 
 from ..errors import BadInputFile
-from . import reader
+from . import reader, schemas
 
 
 class _Collect(reader._Reader):
@@ -49,6 +49,8 @@ def recover(src: str | Path, dst: str | Path) -> dict:
     schema_ids: dict[tuple, int] = {}
     channel_ids: dict[int, int] = {}
     count = [0]
+    last_time = [0]
+    events_channel = [None]
 
     def sink(ch, seq, log_time, publish_time, data):
         if ch.id not in channel_ids:
@@ -56,8 +58,11 @@ def recover(src: str | Path, dst: str | Path) -> dict:
             if key not in schema_ids:
                 schema_ids[key] = writer.register_schema(ch.schema_name, ch.schema_encoding, ch.schema_data)
             channel_ids[ch.id] = writer.register_channel(ch.topic, ch.encoding, schema_ids[key])
+        if ch.topic == schemas.EVENTS_TOPIC:
+            events_channel[0] = channel_ids[ch.id]
         writer.add_message(channel_ids[ch.id], log_time, data, publish_time, seq)
         count[0] += 1
+        last_time[0] = max(last_time[0], log_time)
 
     r = _Collect(src, sink)
     try:
@@ -74,6 +79,21 @@ def recover(src: str | Path, dst: str | Path) -> dict:
     summary = {"source": str(src), "messages": count[0], "chunks_read": r.chunks_read, "chunks_lost": r.chunks_lost,
                "messages_lost": r.messages_lost, "complete_source": r.complete,
                "issues": [i.to_json() for i in r.issues]}
+    summary["lossless"] = r.complete and not r.issues
+    if count[0] == 0:
+        out.close()
+        dst.unlink(missing_ok=True)
+        why = "; ".join(i.message for i in r.issues[:3]) or "no messages"
+        raise BadInputFile(f"{src}: nothing recoverable ({r.chunks_lost} chunk(s) lost): {why}")
+    if not summary["lossless"]:  # said in the log itself, where any MCAP viewer shows it
+        if events_channel[0] is None:
+            log_schema = writer.register_schema("foxglove.Log", "jsonschema",
+                                                json.dumps(schemas.FOXGLOVE_LOG_SCHEMA).encode())
+            events_channel[0] = writer.register_channel(schemas.EVENTS_TOPIC, "json", log_schema)
+        what = "; ".join(i.message for i in r.issues) or "the source ended without its summary"
+        writer.add_message(events_channel[0], last_time[0],
+                           schemas.log_event_json(last_time[0], schemas.WARNING, f"recovered with data lost: {what}"),
+                           last_time[0])
     writer.add_metadata("pneumactl.recovered", {k: json.dumps(v) if not isinstance(v, str) else v
                                                 for k, v in summary.items()})
     writer.finish()

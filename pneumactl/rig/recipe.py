@@ -16,8 +16,8 @@ from ..errors import RecipeError
 from ..physics.constants import G_M_S2
 from ..physics.cylinder import CylinderGeometry
 from ..physics.valves import ProportionalValve, SolenoidState, SolenoidValve, TabulatedValve
-from .schema import (C, Entry, Field, I, N, S, Section, non_negative, positive, Q, read_recipe,
-                     read_toml)
+from .schema import (C, Entry, I, N, S, Section, non_negative, positive, Q, read_recipe, read_toml,
+                     within)
 
 # --- where recipes live -------------------------------------------------------
 
@@ -53,7 +53,7 @@ def list_names(kind: str) -> list[str]:
 
 _PROPORTIONAL = Section((
     S("model"), C("kind", ["proportional"]), S("source"),
-    positive("port_diameter", "length"),
+    within("port_diameter", "length", 1e-5, 0.2, "0.01 ... 200 mm"),
     I("port_count", check=lambda v: v >= 1, check_text="a positive"),
     Q("null_voltage", "voltage"), Q("min_voltage", "voltage"), Q("max_voltage", "voltage"),
     positive("spool_travel", "length"),
@@ -78,22 +78,28 @@ _SENSOR_DIMENSIONS = {"position": "length", "pressure": "pressure", "force": "fo
 RIG_SCHEMA: dict[str, Section] = {
     "rig": Section((
         S("name"), S("title"), S("source"), C("orientation", ["vertical-up", "vertical-down", "horizontal"]),
-        positive("control_rate", "frequency"),
+        within("control_rate", "frequency", 1.0, 1e5, "1 Hz ... 100 kHz"),
         N("polytropic_index", check=lambda v: v >= 1.0, check_text="a >= 1"),
         S("chapter", required=False),
     )),
     "air": Section((
-        positive("supply_pressure", "pressure"), positive("atmosphere", "pressure"),
-        positive("temperature", "temperature"), positive("gas_constant", "gas_constant"),
+        within("supply_pressure", "pressure", 1e3, 1e8, "1 kPa ... 1000 bar"),
+        within("atmosphere", "pressure", 1e3, 1e6, "1 kPa ... 10 bar"),
+        within("temperature", "temperature", 100.0, 1000.0, "100 ... 1000 K"),
+        within("gas_constant", "gas_constant", 10.0, 1e5, "10 ... 100000 J/(kg K)"),
         N("heat_capacity_ratio", check=lambda v: v > 1.0, check_text="a > 1"),
     )),
     "cylinder": Section((
-        S("model"), positive("bore", "length"), positive("rod", "length"), positive("stroke", "length"),
-        non_negative("dead_volume_a", "volume"), non_negative("dead_volume_b", "volume"),
+        S("model"), within("bore", "length", 1e-3, 1.0, "1 mm ... 1 m"),
+        within("rod", "length", 1e-4, 1.0, "0.1 mm ... 1 m"),
+        within("stroke", "length", 1e-3, 20.0, "1 mm ... 20 m"),
+        within("dead_volume_a", "volume", 0.0, 1.0, "0 ... 1 m3"),
+        within("dead_volume_b", "volume", 0.0, 1.0, "0 ... 1 m3"),
     )),
     "load": Section((
-        positive("moving_mass", "mass"), non_negative("payload_mass", "mass"),
-        positive("foot_mass", "mass", required=False),
+        within("moving_mass", "mass", 1e-4, 1e5, "0.1 g ... 100 t"),
+        within("payload_mass", "mass", 0.0, 1e5, "0 ... 100 t"),
+        within("foot_mass", "mass", 1e-4, 1e5, "0.1 g ... 100 t", required=False),
     )),
     "friction": Section((
         C("model", ["asymmetric", "stribeck", "none"]),
@@ -115,7 +121,7 @@ RIG_SCHEMA: dict[str, Section] = {
         C("quantity", list(_SENSOR_DIMENSIONS)), S("measures"), S("model"), S("driver"), S("channel"),
         Q("volts_low", "voltage"), Q("volts_high", "voltage"),
         Q("value_low", dimension_from="quantity"), Q("value_high", dimension_from="quantity"),
-        I("adc_bits", check=lambda v: 1 <= v <= 32, check_text="a 1-32"),
+        I("adc_bits", check=lambda v: 1 <= v <= 32, check_text="1-32"),
         Q("adc_low", "voltage"), Q("adc_high", "voltage"),
         non_negative("noise_rms", "voltage"),
     ), many="named", dimension_map=_SENSOR_DIMENSIONS),
@@ -416,6 +422,8 @@ def load_rig(name_or_path: str | Path) -> Rig:
         s = _values(entries, f"sensors.{name}")
         if s["volts_low"] == s["volts_high"]:
             raise RecipeError(path, f"sensors.{name}.volts_high", "expected volts_high different from volts_low")
+        if s["value_low"] == s["value_high"]:  # a zero span: no reading could be told from another
+            raise RecipeError(path, f"sensors.{name}.value_high", "expected value_high different from value_low")
         if not s["adc_low"] < s["adc_high"]:
             raise RecipeError(path, f"sensors.{name}.adc_high", "expected adc_high above adc_low")
         sensors[name] = Sensor(name, s["quantity"], s["measures"], s["model"], s["driver"], s["channel"],

@@ -33,6 +33,7 @@ class Field:
     check: Callable[[float], bool] | None = None
     check_text: str = ""  # "a positive", "a non-negative", ...
     choices: tuple[str, ...] = ()
+    range_text: str = ""  # "1 mm ... 1 m": the range a `within` quantity must lie in
 
 
 def Q(name, dimension=None, required=True, check=None, check_text="", dimension_from=None) -> Field:
@@ -41,6 +42,15 @@ def Q(name, dimension=None, required=True, check=None, check_text="", dimension_
 
 def positive(name, dimension, required=True) -> Field:
     return Q(name, dimension, required, lambda v: v > 0.0, "a positive")
+
+
+def within(name, dimension, low_si, high_si, text, required=True) -> Field:
+    """A quantity inside the range the models are built for (SI bounds; ``text`` says them in
+    the units a person reads, e.g. "1 mm ... 1 m"): a value beyond it is a typo or a wrong
+    unit, and would only overflow or divide by zero deeper down."""
+    sign = "a positive" if low_si > 0.0 else "a non-negative"
+    return Field(name, "quantity", dimension, None, required, lambda v: low_si <= v <= high_si, sign,
+                 range_text=text)
 
 
 def non_negative(name, dimension, required=True) -> Field:
@@ -98,6 +108,8 @@ def _expected(f: Field, dimension: str | None) -> str:
     if f.kind == "quantity":
         units = ", ".join(units_of(dimension)) if dimension else "?"
         what = f"{f.check_text} {dimension}" if f.check_text else f"a {dimension}"
+        if f.range_text:
+            what += f" of {f.range_text}"
         return f"expected {what.strip()} as {f.name}_<unit> with unit one of {units}"
     if f.kind == "choice":
         return "expected one of " + ", ".join(repr(c) for c in f.choices)
@@ -166,7 +178,7 @@ def _read_section(path: Path, prefix: str, table, section: Section) -> list[Entr
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise RecipeError(path, full, _expected(f, dim) + f", got {value!r}")
             si = to_si(float(value), suffix)
-            if f.check is not None and not f.check(si):
+            if not math.isfinite(si) or (f.check is not None and not f.check(si)):
                 raise RecipeError(path, full, _expected(f, dim) + f", got {value!r}")
             entry = Entry(f"{prefix}.{base}", key, si, dim, _comment(item))
             name = base

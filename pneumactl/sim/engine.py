@@ -26,7 +26,7 @@ from ..log import schemas
 from ..plant.cylinder import (MASS, M_SUPPLY, P_A, P_B, X, XDOT, CylinderPlant, CylinderPlantParams, advance,
                               friction_force)
 from ..rig.recipe import Rig, load_rig
-from .scenario import Scenario
+from .scenario import Scenario, check_fits_rig
 from .sensors import scaling_table, true_to_volts, volts_to_si
 
 TRUTH_FIELDS = ("t_s", "x_m", "xdot_m_s", "p_a_pa", "p_b_pa", "f_friction_n", "mass_kg", "m_supply_kg")
@@ -120,6 +120,7 @@ def build(scenario: Scenario, rig: Rig | str | None = None, substep_rate_hz: flo
         from ..errors import UsageError
 
         raise UsageError(f"rig {rig.name}: the single-cylinder simulation needs one 4-way valve")
+    check_fits_rig(scenario, rig)
     spec = controller_spec(scenario.controller)
     controller = spec.build(rig, scenario.controller_settings, scenario.reference)
     dt = 1.0 / rig.control_rate_hz
@@ -252,6 +253,7 @@ class SimResult:
     channels: dict[str, tuple[str, ...]]
     data: dict[str, np.ndarray]
     events: list[tuple[float, int, str]]
+    fault: str | None = None  # why the run stopped early (the plant left its physical range)
 
     def column(self, topic: str, field_name: str) -> np.ndarray:
         return self.data[topic][:, self.channels[topic].index(field_name)]
@@ -260,11 +262,54 @@ class SimResult:
 def simulate(setup: SimulationSetup, on_block: Callable[[Block], None] | None = None) -> SimResult:
     parts: dict[str, list[np.ndarray]] = {t: [] for t in setup.channels}
     events = []
-    for block in run_blocks(setup):
+    fault = None
+    blocks = run_blocks(setup)
+    while fault is None:
+        try:
+            block = next(blocks)
+        except StopIteration:
+            break
+        except (ZeroDivisionError, FloatingPointError) as exc:  # raised inside the compiled plant
+            done = sum(len(p) for p in parts[schemas.STATE_TOPIC]) * setup.control_dt_s
+            fault = f"the plant left its physical range near t = {done:.3f} s (the model failed: {exc})"
+            block = Block({}, [(done, schemas.ERROR, fault)], 0)
+        else:
+            found = plant_range_fault(setup.rig, block.rows[schemas.TRUTH_TOPIC])
+            if found is not None:  # keep the block up to the first sample outside the range
+                i, fault = found
+                block = Block({t: r[:i + 1] for t, r in block.rows.items()},
+                              [*block.events, (float(block.rows[schemas.TRUTH_TOPIC][i, 0]), schemas.ERROR, fault)],
+                              block.done_steps)
         for topic, rows in block.rows.items():
             parts[topic].append(rows)
         events += block.events
         if on_block is not None:
             on_block(block)
     data = {t: np.vstack(p) if p else np.zeros((0, len(setup.channels[t]))) for t, p in parts.items()}
-    return SimResult(setup, setup.channels, data, events)
+    return SimResult(setup, setup.channels, data, events, fault)
+
+
+# how far past its end stops a piston may be pushed (the stops are springs) before the
+# simulated plant is outside what it models
+END_STOP_PENETRATION_M = 2e-3
+
+
+def plant_range_fault(rig: Rig, truth: np.ndarray) -> tuple[int, str] | None:
+    """The first true state outside the plant's physical range (beyond the stroke and its
+    stops, a chamber pressure not above zero, anything not finite), or None."""
+    x, p_a, p_b = truth[:, TRUTH_FIELDS.index("x_m")], truth[:, TRUTH_FIELDS.index("p_a_pa")], \
+        truth[:, TRUTH_FIELDS.index("p_b_pa")]
+    half = rig.cylinder.stroke_m / 2.0 + END_STOP_PENETRATION_M
+    bad = ~np.isfinite(truth).all(axis=1) | (np.abs(x) > half) | ~(p_a > 0.0) | ~(p_b > 0.0)
+    hits = np.flatnonzero(bad)
+    if hits.size == 0:
+        return None
+    i = int(hits[0])
+    t = truth[i, 0]
+    if not np.isfinite(truth[i]).all():
+        why = "a state of the plant is not finite"
+    elif abs(x[i]) > half:
+        why = f"x = {x[i] * 1e3:.1f} mm, beyond the stroke of +-{rig.cylinder.stroke_m / 2 * 1e3:g} mm and its end stops"
+    else:
+        why = f"a chamber pressure fell to {min(p_a[i], p_b[i]):.3g} Pa (absolute)"
+    return i, f"the plant left its physical range at t = {t:.3f} s: {why}"

@@ -19,11 +19,6 @@ from .engine import Block, SimResult, build, simulate
 from .scenario import Scenario
 
 
-def default_log_path(controller: str, scenario: str, now: _dt.datetime | None = None) -> Path:
-    now = now or _dt.datetime.now()
-    return Path("runs") / f"{now:%Y%m%d-%H%M%S}-{controller}-{scenario}.mcap"
-
-
 @dataclass
 class RunOutcome:
     result: SimResult
@@ -72,6 +67,9 @@ def run_simulation(scenario: Scenario, rig: str | None, log_path: Path,
         writer.close({"exit_status": status, "reason": reason, "samples": 0, "late_cycles": 0})
         raise
     n = len(result.data[schemas.STATE_TOPIC])
-    writer.event(scenario.duration_s, schemas.INFO, "simulation finished")
+    if result.fault is not None:
+        status, reason = "fail", result.fault
+    else:
+        writer.event(scenario.duration_s, schemas.INFO, "simulation finished")
     writer.close({"exit_status": status, "reason": reason, "samples": n, "late_cycles": 0})
     return RunOutcome(result, log_path, time.perf_counter() - t_wall, status, reason)

@@ -137,5 +137,27 @@ def _scenario(path: Path, doc) -> Scenario:
         text=tomlkit.dumps(doc), entries=tuple(entries))
 
 
+def check_fits_rig(sc: Scenario, rig) -> None:
+    """A position reference (and a given start) inside the rig's travel limits, a force
+    reference inside its force limit: anything else cannot be run on that rig (exit 2)."""
+    from ..errors import UsageError
+
+    ref, lim = sc.reference, rig.limits
+    reach = abs(ref["amplitude"]) if ref["kind"] != "constant" else 0.0
+    low, high = ref["offset"] - reach, ref["offset"] + reach
+    if ref["quantity"] == "position":
+        if low < lim.x_min_m or high > lim.x_max_m:
+            raise UsageError(f"scenario {sc.name}: the position reference spans {low * 1e3:g} ... {high * 1e3:g} mm, "
+                             f"beyond the travel limits of {rig.name} ({lim.x_min_m * 1e3:g} ... "
+                             f"{lim.x_max_m * 1e3:g} mm)")
+    elif lim.f_max_n is not None and max(abs(low), abs(high)) > lim.f_max_n:
+        raise UsageError(f"scenario {sc.name}: the force reference reaches {max(abs(low), abs(high)):g} N, beyond "
+                         f"the force limit of {rig.name} ({lim.f_max_n:g} N)")
+    x0 = sc.initial_position_m
+    if x0 is not None and not lim.x_min_m <= x0 <= lim.x_max_m:
+        raise UsageError(f"scenario {sc.name}: plant.initial_position {x0 * 1e3:g} mm is outside the travel limits of "
+                         f"{rig.name} ({lim.x_min_m * 1e3:g} ... {lim.x_max_m * 1e3:g} mm)")
+
+
 def list_scenarios() -> list[str]:
     return list_names("scenarios")
