@@ -77,7 +77,7 @@ def test_lookup_must_be_a_pneumactl_table(tmp_path):
     ("voltage_v,flow_l_min\n5,0\n", "unknown column"),
     ("voltage_v,measured_flow_kg\n5,0\n", "not a volume_flow or mass_flow unit"),
     ("voltage_v\n5\n6\n7\n8\n", "missing column measured_flow"),
-    ("voltage_v,measured_flow_l_min\n5,0\n6,x\n7,1\n8,2\n", "line 3: not a number"),
+    ("voltage_v,measured_flow_l_min\n5,0\n6,x\n7,1\n8,2\n", "line 3: not a finite number"),
     ("", "not a readable CSV"),
 ])
 def test_bad_tables_exit_65_one_line(tmp_path, runner, app, content, expected):

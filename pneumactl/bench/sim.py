@@ -141,7 +141,7 @@ def bench_solve_ivp(sim_seconds: float, compiled_rhs: bool) -> float:
 def bench_end_to_end(repeats: int) -> float:
     with tempfile.TemporaryDirectory() as d:
         cmd = [sys.executable, "-m", "pneumactl", "sim", "mrac", "--rig", "festo-slt16", "--scenario", "step-60mm",
-               "-o", str(Path(d) / "run.mcap")]
+               "-o", str(Path(d) / "run.mcap"), "--force"]
         subprocess.run(cmd, check=True, capture_output=True)  # warm the numba cache
         return _median_time(lambda: subprocess.run(cmd, check=True, capture_output=True), repeats)
 

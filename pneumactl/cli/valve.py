@@ -46,7 +46,7 @@ def fit(table_csv: Annotated[Optional[Path], typer.Argument(
                           p_down if p_down is not None else nominal_cond.p_down_pa,
                           temperature if temperature is not None else nominal_cond.temperature_k,
                           nominal_cond.density_kg_m3)
-    if not 0 < cond.p_down_pa < cond.p_up_pa or cond.temperature_k <= 0:
+    if not 0 < cond.p_down_pa < cond.p_up_pa < 1e9 or not 0 < cond.temperature_k < 1e4:
         raise UsageError("need 0 < --p-down-pa < --p-up-pa and a positive --temperature-k")
     path = table_csv if table_csv is not None else shipped_table()
     data = load_flow_table(path, cond.density_kg_m3)

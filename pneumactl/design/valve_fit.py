@@ -87,9 +87,9 @@ def load_flow_table(path: str | Path, density_kg_m3: float) -> FlowTable:
         if unit is None or unit.dimension not in dims:
             raise BadInputFile(f"{p}: column '{column}': unit '{suffix}' is not a {' or '.join(dims)} unit")
         data = pd.to_numeric(frame[column], errors="coerce").to_numpy(dtype=float)
-        if np.isnan(data).any():
-            row = int(np.flatnonzero(np.isnan(data))[0]) + 2
-            raise BadInputFile(f"{p}: column '{column}', line {row}: not a number")
+        if not np.isfinite(data).all():
+            row = int(np.flatnonzero(~np.isfinite(data))[0]) + 2  # the header is line 1
+            raise BadInputFile(f"{p}: column '{column}', line {row}: not a finite number")
         si = to_si(data, suffix)
         if base == "measured_flow" and unit.dimension == "mass_flow":
             si = si / density_kg_m3
@@ -100,6 +100,11 @@ def load_flow_table(path: str | Path, density_kg_m3: float) -> FlowTable:
             raise BadInputFile(f"{p}: missing column {base}_<unit>")
     if len(values["voltage_v"]) < 4:
         raise BadInputFile(f"{p}: needs at least 4 rows to fit 3 parameters, has {len(values['voltage_v'])}")
+    distinct = len(np.unique(values["voltage_v"]))
+    if distinct < 4:
+        raise BadInputFile(f"{p}: needs at least 4 different voltages to fit 3 parameters, has {distinct}")
+    if not np.any(values["measured_flow_m3_s"] != 0.0):
+        raise BadInputFile(f"{p}: the measured flow is zero on every row: nothing to fit")
     return FlowTable(path=str(p), **values)
 
 
@@ -183,6 +188,10 @@ def _with(valve: ProportionalValve, cf: float, offset_m: float, gain_m_v: float)
     return replace(valve, discharge_coefficient=cf, spool_offset_m=offset_m, spool_gain_m_v=gain_m_v)
 
 
+# the search range of (Cf, spool offset [mm], spool gain factor): far wider than any real valve
+FIT_BOUNDS = ([1e-3, -0.5, 0.5], [2.0, 0.5, 2.0])
+
+
 def fit_valve(table: FlowTable, valve: ProportionalValve, nominal: NominalPoint,
               conditions: FlowConditions) -> FitResult:
     """Least-squares fit of Cf, spool offset and spool gain to the measured flow."""
@@ -202,7 +211,7 @@ def fit_valve(table: FlowTable, valve: ProportionalValve, nominal: NominalPoint,
         return (model_flow_m3_s(u, v, conditions) - measured) / flow_scale
 
     start = np.array([nom["cf"], 0.0, 1.0])
-    sol = least_squares(residuals, start, bounds=([1e-3, -0.5, 0.5], [2.0, 0.5, 2.0]), method="trf",
+    sol = least_squares(residuals, start, bounds=FIT_BOUNDS, method="trf",
                         xtol=1e-12, ftol=1e-12, gtol=1e-12)
     n, k = len(u), len(start)
     dof = n - k
@@ -218,6 +227,13 @@ def fit_valve(table: FlowTable, valve: ProportionalValve, nominal: NominalPoint,
                            "(singular fit; are all voltages on one side of the null?)") from None
     half = student_t.ppf(0.975, dof) * np.sqrt(np.diag(cov))
     cf, off_mm, gfac = sol.x
+    names = ("discharge coefficient", "spool offset", "spool gain")
+    at_bound = [nm for nm, v, lo, hi in zip(names, sol.x, *FIT_BOUNDS) if min(v - lo, hi - v) <= 1e-9 * (hi - lo)]
+    if at_bound or not np.isfinite(half).all():
+        why = (f"the {' and '.join(at_bound)} ran into the edge of the search range" if at_bound
+               else "the 95 % intervals are not finite")
+        raise BadInputFile(f"{table.path}: the table does not determine the valve parameters ({why}); "
+                           "is it a flow table of this valve?")
     params = [
         Parameter("discharge_coefficient", cf, cf - half[0], cf + half[0], ""),
         Parameter("spool_offset_m", off_mm * 1e-3, (off_mm - half[1]) * 1e-3, (off_mm + half[1]) * 1e-3, "m"),

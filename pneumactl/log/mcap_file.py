@@ -120,11 +120,11 @@ class McapFile:
                                                + _str(name) + _str(media_type)))
         self._write(rec)
 
-    def add_rows(self, channel_id: int, log_times: np.ndarray, rows: np.ndarray, first_sequence: int) -> None:
-        """Messages of a float64-only channel, one per row, as CDR (header 00 01 00 00)."""
+    def row_records(self, channel_id: int, log_times: np.ndarray, rows: np.ndarray,
+                    first_sequence: int) -> tuple[int, np.ndarray, np.ndarray]:
+        """Message records of a float64-only channel, one per row, as CDR (header 00 01 00 00):
+        (channel, log times, records as an (n, record size) byte array), for `add_records`."""
         n = len(rows)
-        if n == 0:
-            return
         recs = np.empty(n, dtype=self._dtypes[channel_id])
         recs["op"] = OP_MESSAGE
         recs["len"] = recs.dtype.itemsize - 9
@@ -134,23 +134,79 @@ class McapFile:
         recs["publish_time"] = log_times
         recs["cdr"] = (0, 1, 0, 0)
         recs["data"] = rows
-        offsets = len(self.buf) + np.arange(n, dtype=np.uint64) * recs.dtype.itemsize
-        self.buf += recs.tobytes()
-        self.index.setdefault(channel_id, []).append(np.column_stack([log_times.astype(np.uint64), offsets]))
-        self._account(channel_id, n, int(log_times.min()), int(log_times.max()))
+        return channel_id, np.asarray(log_times, dtype=np.uint64), recs.view(np.uint8).reshape(n, -1)
+
+    def add_rows(self, channel_id: int, log_times: np.ndarray, rows: np.ndarray, first_sequence: int) -> None:
+        """Messages of a float64-only channel, one per row."""
+        if len(rows):
+            self.add_records([self.row_records(channel_id, log_times, rows, first_sequence)])
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
-        offset = len(self.buf)
-        self.buf += _record(OP_MESSAGE, struct.pack("<HIQQ", channel_id, sequence, log_time, publish_time) + data)
-        self.index.setdefault(channel_id, []).append(np.array([[log_time, offset]], dtype=np.uint64))
-        self._account(channel_id, 1, log_time, log_time)
+        self.add_records([(channel_id, np.array([log_time], dtype=np.uint64),
+                           self.message_record(channel_id, log_time, data, publish_time, sequence))])
 
-    def _account(self, cid: int, n: int, t_min: int, t_max: int) -> None:
-        self.counts[cid] += n
-        self.message_count += n
-        self._times(t_min, t_max)
-        if len(self.buf) >= self.chunk_size:
-            self.flush()
+    @staticmethod
+    def message_record(channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> np.ndarray:
+        """One message record of any payload, as a (1, size) byte array for `add_records`."""
+        rec = _record(OP_MESSAGE, struct.pack("<HIQQ", channel_id, sequence, log_time, publish_time) + data)
+        return np.frombuffer(rec, dtype=np.uint8).reshape(1, -1)
+
+    def add_records(self, parts: list[tuple[int, np.ndarray, np.ndarray]]) -> None:
+        """Records of several channels at once, written interleaved in log-time order (ties
+        keep the order of ``parts``) and cut into chunks of at most ``chunk_size`` bytes at
+        record boundaries. Each part is (channel, log times, records as (n, size) bytes);
+        vectorised: one scatter per part, no Python per message."""
+        parts = [p for p in parts if len(p[1])]
+        if not parts:
+            return
+        times = np.concatenate([t for _, t, _ in parts])
+        which = np.concatenate([np.full(len(t), i) for i, (_, t, _) in enumerate(parts)])
+        sizes = np.concatenate([np.full(len(t), r.shape[1], dtype=np.int64) for _, t, r in parts])
+        order = np.lexsort((which, times))  # by log time, then by part
+        ends = np.cumsum(sizes[order])
+        starts = ends - sizes[order]
+        dest = np.empty(len(times), dtype=np.int64)
+        dest[order] = starts
+        n0 = len(parts[0][1])
+        if all(len(t) == n0 and np.array_equal(t, parts[0][1]) for _, t, _ in parts[1:]):
+            # the usual block (every topic sampled at the same times): row k of each part in turn,
+            # as one structured array whose fields are the parts' records
+            row = np.dtype([(f"p{i}", np.uint8, (r.shape[1],)) for i, (_, _, r) in enumerate(parts)])
+            rows = np.empty(n0, dtype=row)
+            for i, (_, _, r) in enumerate(parts):
+                rows[f"p{i}"] = r
+            out = rows.view(np.uint8)
+        else:
+            out = np.empty(int(ends[-1]), dtype=np.uint8)
+            first = 0
+            for _, t, r in parts:
+                d = dest[first:first + len(t)]
+                out[d[:, None] + np.arange(r.shape[1])] = r
+                first += len(t)
+        cids = np.array([c for c, _, _ in parts])[which[order]]
+        t_sorted = times[order]
+        a, base = 0, 0
+        while a < len(order):
+            room = self.chunk_size - len(self.buf)
+            b = int(np.searchsorted(ends, base + room, side="right"))
+            if b <= a:  # the next record does not fit: close the chunk, or give it a chunk of its own
+                if self.buf:
+                    self.flush()
+                    continue
+                b = a + 1
+            offset = len(self.buf) - base
+            self.buf += out[base:int(ends[b - 1])].tobytes()
+            for cid in np.unique(cids[a:b]):
+                mine = np.flatnonzero(cids[a:b] == cid) + a
+                self.index.setdefault(int(cid), []).append(
+                    np.column_stack([t_sorted[mine], (starts[mine] + offset).astype(np.uint64)]))
+                self.counts[int(cid)] += len(mine)
+            self.message_count += b - a
+            self._times(int(t_sorted[a]), int(t_sorted[b - 1]))
+            base = int(ends[b - 1])
+            a = b
+            if len(self.buf) >= self.chunk_size:
+                self.flush()
 
     def flush(self) -> None:
         """Close the open chunk: chunk record, then its message indexes."""

@@ -63,6 +63,9 @@ class ProcessLogWriter:
     def append(self, topic, rows) -> None:
         self._q.put(("rows", topic, rows.copy()))
 
+    def append_block(self, rows_by_topic) -> None:
+        self._q.put(("block", {t: r.copy() for t, r in rows_by_topic.items()}))
+
     def event(self, t_s: float, level: int, message: str) -> None:
         self._q.put(("event", t_s, level, message))
 
@@ -118,6 +121,8 @@ def _serve(stream) -> None:
             writer.add_channel(*item[1:])
         elif kind == "rows":
             writer.append(item[1], item[2])
+        elif kind == "block":
+            writer.append_block(item[1])
         elif kind == "event":
             writer.event(*item[1:])
         elif kind == "flush":

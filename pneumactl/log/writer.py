@@ -42,6 +42,8 @@ class RunLogWriter:
             self._mcap.add_attachment(self.start_time_ns, self.start_time_ns, name, media_type, data)
         self._channels: dict[str, tuple[int, tuple[str, ...]]] = {}
         self._sequence: dict[int, int] = {}
+        self._events: list[int] = []  # log times of events held for time order
+        self._event_text: list[tuple[int, str]] = []
         log_schema = self._mcap.register_schema("foxglove.Log", "jsonschema",
                                                 json.dumps(schemas.FOXGLOVE_LOG_SCHEMA).encode())
         self._events_channel = self._mcap.register_channel(schemas.EVENTS_TOPIC, "json", log_schema)
@@ -63,6 +65,11 @@ class RunLogWriter:
     def append(self, topic: str, rows: np.ndarray) -> None:
         """Hand over a block of rows (one per control sample) for ``topic``."""
         self._queue.put(("rows", topic, np.array(rows, dtype=float, copy=True)))
+
+    def append_block(self, rows_by_topic: dict[str, np.ndarray]) -> None:
+        """Hand over the same stretch of time for several topics: written interleaved in
+        log-time order, together with any events that fall inside it."""
+        self._queue.put(("block", {t: np.array(r, dtype=float, copy=True) for t, r in rows_by_topic.items()}))
 
     def event(self, t_s: float, level: int, message: str) -> None:
         self._queue.put(("event", t_s, level, message))
@@ -94,15 +101,19 @@ class RunLogWriter:
                     self._sequence[cid] = 0
                     self.samples_written[topic] = 0
                 elif kind == "rows":
-                    self._write_rows(item[1], item[2])
+                    self._write_block({item[1]: item[2]})
+                elif kind == "block":
+                    self._write_block(item[1])
                 elif kind == "event":
+                    # held until the rows of its time are written, so the file stays in log-time order
                     _, t_s, level, message = item
-                    t_ns = self.start_time_ns + int(round(t_s * 1e9))
-                    self._mcap.add_message(self._events_channel, t_ns, schemas.log_event_json(t_ns, level, message),
-                                           t_ns)
+                    self._events.append(self.start_time_ns + int(round(t_s * 1e9)))
+                    self._event_text.append((level, message))
                 elif kind == "flush":
                     self._flush()
                 elif kind == "end":
+                    self._write_events_until(None)
+                    self._mcap.flush()  # the last chunk, then run_end: the last record before the summary
                     self._mcap.add_metadata(schemas.RUN_END_METADATA, {k: _text(v) for k, v in item[1].items()})
                     self._mcap.finish()
                     self._file.close()
@@ -114,18 +125,43 @@ class RunLogWriter:
             finally:
                 return
 
-    def _write_rows(self, topic: str, rows: np.ndarray) -> None:
-        cid, fields = self._channels[topic]
-        if rows.ndim != 2 or rows.shape[1] != len(fields):
-            raise ValueError(f"{topic}: rows of {rows.shape[1] if rows.ndim == 2 else '?'} values, "
-                             f"expected {len(fields)}")
-        times = (self.start_time_ns + np.round(rows[:, 0] * 1e9).astype(np.int64)).astype(np.uint64)
-        seq = self._sequence[cid]
-        self._mcap.add_rows(cid, times, rows, seq)  # a block of records in one numpy operation
-        self._sequence[cid] = seq + len(rows)
-        self.samples_written[topic] += len(rows)
+    def _write_block(self, rows_by_topic: dict[str, np.ndarray]) -> None:
+        parts = []
+        t_end = None
+        for topic, rows in rows_by_topic.items():
+            cid, fields = self._channels[topic]
+            if rows.ndim != 2 or rows.shape[1] != len(fields):
+                raise ValueError(f"{topic}: rows of {rows.shape[1] if rows.ndim == 2 else '?'} values, "
+                                 f"expected {len(fields)}")
+            if not len(rows):
+                continue
+            times = (self.start_time_ns + np.round(rows[:, 0] * 1e9).astype(np.int64)).astype(np.uint64)
+            seq = self._sequence[cid]
+            parts.append(self._mcap.row_records(cid, times, rows, seq))  # a block of records in one numpy operation
+            self._sequence[cid] = seq + len(rows)
+            self.samples_written[topic] += len(rows)
+            t_end = int(times[-1]) if t_end is None else max(t_end, int(times[-1]))
+        if t_end is not None:
+            parts += self._event_parts(t_end)
+        self._mcap.add_records(parts)
         if time.monotonic() - self._last_flush_wall >= FLUSH_EVERY_S:
             self._flush()  # a live run hands over rows every cycle: close a chunk about once a second
+
+    def _event_parts(self, until_ns: int | None) -> list:
+        """The held events up to ``until_ns`` (all with None) as records, taken off the hold."""
+        n = len(self._events) if until_ns is None else sum(1 for t in self._events if t <= until_ns)
+        parts = []
+        for t_ns, (level, message) in sorted(zip(self._events, self._event_text), key=lambda e: e[0])[:n]:
+            parts.append((self._events_channel, np.array([t_ns], dtype=np.uint64),
+                          self._mcap.message_record(self._events_channel, t_ns,
+                                                    schemas.log_event_json(t_ns, level, message), t_ns)))
+        kept = sorted(zip(self._events, self._event_text), key=lambda e: e[0])[n:]
+        self._events = [t for t, _ in kept]
+        self._event_text = [e for _, e in kept]
+        return parts
+
+    def _write_events_until(self, until_ns: int | None) -> None:
+        self._mcap.add_records(self._event_parts(until_ns))
 
     def _flush(self) -> None:
         self._mcap.flush()  # close the chunk: what is on disk now survives a kill

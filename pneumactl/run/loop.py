@@ -129,8 +129,7 @@ class _Blocks:
             raise WriterDied(f"the log writer died ({self.writer.why_dead()}); the log ends early")
         if self.n:
             self.timing.append(self.rows[schemas.TIMING_TOPIC][:self.n].copy())
-            for topic, rows in self.rows.items():
-                self.writer.append(topic, rows[:self.n])  # copies, then only enqueues
+            self.writer.append_block({topic: rows[:self.n] for topic, rows in self.rows.items()})  # copies, enqueues
             self.writer.flush()
         self.n = 0
 

@@ -51,10 +51,9 @@ def run_simulation(scenario: Scenario, rig: str | None, log_path: Path,
     status, reason = "success", "completed"
 
     def on_block(block: Block) -> None:
-        for topic, rows in block.rows.items():
-            writer.append(topic, rows)
         for t_s, level, message in block.events:
             writer.event(t_s, level, message)
+        writer.append_block(block.rows)  # written in log-time order with the events
         writer.flush()
         if on_progress is not None:
             on_progress(block.done_steps, setup.n_steps)
