@@ -27,3 +27,16 @@ def app():
     from pneumactl.cli.main import app
 
     return app
+
+
+# the fuzz campaign's case counter (tests/test_fuzz.py), reported at the end of the session
+FUZZ_CASES: "collections.Counter[str]" = __import__("collections").Counter()
+
+
+def pytest_terminal_summary(terminalreporter):
+    if FUZZ_CASES:
+        bad = FUZZ_CASES.get("internal error", 0)
+        runs = {k: n for k, n in FUZZ_CASES.items() if k != "internal error"}
+        parts = ", ".join(f"{n} {kind}" for kind, n in sorted(runs.items()))
+        terminalreporter.write_line(f"fuzz campaign: {sum(runs.values())} cases run ({parts}); "
+                                    f"{bad or 'none'} ended in an internal error")

@@ -89,19 +89,24 @@ def plot_logs(logs: list[RunLog], path: str | Path) -> Path:
     title = f"{run.get('controller', '?')} on {run.get('rig', '?')}, {run.get('scenario', '?')}"
     axes[0, 0].set_title(title if len(logs) == 1 else f"{len(logs)} runs, the first: {title}")
     fig.tight_layout()
+    return save_figure(fig, path, "--plot")
+
+
+def save_figure(fig, path: str | Path, option: str, dpi: int = 110) -> Path:
+    """Write a figure (format from the file name) and close it; a path or format that cannot be
+    written is a UsageError naming the option."""
+    import matplotlib.pyplot as plt
+
+    from ..errors import UsageError
+
     out = Path(path)
-    if out.is_dir():
-        plt.close(fig)
-        from ..errors import UsageError
-
-        raise UsageError(f"--plot {out}: is a folder; give a picture file name such as {out / 'runs.png'}")
     try:
+        if out.is_dir():
+            raise UsageError(f"{option} {out}: is a folder; give a picture file name such as {out / 'runs.png'}")
         out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, dpi=110)
+        fig.savefig(out, dpi=dpi)
     except (OSError, ValueError) as exc:
-        from ..errors import UsageError
-
-        raise UsageError(f"--plot {out}: cannot write the picture: {getattr(exc, 'strerror', None) or exc}") from None
+        raise UsageError(f"{option} {out}: cannot write the picture: {getattr(exc, 'strerror', None) or exc}") from None
     finally:
         plt.close(fig)
     return out

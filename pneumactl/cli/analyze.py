@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import EXIT_DATA_LOSS, BadInputFile, UsageError
-from .common import new_app, styled, console, fmt, handle_errors, print_json, table
+from .common import new_app, styled, writable_file, console, fmt, handle_errors, print_json, table
 from .report_view import print_chapter2
 
 
@@ -21,6 +21,8 @@ def analyze(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap...", he
     from ..analyze.log_report import NEEDED_COLUMNS, analyze as analyze_log, compare
     from ..log.reader import read_log
 
+    if plot is not None:
+        writable_file(plot, "--plot")
     runs = [read_log(p, columns=NEEDED_COLUMNS) for p in logs]
     reports = [analyze_log(r) for r in runs]
     written = None

@@ -7,6 +7,7 @@ import json
 import math
 import os
 import sys
+from pathlib import Path
 from typing import Any, Callable
 
 import typer
@@ -17,6 +18,24 @@ from ..errors import EXIT_FAILED, PneumactlError
 def fail(message: str, code: int) -> typer.Exit:
     typer.echo(f"pneumactl: error: {message}", err=True)
     return typer.Exit(code)
+
+
+def writable_file(path: Path, option: str) -> Path:
+    """An output file the command can write (checked before the work, so a typo costs nothing):
+    not a folder, its folder creatable, the file creatable. UsageError naming the option if not."""
+    from ..errors import UsageError
+
+    if path.is_dir():
+        raise UsageError(f"{option} {path}: is a folder; give a file name")
+    existed = path.exists()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        os.close(os.open(path, os.O_WRONLY | os.O_CREAT, 0o644))
+        if not existed:
+            path.unlink()
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: cannot write there: {exc.strerror or exc}") from None
+    return path
 
 
 def quiet_end_of_pipe() -> typer.Exit:

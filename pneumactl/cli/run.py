@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -12,6 +11,9 @@ from ..errors import UsageError
 from .common import styled, console, handle_errors, print_json
 from .report_view import print_chapter2
 from .sim import DEFAULT_SCENARIO
+
+
+MAX_RUN_S = 86400.0
 
 
 def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc.")],
@@ -46,8 +48,8 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     x0 = ctrl.reference_at(0.0) if hasattr(ctrl, "reference_at") else 0.0
     drv = make_driver(driver, r, x0_m=x0, seed=sc.seed)
     length = sc.duration_s if duration is None else duration
-    if not (length > 0 and math.isfinite(length)):
-        raise UsageError(f"--duration must be a positive number of seconds, not {length:g}")
+    if not 0 < length <= MAX_RUN_S:
+        raise UsageError(f"--duration must be a positive number of seconds up to {MAX_RUN_S:g} (24 h), not {length:g}")
     path = claim_log_path(output, controller, sc.name, force)
     stop = StopRequest()
     previous = install_signal_handlers(stop)

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import UsageError
-from .common import new_app, console, fmt, handle_errors, print_json, table
+from .common import console, fmt, handle_errors, new_app, print_json, table, writable_file
 
 app = new_app(help="Valve characterisation (ch. II Addendum A1).", no_args_is_help=True)
 
@@ -46,8 +46,11 @@ def fit(table_csv: Annotated[Optional[Path], typer.Argument(
                           p_down if p_down is not None else nominal_cond.p_down_pa,
                           temperature if temperature is not None else nominal_cond.temperature_k,
                           nominal_cond.density_kg_m3)
-    if not 0 < cond.p_down_pa < cond.p_up_pa < 1e9 or not 0 < cond.temperature_k < 1e4:
-        raise UsageError("need 0 < --p-down-pa < --p-up-pa and a positive --temperature-k")
+    if not 1e3 <= cond.p_down_pa < cond.p_up_pa <= 1e8 or not 100.0 <= cond.temperature_k <= 1000.0:
+        raise UsageError("need 1 kPa <= --p-down-pa < --p-up-pa <= 100 MPa and --temperature-k of 100 ... 1000 K")
+    for option, out in (("--plot", plot), ("--export", export)):
+        if out is not None:
+            writable_file(out, option)
     path = table_csv if table_csv is not None else shipped_table()
     data = load_flow_table(path, cond.density_kg_m3)
     result = fit_valve(data, recipe.valve, NominalPoint(recipe.nominal_flow_m3_s, nominal_cond), cond)

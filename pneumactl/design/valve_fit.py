@@ -319,8 +319,6 @@ def plot_fit(fit: FitResult, path: str | Path) -> Path:
     axr.set_ylabel("calc - meas [l/min]")
     axr.grid(alpha=0.3)
     fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    from ..analyze.plot import save_figure
+
+    return save_figure(fig, path, "--plot", dpi=120)

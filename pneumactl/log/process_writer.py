@@ -139,5 +139,9 @@ def _serve(stream) -> None:
 if __name__ == "__main__":
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    _serve(sys.stdin.buffer)
+    try:
+        _serve(sys.stdin.buffer)
+    except Exception as exc:  # one line for the person at the terminal; the run sees the writer die
+        sys.stderr.write(f"pneumactl: error: the log writer stopped: {type(exc).__name__}: {exc}\n")
+        os._exit(1)
     os._exit(0)

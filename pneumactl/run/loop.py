@@ -134,6 +134,13 @@ class _Blocks:
         self.n = 0
 
 
+def status_line(s: dict) -> str:
+    """The live line on a terminal: pressures absolute (as logged), units on every number."""
+    return (f" t {s.get('t', 0):7.2f} s  x {s.get('x', 0) * 1e3:7.2f} mm  x_d {s.get('x_d', 0) * 1e3:7.2f} mm  "
+            f"p_a {s.get('p_a', 0) / 1e5:5.2f} bar abs  p_b {s.get('p_b', 0) / 1e5:5.2f} bar abs  "
+            f"period {s.get('period', 0) * 1e6:6.0f} us  late {s.get('late', 0)}  ")
+
+
 class _Display(threading.Thread):
     """A status line on stderr, a few times a second, from a snapshot the loop updates."""
 
@@ -143,11 +150,7 @@ class _Display(threading.Thread):
 
     def run(self) -> None:
         while not self.done.wait(0.25):
-            s = self.snapshot
-            sys.stderr.write(f"\r t {s.get('t', 0):7.2f} s  x {s.get('x', 0) * 1e3:7.2f} mm  "
-                             f"x_d {s.get('x_d', 0) * 1e3:7.2f} mm  p_a {s.get('p_a', 0) / 1e5:5.2f}  "
-                             f"p_b {s.get('p_b', 0) / 1e5:5.2f} bar abs  period {s.get('period', 0) * 1e6:6.0f} us  "
-                             f"late {s.get('late', 0)}  ")
+            sys.stderr.write("\r" + status_line(self.snapshot))
             sys.stderr.flush()
 
     def stop(self) -> None:

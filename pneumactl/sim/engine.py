@@ -31,6 +31,8 @@ from .sensors import scaling_table, true_to_volts, volts_to_si
 
 TRUTH_FIELDS = ("t_s", "x_m", "xdot_m_s", "p_a_pa", "p_b_pa", "f_friction_n", "mass_kg", "m_supply_kg")
 STICK_VELOCITY_M_S = 1e-4  # Karnopp band: below 0.1 mm/s the piston is treated as stuck
+# an offline run keeps every sample for its report: refuse one that would not fit
+SIM_MEMORY_BUDGET_BYTES = 4 * 2**30
 COMPILED_BLOCKS = True  # False: step controllers from Python (what a benchmark of other plants needs)
 
 
@@ -135,6 +137,13 @@ def build(scenario: Scenario, rig: Rig | str | None = None, substep_rate_hz: flo
     setup.channels = {schemas.STATE_TOPIC: MEAS_FIELDS,
                       **{topic: ("t_s", *names) for topic, names in controller.log_channels.items()},
                       schemas.TRUTH_TOPIC: TRUTH_FIELDS}
+    held = setup.n_steps * sum(len(f) for f in setup.channels.values()) * 8 * 2  # the rows, then their stack
+    if held > SIM_MEMORY_BUDGET_BYTES:
+        from ..errors import UsageError
+
+        raise UsageError(f"a {scenario.duration_s:g} s simulation at {rig.control_rate_hz:g} Hz keeps about "
+                         f"{held / 2**30:.1f} GiB of samples in memory (the limit is "
+                         f"{SIM_MEMORY_BUDGET_BYTES / 2**30:g} GiB); shorten scenario.duration")
     return setup
 
 

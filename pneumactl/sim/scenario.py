@@ -8,12 +8,12 @@ from pathlib import Path
 
 from ..errors import RecipeError, UsageError
 from ..rig.recipe import _resolve, _values, list_names
-from ..rig.schema import B, C, Entry, I, N, Q, S, Section, non_negative, positive, read_recipe, read_toml
+from ..rig.schema import B, C, Entry, I, N, Q, S, Section, non_negative, positive, read_recipe, read_toml, within
 
 _BASE = {
     "scenario": Section((
         S("name"), S("title"), S("source"), S("controller"), S("rig"),
-        positive("duration", "time"), I("seed", check=lambda v: v >= 0, check_text="a non-negative"),
+        within("duration", "time", 1e-3, 86400.0, "1 ms ... 24 h"), I("seed", check=lambda v: v >= 0, check_text="a non-negative"),
     )),
     "reference": Section((
         C("quantity", ["position", "force"]), C("kind", ["constant", "square", "sine"]),
@@ -22,7 +22,7 @@ _BASE = {
     ), dimension_map={"position": "length", "force": "force"}),
     "plant": Section((
         B("fixed_rod"), B("sensor_noise"), B("friction"), B("valve_saturation"),
-        positive("substep_rate", "frequency"),
+        within("substep_rate", "frequency", 1.0, 1e6, "1 Hz ... 1 MHz"),
         Q("initial_position", "length", required=False),
     )),
     "event": Section((non_negative("t", "time"), non_negative("payload_mass", "mass")), required=False, many="array"),
