@@ -165,7 +165,10 @@ def scalar_metrics(report: dict) -> dict[str, float]:
     c2 = report.get("chapter2", {})
     steps = c2.get("steps", [])
     if steps:
-        out["mean_rise_time_s"] = float(np.nanmean([s["rise_time_s"] for s in steps]))
+        rises = [s["rise_time_s"] for s in steps if math.isfinite(s["rise_time_s"])]
+        out["mean_rise_time_s"] = float(np.mean(rises)) if rises else math.nan
+        out["min_rise_time_s"] = float(min(rises)) if rises else math.nan
+        out["max_rise_time_s"] = float(max(rises)) if rises else math.nan
         out["max_overshoot_pct"] = float(max(s["overshoot_pct"] for s in steps))
         for plateau in ("upper", "lower"):
             key = f"max_steady_state_error_{plateau}_m"

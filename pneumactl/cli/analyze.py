@@ -84,8 +84,8 @@ _DISPLAY_UNITS = {"_m": ("mm", 1e3), "_s": ("s", 1.0), "_pct": ("%", 1.0), "_deg
 
 def metric_label(key: str) -> tuple[str, float]:
     """`max_tracking_error_m` -> ("max_tracking_error [mm]", 1e3)."""
-    if key == "mean_rise_time_s":
-        return "mean_rise_time [ms]", 1e3
+    if key.endswith("_rise_time_s"):
+        return f"{key[:-2]} [ms]", 1e3
     for suffix, (unit, factor) in sorted(_DISPLAY_UNITS.items(), key=lambda kv: -len(kv[0])):
         if key.endswith(suffix):
             return f"{key[:-len(suffix)]} [{unit}]", factor

@@ -9,8 +9,8 @@ from __future__ import annotations
 import typer
 
 from .. import __version__
-from .common import new_app, quiet_end_of_pipe
-from . import analyze, design, rigs, run, scenarios, sim, valve
+from .common import handle_errors, new_app, quiet_end_of_pipe
+from . import analyze, design, rigs, run, scenarios, sim, study, valve
 
 app = new_app(
     name="pneumactl",
@@ -29,6 +29,10 @@ app.command("analyze", help="Error and convergence report of run logs; compare s
 app.add_typer(analyze.log_app, name="log")
 app.command("run", help="Run a controller live on a rig through a DAQ driver (default: the simulated rig).")(
     run.handle_errors(run.run))
+app.command("tune", help="Find gains by optimisation over simulated runs (local cores or a Dask cluster).")(
+    handle_errors(study.tune))
+app.command("sweep", help="Monte-Carlo or grid sweep: how metrics spread as rig and scenario values vary.")(
+    handle_errors(study.sweep))
 
 
 def _version(value: bool):

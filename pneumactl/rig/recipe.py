@@ -361,9 +361,27 @@ def load_lookup(path: Path, recipe_path: Path, key: str, model: str) -> Tabulate
     return TabulatedValve(model, tuple(u), tuple(area), cf, null, str(path))
 
 
-def load_rig(name_or_path: str | Path) -> Rig:
+def load_rig(name_or_path: str | Path, overrides: list[str] | None = None) -> Rig:
+    """A rig recipe, validated; ``overrides`` (``section.key=value``, as in the file) change
+    values first, e.g. ``friction.coulomb_pos_n=6`` for a robustness sweep."""
     path = _resolve(name_or_path, "rigs")
-    entries, _ = read_recipe(path, RIG_SCHEMA)
+    if not overrides:
+        return _load_rig(path, None)
+    from ..errors import UsageError
+    from ..sim.scenario import apply_overrides
+
+    doc = read_toml(path)
+    applied = apply_overrides(doc, overrides, path, what="rig recipe", option="rig override")
+    try:
+        return _load_rig(path, doc)
+    except RecipeError as exc:
+        if exc.key in applied:
+            raise UsageError(f"rig override {applied[exc.key]!r}: {exc.expected}") from None
+        raise
+
+
+def _load_rig(path: Path, doc) -> Rig:
+    entries, _ = read_recipe(path, RIG_SCHEMA, doc)
     r, air, cyl = _values(entries, "rig"), _values(entries, "air"), _values(entries, "cylinder")
     load, fr, stops = _values(entries, "load"), _values(entries, "friction"), _values(entries, "end_stops")
     lim, daq = _values(entries, "limits"), _values(entries, "daq")

@@ -124,20 +124,40 @@ def _expected(f: Field, dimension: str | None) -> str:
     return f"expected {f.check_text or 'a'} number".replace("  ", " ")
 
 
+# parsed recipes by (path, size, mtime): tomlkit takes ~15 ms a file, a pickled copy ~1 ms,
+# which is what a tuning or sweep study loading the same recipes thousands of times needs
+_PARSED: dict[tuple, bytes] = {}
+
+
 def read_toml(path: Path):
+    """The recipe as a tomlkit document (comments kept: they are the values' sources); each
+    call returns a fresh document the caller may change."""
+    import pickle
+
     import tomlkit
     from tomlkit.exceptions import TOMLKitError
 
     try:
+        st = path.stat()
+        key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+        if key in _PARSED:
+            return pickle.loads(_PARSED[key])
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise RecipeError(path, "", "no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise RecipeError(path, "", f"cannot read: {exc}") from None
     try:
-        return tomlkit.parse(text)
+        doc = tomlkit.parse(text)
     except TOMLKitError as exc:
         raise RecipeError(path, "", f"invalid TOML: {exc}") from None
+    except Exception as exc:  # tomlkit raises plain errors on some malformed input
+        raise RecipeError(path, "", f"invalid TOML: {type(exc).__name__}: {exc}") from None
+    try:
+        _PARSED[key] = pickle.dumps(doc, protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception:  # an unpicklable document is just not cached
+        pass
+    return doc
 
 
 def _read_section(path: Path, prefix: str, table, section: Section) -> list[Entry]:

@@ -67,27 +67,28 @@ def _parse_value(text: str):
         return text  # a bare word is a string
 
 
-def apply_overrides(doc, overrides: list[str], path) -> dict[str, str]:
+def apply_overrides(doc, overrides: list[str], path, what: str = "scenario", option: str = "--set") -> dict[str, str]:
     """``section.key=value`` or ``section.N.key=value`` (N indexes [[event]] tables).
     Returns the recipe key of each override (as a RecipeError names it) -> the --set text."""
     applied = {}
     for item in overrides:
         if "=" not in item:
-            raise UsageError(f"--set {item!r}: expected section.key=value")
+            raise UsageError(f"{option} {item!r}: expected section.key=value")
         dotted, raw = item.split("=", 1)
         parts = dotted.strip().split(".")
         if len(parts) not in (2, 3):
-            raise UsageError(f"--set {item!r}: expected section.key=value or section.N.key=value")
+            raise UsageError(f"{option} {item!r}: expected section.key=value or section.N.key=value")
         node = doc.get(parts[0])
         if node is None:
-            raise UsageError(f"--set {item!r}: the scenario has no [{parts[0]}] section")
+            raise UsageError(f"{option} {item!r}: the {what} has no [{parts[0]}] section")
         if len(parts) == 3:
-            try:
-                node = node[int(parts[1])]
-            except (ValueError, IndexError, TypeError):
-                raise UsageError(f"--set {item!r}: no [[{parts[0]}]] number {parts[1]}") from None
+            try:  # [[event]] tables by number, [sensors.position] tables by name
+                node = node[int(parts[1])] if parts[1].isdigit() else node[parts[1]]
+            except (ValueError, IndexError, KeyError, TypeError):
+                raise UsageError(f"{option} {item!r}: no [{parts[0]}] table {parts[1]}") from None
         node[parts[-1]] = _parse_value(raw.strip())
-        key = f"{parts[0]}[{parts[1]}].{parts[2]}" if len(parts) == 3 else dotted.strip()
+        key = (f"{parts[0]}[{parts[1]}].{parts[2]}" if parts[1:2] and parts[1].isdigit() and len(parts) == 3
+               else dotted.strip())
         applied[key] = item
     return applied
 

@@ -1,0 +1,1 @@
+"""Studies over many simulated runs: `tune` (optimisation) and `sweep` (Monte-Carlo and grids)."""
