@@ -159,5 +159,25 @@ def test_tune_finds_gains_meeting_the_step_specification(runner, app, tmp_path):
     assert "tuned: pneumactl tune, differential evolution" in tuned.read_text()
     import pandas as pd
 
-    table = pd.read_csv(tmp_path / "all.csv")
+    table = pd.read_csv(tmp_path / "all.csv", comment="#")
+    assert (tmp_path / "all.csv").read_text().startswith("# pneumactl spec: ")
     assert len(table) == out["evaluations"] and {"controller.kp", "score", "feasible"} <= set(table.columns)
+
+
+def test_sweep_command_reports_spread_failures_and_sensitivity(runner, app, tmp_path):
+    csv = tmp_path / "sweep.csv"
+    result = runner.invoke(app, ["sweep", "mrac", "--set", STEP[0], "--vary", "load.payload_mass_kg=uniform:0:1",
+                                 "--vary", "friction.coulomb_pos_n=choice:2,8", "--samples", "6", "--workers", "1",
+                                 "--require", "max_steady_state_error_m<=0.0001", "--require", "mean_rise_time_s<=0.1",
+                                 "--export", str(csv), "--plot", str(tmp_path / "s.png"), "--json"])
+    assert result.exit_code == 0, result.output
+    out = json.loads(result.stdout)
+    s = out["summary"]
+    assert s["samples"] == 6 and s["failure_rate"] == 1.0  # no 60 mm step rises in 100 ms
+    m = s["metrics"]["mean_rise_time_s"]
+    assert m["p5"] <= m["p50"] <= m["p95"] <= m["worst"]  # the slowest rise is the worst
+    assert set(s["sensitivity"]["peak_force_n"]) == {"load.payload_mass_kg", "friction.coulomb_pos_n"}
+    head = csv.read_text().splitlines()[0]
+    spec = json.loads(head[len("# pneumactl spec: "):])
+    assert spec["command"] == "sweep" and spec["seed"] == 1 and "pneumactl_version" in spec
+    assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"

@@ -57,7 +57,13 @@ def _check_baseline(job) -> None:
         raise UsageError(first["failure"])
 
 
-def _export(frame, path: Path) -> Path:
+def _export(frame, path: Path, spec: dict) -> Path:
+    """Every evaluation as a table that records how it was made: the spec (with the pneumactl
+    version) as a first `#` line of a CSV, or in the Parquet file's pandas metadata."""
+    import json
+
+    frame = frame.copy()
+    frame.attrs["pneumactl_spec"] = spec
     if path.suffix == ".parquet":
         try:
             frame.to_parquet(path)
@@ -67,7 +73,9 @@ def _export(frame, path: Path) -> Path:
             raise PneumactlError("--export .parquet needs pyarrow: pip install 'pneumactl[parquet]' (or export .csv)",
                                  69) from None
     elif path.suffix == ".csv":
-        frame.to_csv(path, index=False)
+        with path.open("w") as fh:
+            fh.write("# pneumactl spec: " + json.dumps(spec, default=str) + "\n")
+            frame.to_csv(fh, index=False)
     else:
         raise UsageError(f"--export {path}: give a .csv or .parquet file name")
     return path
@@ -155,7 +163,8 @@ def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force
            + (f", requiring {', '.join(map(str, reqs))}" if reqs else ""))
     written = {}
     if export is not None:
-        written["export"] = str(_export(result.table, export))
+        written["export"] = str(_export(result.table, export, _tune_spec(job, params, obj, reqs, generations,
+                                                                         population, seed)))
     if plot is not None:
         written["plot"] = str(_plot_tune(result, plot))
     if write is not None and result.best is not None:
@@ -187,6 +196,17 @@ def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force
     if result.best is None:
         typer.echo("pneumactl: error: no evaluation met the requirements and the rig's limits", err=True)
         raise typer.Exit(1)
+
+
+def _tune_spec(job, params, obj, reqs, generations, population, seed) -> dict:
+    from .. import __version__
+
+    return {"command": "tune", "controller": job.controller, "scenario": job.scenario, "rig": job.rig,
+            "scenario_overrides": list(job.scenario_overrides), "rig_overrides": list(job.rig_overrides),
+            "param": [f"{p.key}={p.low:g}:{p.high:g}" + (":log" if p.log else "") for p in params],
+            "objective": str(obj), "require": [str(r) for r in reqs], "generations": generations,
+            "population": population, "seed": seed, "max_saturation": job.max_saturation,
+            "pneumactl_version": __version__}
 
 
 def _starting_point(sc, params) -> dict[str, float]:
@@ -275,7 +295,7 @@ def sweep(controller: Annotated[str, typer.Argument(help="Controller: mrac, forc
     wall = time.perf_counter() - t0
     written = {}
     if export is not None:
-        written["export"] = str(_export(result.table, export))
+        written["export"] = str(_export(result.table, export, result.spec))
     if plot is not None:
         written["plot"] = str(plot_sweep(result, varies, plot))
     s = result.summary

@@ -88,6 +88,8 @@ def run_metrics(result, job: Job) -> dict:
         failure = result.fault
     elif m["max_pressure_pa"] > lim.p_max_pa:
         failure = f"pressure {m['max_pressure_pa'] / 1e5:.2f} bar above the limit {lim.p_max_pa / 1e5:g} bar"
+    elif lim.f_max_n is not None and m["peak_force_n"] > lim.f_max_n:
+        failure = f"actuator force {m['peak_force_n']:.1f} N above the limit {lim.f_max_n:g} N"
     elif m["x_min_m"] < lim.x_min_m or m["x_max_m"] > lim.x_max_m:
         failure = f"travel {m['x_min_m'] * 1e3:.1f} ... {m['x_max_m'] * 1e3:.1f} mm beyond the limits"
     elif m["valve_saturated_fraction"] > job.max_saturation:

@@ -49,13 +49,7 @@ class LocalExecutor:
             return _serial(job, points, progress, self.batch)
         pool = self._executor()
         futures = [pool.submit(run_batch, job, b) for b in batches(points, self.workers, self.batch)]
-        out: dict[int, dict] = {}
-        for fut in as_completed(futures):
-            done = fut.result()
-            out.update(done)
-            if progress is not None:
-                progress(len(out), len(points), done)
-        return out
+        return _collect(as_completed(futures), len(points), progress)
 
     def close(self) -> None:
         if self._pool is not None:
@@ -90,17 +84,22 @@ class DaskExecutor:
 
         parts = batches(points, self.workers, self.batch)
         futures = self.client.map(run_batch, [job] * len(parts), parts, retries=self.retries, pure=False)
-        out: dict[int, dict] = {}
-        for fut in as_completed(futures):
-            done = fut.result()
-            out.update(done)
-            if progress is not None:
-                progress(len(out), len(points), done)
-        return out
+        return _collect(as_completed(futures), len(points), progress)
 
     def close(self) -> None:
         if self._own:
             self.client.close()
+
+
+def _collect(finished, total: int, progress: Progress | None) -> dict[int, dict]:
+    """Results of finished batch futures (in the order they finish), keyed by sample index."""
+    out: dict[int, dict] = {}
+    for fut in finished:
+        done = fut.result()
+        out.update(done)
+        if progress is not None:
+            progress(len(out), total, done)
+    return out
 
 
 def _warm() -> None:

@@ -47,8 +47,8 @@ class SweepResult:
 HEADLINE = ("mean_rise_time_s", "max_overshoot_pct", "max_steady_state_error_m", "rms_tracking_error_m",
             "max_tracking_error_m", "force_amplitude_ratio", "force_phase_lag_deg", "peak_force_n",
             "valve_saturated_fraction", "final_f_v_hat_n_s_m", "final_f_cpos_hat_n", "final_f_cneg_hat_n")
-# the worse end of each metric (worst case of the sweep)
-_WORST_IS_LOW = {"force_amplitude_ratio"}
+# metrics whose worst case is the farthest from an ideal value, not the largest
+_IDEAL = {"force_amplitude_ratio": 1.0}
 
 
 def summarise(frame, varies: list[Vary], requires: list[Requirement]) -> dict:
@@ -68,7 +68,7 @@ def summarise(frame, varies: list[Vary], requires: list[Requirement]) -> dict:
         col = frame.loc[ok, m].astype(float).dropna()
         if col.empty:
             continue
-        worst = float(col.min() if m in _WORST_IS_LOW else col.max())
+        worst = float(col.loc[(col - _IDEAL[m]).abs().idxmax()] if m in _IDEAL else col.max())
         out["metrics"][m] = {"p5": float(col.quantile(0.05)), "p50": float(col.quantile(0.5)),
                              "p95": float(col.quantile(0.95)), "worst": worst, "mean": float(col.mean())}
         sens = {}
@@ -94,7 +94,7 @@ def run_sweep(job, varies: list[Vary], samples: int, seed: int, requires: list[R
     frame = pd.DataFrame(rows)
     if "failure" not in frame:
         frame["failure"] = ""
-    spec = {"controller": job.controller, "scenario": job.scenario, "rig": job.rig,
+    spec = {"command": "sweep", "controller": job.controller, "scenario": job.scenario, "rig": job.rig,
             "scenario_overrides": list(job.scenario_overrides), "rig_overrides": list(job.rig_overrides),
             "vary": [f"{v.key}={v.kind}:{':'.join(map(str, v.args))}" for v in varies], "samples": samples,
             "seed": seed, "require": [str(r) for r in requires], "pneumactl_version": __version__}
