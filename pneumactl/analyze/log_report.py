@@ -52,8 +52,29 @@ NEEDED_COLUMNS = {
 
 
 def _chapter2(ch: Channels, log: RunLog) -> dict | None:
-    rep = chapter2_report(ch, payload_change_times(log))
+    rep = chapter2_report(ch, payload_change_times(log), plant_truth(log))
     return rep or None
+
+
+def plant_truth(log: RunLog) -> dict[str, float] | None:
+    """The simulated plant's friction, from the run's parameters, when the run was simulated
+    (offline or through the sim driver); None for a real rig, whose truth nobody logged."""
+    run = log.metadata.get(schemas.RUN_METADATA, {})
+    if run.get("driver") != "sim":
+        return None
+    try:
+        rig = json.loads(run.get("parameters", "{}")).get("rig", {})
+    except (TypeError, ValueError, AttributeError):
+        return None
+    model = rig.get("friction.model")
+    try:
+        if model == "none":
+            return {"f_v_hat_n_s_m": 0.0, "f_cpos_hat_n": 0.0, "f_cneg_hat_n": 0.0}
+        pos = rig["friction.coulomb"] if model == "stribeck" else rig["friction.coulomb_pos"]
+        neg = rig["friction.coulomb"] if model == "stribeck" else rig["friction.coulomb_neg"]
+        return {"f_v_hat_n_s_m": float(rig["friction.viscous"]), "f_cpos_hat_n": float(pos), "f_cneg_hat_n": float(neg)}
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 SECTIONS: list[tuple[str, Callable[[Channels, RunLog], dict | None]]] = [

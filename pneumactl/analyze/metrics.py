@@ -141,29 +141,48 @@ def frequency_response(t: np.ndarray, reference: np.ndarray, response: np.ndarra
 @dataclass(frozen=True)
 class Convergence:
     name: str
-    final_value: float
-    time_to_band_s: float  # first time after which the estimate stays within +-band of its final value
+    final_value: float  # mean over the last final_window_s
+    time_to_band_s: float  # first time after which the estimate stays within +-band of its final value (NaN: not converged)
     band_pct: float
+    converged: bool | None = None  # None: the log is too short to tell
+    drift_per_s: float = math.nan  # change between the last two windows' means, per second
+    window_s: float = math.nan  # the window compared: the reference's period, or final_window_s
 
     def to_json(self) -> dict:
         return asdict(self)
 
 
 def estimate_convergence(t: np.ndarray, estimate: np.ndarray, name: str, band_pct: float = 5.0,
-                         final_window_s: float = 0.5) -> Convergence:
-    """Final value (mean over the last ``final_window_s``) and the time to enter and stay
-    within +-band % of it."""
+                         final_window_s: float = 0.5, period_s: float | None = None,
+                         floor: float = 0.05) -> Convergence:
+    """Final value (mean over the last ``final_window_s``), whether the estimate has stopped
+    moving, and the time to enter and stay within +-band % of its final value.
+
+    An adaptive estimate moves while the reference does, so "stopped" compares like with like:
+    its mean over the last period of a periodic reference against the period before (or the
+    last two ``final_window_s`` for a constant one). It has converged when those differ by no
+    more than the band (of the final value, at least ``floor`` in its unit); a drifting estimate
+    gets no time to band. Fewer than two windows of data: ``converged`` is None."""
     tail = t >= t[-1] - final_window_s
     final = float(np.mean(estimate[tail]))
-    tol = abs(final) * band_pct / 100.0
-    outside = np.flatnonzero(np.abs(estimate - final) > tol)
-    if outside.size == 0:
+    window = period_s if period_s is not None and math.isfinite(period_s) and period_s > 0 else final_window_s
+    converged, drift = None, math.nan
+    if t[-1] - t[0] >= 2 * window - 1e-9:
+        last = t > t[-1] - window
+        prev = (t > t[-1] - 2 * window) & ~last
+        change = float(np.mean(estimate[last]) - np.mean(estimate[prev]))
+        drift = change / window
+        converged = abs(change) <= max(abs(final), floor) * band_pct / 100.0
+    outside = np.flatnonzero(np.abs(estimate - final) > abs(final) * band_pct / 100.0)
+    if converged is False:
+        when = math.nan
+    elif outside.size == 0:
         when = float(t[0])
     elif outside[-1] + 1 < len(t):
         when = float(t[outside[-1] + 1])
     else:
         when = math.nan
-    return Convergence(name, final, when, band_pct)
+    return Convergence(name, final, when, band_pct, converged, drift, window)
 
 
 def value_before_after(t: np.ndarray, signal: np.ndarray, t_change_s: float, window_s: float) -> tuple[float, float]:

@@ -56,7 +56,10 @@ def _period_s(t: np.ndarray, x_d: np.ndarray) -> float:
 MIN_SAMPLES = 3
 
 
-def chapter2_report(ch: Channels, payload_changes_s: list[float] | None = None) -> dict:
+def chapter2_report(ch: Channels, payload_changes_s: list[float] | None = None,
+                    plant_truth: dict[str, float] | None = None) -> dict:
+    """``plant_truth``: the simulated plant's own friction values (estimate name -> value),
+    when the run was simulated, so each estimate is also reported against what it estimates."""
     out: dict = {}
     notes: list[str] = []
     st, ref, est = schemas.STATE_TOPIC, schemas.REFERENCE_TOPIC, schemas.ESTIMATE_TOPIC
@@ -100,7 +103,13 @@ def chapter2_report(ch: Channels, payload_changes_s: list[float] | None = None) 
         if len(t) < MIN_SAMPLES:
             notes.append(f"estimates: {len(t)} sample(s) logged, too few for a convergence report")
         else:
-            out["estimates"] = {e: metrics.estimate_convergence(t, ch.col(est, e), e).to_json() for e in ESTIMATES}
+            period = _period_s(ch.col(ref, "t_s"), ch.col(ref, "x_d_m")) if ch.has(ref, "x_d_m") else None
+            out["estimates"] = {e: metrics.estimate_convergence(t, ch.col(est, e), e, period_s=period).to_json()
+                                for e in ESTIMATES}
+            for e, truth in (plant_truth or {}).items():
+                if e in out["estimates"]:
+                    out["estimates"][e]["plant_value"] = truth
+                    out["estimates"][e]["error_against_plant"] = out["estimates"][e]["final_value"] - truth
         for tc in (payload_changes_s or []) if len(t) >= MIN_SAMPLES else []:
             window = min(1.0, max(tc - t[0], 0.0))
             if window <= 0 or tc >= t[-1]:
@@ -118,4 +127,13 @@ def chapter2_report(ch: Channels, payload_changes_s: list[float] | None = None) 
 def from_result(result) -> dict:
     """A report straight from a simulation result."""
     ch = Channels({topic: (result.channels[topic], rows) for topic, rows in result.data.items()})
-    return chapter2_report(ch, [ev.t_s for ev in result.setup.scenario.events])
+    return chapter2_report(ch, [ev.t_s for ev in result.setup.scenario.events], plant_friction(result.setup.rig))
+
+
+def plant_friction(rig) -> dict[str, float]:
+    """What each adaptive estimate estimates, as the simulated plant has it (Eq. 2, ch. II)."""
+    fr = rig.friction
+    if fr.model == "none":
+        return {"f_v_hat_n_s_m": 0.0, "f_cpos_hat_n": 0.0, "f_cneg_hat_n": 0.0}
+    pos, neg = (fr.coulomb_n, fr.coulomb_n) if fr.model == "stribeck" else (fr.coulomb_pos_n, fr.coulomb_neg_n)
+    return {"f_v_hat_n_s_m": fr.viscous_n_s_m, "f_cpos_hat_n": pos, "f_cneg_hat_n": neg}

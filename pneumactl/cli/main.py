@@ -10,7 +10,7 @@ import typer
 
 from .. import __version__
 from .common import handle_errors, new_app, quiet_end_of_pipe
-from . import analyze, design, rigs, run, scenarios, sim, study, valve
+from . import analyze, design, paper, rigs, run, scenarios, sim, study, valve
 
 app = new_app(
     name="pneumactl",
@@ -23,6 +23,7 @@ app.add_typer(rigs.app, name="rigs")
 app.add_typer(valve.app, name="valve")
 app.add_typer(design.app, name="design")
 app.add_typer(scenarios.app, name="scenarios")
+app.add_typer(paper.app, name="paper")
 app.command("sim", help="Simulate a controller on a rig for a scenario; log to MCAP.")(sim.handle_errors(sim.sim))
 app.command("analyze", help="Error and convergence report of run logs; compare several.")(
     analyze.handle_errors(analyze.analyze))

@@ -22,9 +22,15 @@ def print_chapter2(con, c2: dict) -> None:
         con.print(f"  force tracking at {fr['frequency_hz']:g} Hz: amplitude ratio {fr['amplitude_ratio']:.4f} "
                   f"({fr['amplitude_error_pct']:.2f} % error), phase lag {fr['phase_lag_deg']:.2f} deg")
     if "estimates" in c2:
-        t = table("Adaptive estimates", ["estimate", "final", "within 5 % from [s]"])
+        with_plant = any("plant_value" in e for e in c2["estimates"].values())
+        t = table("Adaptive estimates", ["estimate", "final", "converged", "within 5 % from [s]",
+                                         *(["plant", "final - plant"] if with_plant else [])])
         for name, e in c2["estimates"].items():
-            t.add_row(name, fmt(e["final_value"], 4), fmt(e["time_to_band_s"], 3, missing="never"))
+            state = {True: "yes", False: f"no, drifting {fmt(e['drift_per_s'], 3)}/s", None: "log too short"}[
+                e.get("converged")]
+            t.add_row(name, fmt(e["final_value"], 4), state,
+                      fmt(e["time_to_band_s"], 3, missing="never" if e.get("converged") is not False else "-"),
+                      *([fmt(e.get("plant_value"), 4), fmt(e.get("error_against_plant"), 3)] if with_plant else []))
         con.print(t)
     for pc in c2.get("payload_changes", []):
         t = table(f"Payload change at {pc['t_s']:g} s", ["estimate", "before", "after", "shift"])

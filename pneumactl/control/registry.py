@@ -27,8 +27,9 @@ def _build_mrac(rig, s: dict, ref: dict):
                 model_mass_kg=s["model_mass"], gravity_comp_mass_kg=s["gravity_comp_mass"],
                 f_v_hat0_n_s_m=s["f_v_hat0"], f_cpos_hat0_n=s["f_cpos_hat0"], f_cneg_hat0_n=s["f_cneg_hat0"],
                 kappa_m2=s["kappa"], phi_n=s["phi"], fdot_filter_hz=s["fdot_filter"],
-                velocity_threshold_m_s=s["velocity_threshold"],
-                rest_band_m=math.inf if s.get("rest_band") is None else s["rest_band"],
+                # law = "paper": the literal Eq. (18)/(34), sgn(xdot) without a dead-band and no rest band
+                velocity_threshold_m_s=0.0 if s.get("law") == "paper" else s["velocity_threshold"],
+                rest_band_m=math.inf if s.get("rest_band") is None or s.get("law") == "paper" else s["rest_band"],
                 reference_kind=ref["kind"], reference_offset_m=ref["offset"], reference_amplitude_m=ref["amplitude"],
                 reference_frequency_hz=ref["frequency"])
 
@@ -59,6 +60,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             Q("f_v_hat0", "damping"), Q("f_cpos_hat0", "force"), Q("f_cneg_hat0", "force"),
             *_FORCE_LOOP, positive("fdot_filter", "frequency"), non_negative("velocity_threshold", "velocity"),
             non_negative("rest_band", "length", required=False),  # absent: no breakaway rule at rest
+            C("law", ["pneumactl", "paper"], required=False),  # "paper": the literal law (pneumactl paper check)
         )),
         _build_mrac),
     "force-smc": ControllerSpec(

@@ -1,0 +1,1 @@
+"""The dissertation as checked claims: `pneumactl paper list` and `pneumactl paper check`."""

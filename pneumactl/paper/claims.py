@@ -1,0 +1,218 @@
+"""The dissertation's chapter II results as checkable claims: what the paper says (with its line
+in the text), which scenario reproduces it, how our number is measured, and the tolerance.
+
+Each claim is measured twice: with the scenario's law (ours, with its documented settings:
+the 0.6 mm/s dead-band on sgn(xdot) and the rest band) and with the paper's literal law
+(`controller.law = "paper"`: Eq. (18) and (34) as printed). Chapters III and IV add theirs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..analyze import metrics
+
+TEXT = "seed/000_096ca488be852ccf.txt"  # the dissertation, line numbers below are into it
+
+
+@dataclass(frozen=True)
+class Claim:
+    id: str  # "fig2-6.rise"
+    figure: str  # "Fig. 2-6"
+    quantity: str  # what is compared, with its unit
+    paper: str  # the paper's words
+    line: int  # where they are
+    scenario: str  # the scenario that reproduces it ("" for tables: computed, not simulated)
+    paper_value: float | None  # None: the paper states no number
+    comparison: str  # "<=": ours must not exceed; "~": within `tolerance` (relative); "report": no number
+    tolerance: float  # relative, for "~"
+    tolerance_reason: str
+    measure: Callable  # (SimResult or None) -> float, in the quantity's unit
+    laws: tuple[str, ...] = ("pneumactl", "paper")
+
+    def verdict(self, value: float) -> str:
+        if value is None or not math.isfinite(value):
+            return "not measured"
+        if self.comparison == "report" or self.paper_value is None:
+            return "reported"
+        if self.comparison == "<=":
+            return "meets" if value <= self.paper_value else "misses"
+        return "meets" if abs(value - self.paper_value) <= self.tolerance * abs(self.paper_value) else "misses"
+
+
+# --- measurements on a simulated run (SI in, the claim's unit out) -----------------------------
+
+FIRST_UP_AND_DOWN_S = 1.5 / 0.3 - 1e-3  # the square wave (0.3 Hz, starting low): once both estimates adapted
+
+
+def _steps(res):
+    t = res.column("/rig/state", "t_s")
+    return [m for m in metrics.step_metrics(t, res.column("/controller/reference", "x_d_m"),
+                                            res.column("/rig/state", "x_m")) if m.t_step_s > FIRST_UP_AND_DOWN_S]
+
+
+def max_step_error_mm(res) -> float:
+    """The largest |error| over each plateau's last 20 %, after the first up and down step: the
+    paper speaks of the error, so the maximum, not the plateau mean."""
+    steps = _steps(res)
+    return max(s.steady_state_error_max_m for s in steps) * 1e3 if steps else math.nan
+
+
+def mean_rise_ms(res) -> float:
+    steps = _steps(res)
+    return float(np.mean([s.rise_time_s for s in steps])) * 1e3 if steps else math.nan
+
+
+def tracking_max_mm(frequency_hz: float) -> Callable:
+    def measure(res) -> float:
+        m = metrics.tracking_error(res.column("/rig/state", "t_s"), res.column("/controller/reference", "x_d_m"),
+                                   res.column("/rig/state", "x_m"), after_s=1.0 / frequency_hz)
+        return m.max_error_m * 1e3
+    return measure
+
+
+def force_response(frequency_hz: float, what: str) -> Callable:
+    def measure(res) -> float:
+        fr = metrics.frequency_response(res.column("/rig/state", "t_s"), res.column("/controller/reference", "f_d_n"),
+                                        res.column("/rig/state", "f_a_n"), frequency_hz, after_s=0.2)
+        return fr.amplitude_ratio if what == "ratio" else fr.phase_lag_deg
+    return measure
+
+
+def estimate_at(name: str, when: str, t_change_s: float = 10.0, window_s: float = 1.0) -> Callable:
+    """An estimate just before the payload change, at the end, or their difference."""
+    def measure(res) -> float:
+        t = res.column("/controller/estimate", "t_s")
+        before, after = metrics.value_before_after(t, res.column("/controller/estimate", name), t_change_s, window_s)
+        return {"before": before, "after": after, "shift": after - before}[when]
+    return measure
+
+
+def max_step_error_after_payload_mm(res) -> float:
+    t_end = res.column("/rig/state", "t_s")[-1]
+    steps = [s for s in _steps(res) if s.t_step_s > t_end - 2 / 0.3]  # the last two periods, re-adapted
+    return max(s.steady_state_error_max_m for s in steps) * 1e3 if steps else math.nan
+
+
+def table_2_1_c2(_res) -> float:
+    from ..physics.orifice import flow_constants
+
+    return flow_constants(k=1.4, R=287.0)[1]
+
+
+def table_2_1_cm(_res) -> float:
+    from ..physics.orifice import unchoked_flow_factor
+
+    return float(unchoked_flow_factor(500000 / 600000))
+
+
+def table_2_2_cf(_res) -> float:
+    from ..design.valve_fit import FlowConditions, NominalPoint, nominal_discharge_coefficient
+    from ..rig.recipe import load_valve
+
+    recipe = load_valve("mpye-5-m5-010-b")
+    cond = FlowConditions(recipe.nominal_p_up_pa, recipe.nominal_p_down_pa, recipe.nominal_temperature_k,
+                          recipe.reference_density_kg_m3)
+    return nominal_discharge_coefficient(recipe.valve, NominalPoint(recipe.nominal_flow_m3_s, cond))["cf"]
+
+
+def table_2_2_rms_l_min(_res) -> float:
+    """RMS difference of the package's flow law (Eq. 35, nominal Cf) from Table 2-2's measured column."""
+    from ..cli.valve import shipped_table
+    from ..design.valve_fit import FlowConditions, NominalPoint, fit_valve, load_flow_table
+    from ..rig.recipe import load_valve
+
+    recipe = load_valve("mpye-5-m5-010-b")
+    cond = FlowConditions(recipe.nominal_p_up_pa, recipe.nominal_p_down_pa, recipe.nominal_temperature_k,
+                          recipe.reference_density_kg_m3)
+    fit = fit_valve(load_flow_table(shipped_table(), cond.density_kg_m3), recipe.valve,
+                    NominalPoint(recipe.nominal_flow_m3_s, cond), cond)
+    return fit.nominal_rms_m3_s * 60_000.0
+
+
+def table_2_2_paper_rms_l_min(_res) -> float:
+    """The same RMS for the paper's own calculated column of Table 2-2."""
+    from ..cli.valve import shipped_table
+    from ..design.valve_fit import load_flow_table
+
+    t = load_flow_table(shipped_table(), 1.204)
+    return float(np.sqrt(np.mean((t.paper_calc_flow_m3_s - t.measured_flow_m3_s) ** 2))) * 60_000.0
+
+
+ABOUT = (0.25, "'about' in the text; read as +-25 % (our reading: the paper states no band)")
+EXACTLY = (0.15, "'exactly' in the text, read off a figure: +-15 % (our reading)")
+READ_OFF = (0.15, "a value read off the paper's figure: +-15 % (our reading)")
+
+CLAIMS: list[Claim] = [
+    Claim("table2-1.c2", "Table 2-1", "C2 [s K^0.5/m]", "C2 = 0.156174", 406, "", 0.156174, "~", 5e-6,
+          "six decimals printed", table_2_1_c2, ("pneumactl",)),
+    Claim("table2-1.cm", "Table 2-1", "C_m at 5/6 bar", "C_m = 0.0309 (unchoked flow)", 395, "", 0.0309, "~", 2e-3,
+          "four decimals printed", table_2_1_cm, ("pneumactl",)),
+    Claim("table2-2.cf", "Table 2-2", "C_f from the catalogue point", "C_f = 0.2939", 399, "", 0.2939, "~", 5e-3,
+          "the paper rounds A_v,max and the mass flow first (0.35 % low)", table_2_2_cf, ("pneumactl",)),
+    Claim("table2-2.rms", "Table 2-2", "RMS of Eq. 35 vs the measured flow [l/min]",
+          "the paper's own calculated column (no RMS printed)", 459, "", None, "report", 0.0, "no number claimed",
+          table_2_2_rms_l_min, ("pneumactl",)),
+    Claim("table2-2.paper-rms", "Table 2-2", "RMS of the paper's calculated column vs measured [l/min]",
+          "computed from the table itself", 415, "", None, "report", 0.0, "no number claimed",
+          table_2_2_paper_rms_l_min, ("pneumactl",)),
+    Claim("fig2-3.1hz.ratio", "Fig. 2-3a", "force amplitude ratio at 1 Hz", "good force tracking (no number)", 215,
+          "force-1hz", None, "report", 0.0, "no number claimed", force_response(1.0, "ratio"), ("pneumactl",)),
+    Claim("fig2-3.1hz.lag", "Fig. 2-3a", "force phase lag at 1 Hz [deg]", "good force tracking (no number)", 215,
+          "force-1hz", None, "report", 0.0, "no number claimed", force_response(1.0, "lag"), ("pneumactl",)),
+    Claim("fig2-3.20hz.ratio", "Fig. 2-3b", "force amplitude ratio at 20 Hz", "good force tracking up to 30 Hz", 215,
+          "force-20hz", None, "report", 0.0, "no number claimed", force_response(20.0, "ratio"), ("pneumactl",)),
+    Claim("fig2-3.20hz.lag", "Fig. 2-3b", "force phase lag at 20 Hz [deg]", "good force tracking up to 30 Hz", 215,
+          "force-20hz", None, "report", 0.0, "no number claimed", force_response(20.0, "lag"), ("pneumactl",)),
+    Claim("fig2-5.error", "Fig. 2-5", "max steady-state error, 20 mm steps [mm]",
+          "The steady state error of step response is within 0.1 mm", 322, "step-20mm", 0.1, "<=", 0.0,
+          "'within'", max_step_error_mm),
+    Claim("fig2-6.error", "Fig. 2-6", "max steady-state error, 60 mm steps [mm]",
+          "The steady state error of step response is within 0.1 mm", 322, "step-60mm", 0.1, "<=", 0.0,
+          "'within'", max_step_error_mm),
+    Claim("fig2-6.rise", "Fig. 2-6", "10-90 % rise time, 60 mm steps [ms]",
+          "The rise time (10% to 90%) is about 200 ms for step inputs from -30mm to 30 mm", 322, "step-60mm",
+          200.0, "~", *ABOUT, mean_rise_ms),
+    Claim("fig2-7.error", "Fig. 2-7", "max tracking error, 0.5 Hz sine [mm]",
+          "For the 0.5 Hz sinusoidal input, the tracking error is within 0.7 mm", 324, "sine-0.5hz", 0.7, "<=", 0.0,
+          "'within'", tracking_max_mm(0.5)),
+    Claim("fig2-8.error", "Fig. 2-8", "max tracking error, 1 Hz sine [mm]",
+          "For the 1 Hz sinusoidal input, the tracking error is within 1 mm", 324, "sine-1hz", 1.0, "<=", 0.0,
+          "'within'", tracking_max_mm(1.0)),
+    Claim("fig2-9.cpos-before", "Fig. 2-6g / 2-9f", "F_cpos estimate before the payload change [N]",
+          "the positive direction Coulomb friction has changed from 4.2 N", 328, "payload-step-60mm", 4.2, "~",
+          *READ_OFF, estimate_at("f_cpos_hat_n", "before")),
+    Claim("fig2-9.cpos-after", "Fig. 2-9f", "F_cpos estimate after the payload change [N]", "to -2.9 N", 328,
+          "payload-step-60mm", -2.9, "~", *READ_OFF, estimate_at("f_cpos_hat_n", "after")),
+    Claim("fig2-9.cpos-shift", "Fig. 2-9f", "shift of F_cpos [N]",
+          "The difference is 7.1 N, which is exactly the gravity compensation error", 328, "payload-step-60mm", -7.1,
+          "~", *EXACTLY, estimate_at("f_cpos_hat_n", "shift")),
+    Claim("fig2-9.cneg-shift", "Fig. 2-9g", "shift of F_cneg [N]",
+          "from 4.1 N to 11.2 N. The difference is also 7.1 N", 328, "payload-step-60mm", 7.1, "~", *EXACTLY,
+          estimate_at("f_cneg_hat_n", "shift")),
+    Claim("fig2-9.error", "Fig. 2-9", "max steady-state error after the payload change [mm]",
+          "The steady state error with payload disturbance is still within 0.1 mm", 328, "payload-step-60mm", 0.1,
+          "<=", 0.0, "'within'", max_step_error_after_payload_mm),
+    Claim("fig2-10.cpos-shift", "Fig. 2-10", "shift of F_cpos with the payload, sine [N]",
+          "can well accommodate the payload disturbance (no number; the paper's run is 1 Hz, our scenario 0.5 Hz)",
+          326, "payload-sine-0.5hz", None, "report", 0.0, "no number claimed", estimate_at("f_cpos_hat_n", "shift")),
+]
+
+
+def find(ids: list[str]) -> list[Claim]:
+    """Claims by id or by figure prefix (`fig2-9`, `table2-2`); all when none given."""
+    from ..errors import UsageError
+
+    if not ids:
+        return list(CLAIMS)
+    out = []
+    for i in ids:
+        hit = [c for c in CLAIMS if c.id == i or c.id.startswith(i.lower().rstrip(".") + ".")]
+        if not hit:
+            raise UsageError(f"no claim {i!r} (pneumactl paper list shows them)")
+        out += [c for c in hit if c not in out]
+    return out

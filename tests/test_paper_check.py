@@ -1,0 +1,91 @@
+"""`pneumactl paper`: every claim quotes the dissertation where it says so, `check` measures
+each with our law and the paper's literal law, docs/fidelity.md is what `check` generates,
+and `analyze` says which estimates converged."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from conftest import REPO
+from pneumactl.analyze.metrics import estimate_convergence
+from pneumactl.paper.check import fidelity_markdown
+from pneumactl.paper.claims import CLAIMS
+
+PAPER_LINES = (REPO.parent / "shared" / "seed" / "000_096ca488be852ccf.txt")
+
+
+@pytest.mark.skipif(not PAPER_LINES.exists(), reason="the dissertation text is not beside the repository")
+@pytest.mark.parametrize("claim", [c for c in CLAIMS if c.paper_value is not None], ids=lambda c: c.id)
+def test_each_claimed_number_is_on_its_line_of_the_dissertation(claim):
+    line = PAPER_LINES.read_text(encoding="utf-8").splitlines()[claim.line - 1]
+    number = f"{abs(claim.paper_value):g}"
+    assert number in line, f"{claim.id}: {number} not on line {claim.line}: {line[:200]}"
+
+
+@pytest.fixture(scope="module")
+def checked(tmp_path_factory):
+    from typer.testing import CliRunner
+
+    from pneumactl.cli.main import app
+
+    result = CliRunner().invoke(app, ["paper", "check", "--json"])
+    assert result.exit_code == 0, result.output
+    return json.loads(result.stdout)
+
+
+def test_check_measures_every_claim_with_both_laws(checked):
+    rows = {r["id"]: r for r in checked["rows"]}
+    assert set(rows) == {c.id for c in CLAIMS}
+    for c in CLAIMS:
+        assert set(rows[c.id]["laws"]) == set(c.laws)
+        for law, x in rows[c.id]["laws"].items():
+            assert math.isfinite(x["value"]), (c.id, law)
+            assert x["verdict"] == c.verdict(x["value"])
+    # position claims are measured with the paper's literal law too, whatever it shows
+    assert {"pneumactl", "paper"} == set(rows["fig2-6.error"]["laws"])
+    # the two laws are different laws: the literal one has no rest band, so its plateau error differs
+    assert rows["fig2-6.error"]["laws"]["paper"]["value"] != rows["fig2-6.error"]["laws"]["pneumactl"]["value"]
+
+
+def test_table_rows_are_the_package_against_the_paper(checked):
+    rows = {r["id"]: r for r in checked["rows"]}
+    assert rows["table2-1.c2"]["laws"]["pneumactl"]["verdict"] == "meets"
+    assert rows["table2-2.cf"]["laws"]["pneumactl"]["verdict"] == "meets"  # 0.2950 against 0.2939
+    # Eq. 35 with the nominal Cf, against the measured column: no worse than the paper's own column
+    assert rows["table2-2.rms"]["laws"]["pneumactl"]["value"] <= rows["table2-2.paper-rms"]["laws"]["pneumactl"]["value"]
+
+
+def test_fidelity_doc_is_generated_from_check(checked):
+    committed = (REPO / "docs" / "fidelity.md").read_text()
+    assert committed == fidelity_markdown(checked), "regenerate: pneumactl paper check --json | " \
+                                                    "python -m pneumactl.paper.fidelity > docs/fidelity.md"
+
+
+def test_paper_list_and_unknown_claims(runner, app):
+    out = runner.invoke(app, ["paper", "list", "--json"])
+    assert out.exit_code == 0 and len(json.loads(out.stdout)["claims"]) == len(CLAIMS)
+    bad = runner.invoke(app, ["paper", "check", "fig9-9"])
+    assert bad.exit_code == 2 and "no claim" in bad.stderr
+
+
+def test_a_drifting_estimate_is_not_converged():
+    t = np.arange(0.0, 10.0, 1e-3)
+    settled = 4.0 * (1 - np.exp(-t / 0.5))
+    drifting = 0.2 * t
+    s = estimate_convergence(t, settled, "f_cpos_hat_n")
+    d = estimate_convergence(t, drifting, "f_v_hat_n_s_m")
+    assert s.converged is True and s.time_to_band_s == pytest.approx(0.5 * math.log(20), abs=0.01)
+    assert d.converged is False and math.isnan(d.time_to_band_s) and d.drift_per_s == pytest.approx(0.2, rel=0.01)
+    # a periodic reference: compared period against period, so a steady oscillation has converged
+    wave = 3.0 + 0.5 * np.sin(2 * math.pi * t / 2.0)
+    assert estimate_convergence(t, wave, "x", period_s=2.0).converged is True
+    assert estimate_convergence(t[:3000], wave[:3000], "x", period_s=2.0).converged is None  # 3 s < 2 periods
+
+
+def test_analyze_reports_estimates_against_the_simulated_plant(runner, app):
+    rep = json.loads(runner.invoke(app, ["analyze", str(REPO / "sample_logs/mrac-sine-1hz.mcap"), "--json"]).stdout)
+    e = rep["chapter2"]["estimates"]["f_v_hat_n_s_m"]
+    assert e["plant_value"] == 10.0 and e["error_against_plant"] == pytest.approx(e["final_value"] - 10.0)
+    assert e["converged"] in (True, False)
