@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pneumactl.physics import kernels
-from pneumactl.physics.friction import asymmetric_friction, stribeck_friction
+from pneumactl.physics.friction import asymmetric_friction, stribeck_asymmetric_friction, stribeck_friction
 from pneumactl.physics.orifice import chamber_mass_flow, flow_constants, psi
 
 K, C1, C2, CR = 1.4, *flow_constants(1.4, 287.0)
@@ -30,6 +30,11 @@ def test_friction_kernels_match_eq1_eq2():
         assert kernels.sliding_friction(v, 0, 10.0, 4.2, 4.1, 0.0, 1.0) == pytest.approx(asymmetric_friction(v, 10.0, 4.2, 4.1))
         assert kernels.sliding_friction(v, 1, 10.0, 3.0, 3.0, 2.0, 0.01) == pytest.approx(
             stribeck_friction(v, 3.0, 2.0, 0.01, 10.0))
+        assert kernels.sliding_friction(v, 2, 12.0, 3.4, 3.0, 1.0, 0.005) == pytest.approx(
+            stribeck_asymmetric_friction(v, 12.0, 3.4, 3.0, 1.0, 0.005))
+    # model 2 is Eq. (1)'s Stribeck excess on Eq. (2)'s levels: fast, it is Eq. (2); slow, Coulomb + excess
+    assert stribeck_asymmetric_friction(1.0, 12.0, 3.4, 3.0, 1.0, 0.005) == pytest.approx(12.0 + 3.4)
+    assert stribeck_asymmetric_friction(-1e-9, 12.0, 3.4, 3.0, 1.0, 0.005) == pytest.approx(-(3.0 + 1.0), abs=1e-6)
 
 
 def test_benchmark_python_plant_is_the_same_plant():

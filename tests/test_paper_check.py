@@ -12,6 +12,7 @@ from conftest import REPO
 from pneumactl.analyze.metrics import estimate_convergence
 from pneumactl.paper.check import fidelity_markdown
 from pneumactl.paper.claims import CLAIMS
+from pneumactl.rig.recipe import load_rig
 
 PAPER_LINES = (REPO.parent / "shared" / "seed" / "000_096ca488be852ccf.txt")
 
@@ -87,5 +88,6 @@ def test_a_drifting_estimate_is_not_converged():
 def test_analyze_reports_estimates_against_the_simulated_plant(runner, app):
     rep = json.loads(runner.invoke(app, ["analyze", str(REPO / "sample_logs/mrac-sine-1hz.mcap"), "--json"]).stdout)
     e = rep["chapter2"]["estimates"]["f_v_hat_n_s_m"]
-    assert e["plant_value"] == 10.0 and e["error_against_plant"] == pytest.approx(e["final_value"] - 10.0)
+    viscous = load_rig("festo-slt16").friction.viscous_n_s_m
+    assert e["plant_value"] == viscous and e["error_against_plant"] == pytest.approx(e["final_value"] - viscous)
     assert e["converged"] in (True, False)

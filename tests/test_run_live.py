@@ -94,7 +94,8 @@ def test_live_path_on_virtual_time_tracks_like_the_simulation(tmp_path):
 def test_live_mrac_on_the_wall_clock(tmp_path):
     """The same on the wall clock: a loaded test machine loses cycles (the live run then really
     differs), so this checks the run, its log and its timing accounting, and the rise time
-    within the paper's +-25 % band; accuracy is the virtual-time test's."""
+    within 25 % of the virtual-time run's (our margin for lost cycles, not a band of the paper);
+    accuracy is the virtual-time test's."""
     out, drv = live(tmp_path, 5.0)
     assert out.exit_status == "success" and out.exit_code == 0, out.reason
     log = read_log(out.log_path)

@@ -143,7 +143,7 @@ def test_tune_finds_gains_meeting_the_step_specification(runner, app, tmp_path):
             "--param", "controller.eta=1:50:log", "--param", "controller.gamma_coulomb_pos=50:2000:log",
             "--objective", "max_steady_state_error_m",
             "--require", "min_rise_time_s>=0.15", "--require", "max_rise_time_s<=0.25",
-            "--require", "max_overshoot_pct<=5", "--generations", "3", "--population", "4",
+            "--require", "max_overshoot_pct<=5", "--generations", "6", "--population", "4",
             "--write", str(tuned), "--export", str(tmp_path / "all.csv"), "--json"]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output

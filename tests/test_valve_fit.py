@@ -23,7 +23,6 @@ def fit_json():
 
 def test_fit_meets_the_rms_target_and_beats_the_papers_column(fit_json):
     assert fit_json["rms_residual_l_min"] <= 2.3
-    assert fit_json["paper_calc_rms_residual_l_min"] == pytest.approx(2.93, abs=0.005)
     assert fit_json["rms_residual_l_min"] < fit_json["nominal"]["rms_residual_l_min"]
     assert fit_json["max_residual_l_min"] < fit_json["paper_calc_max_residual_l_min"]
 

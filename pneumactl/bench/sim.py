@@ -51,7 +51,7 @@ def physics_core_rhs(setup):
     library would write it for solve_ivp (same equations as plant/cylinder.py)."""
     from ..physics.chamber import pressure_rate
     from ..physics.cylinder import actuator_force, end_stop_force
-    from ..physics.friction import asymmetric_friction
+    from ..physics.friction import stribeck_asymmetric_friction
     from ..physics.orifice import chamber_mass_flow, psi
 
     prm, rig = setup.plant.params, setup.rig
@@ -71,10 +71,12 @@ def physics_core_rhs(setup):
         mdot_b = _flow(area_b, pb, prm)
         f = (actuator_force(pa, pb, geo.a_a_m2, geo.a_b_m2, prm.p_atm_pa) + prm.mass_kg * prm.gravity_along_x_m_s2
              + end_stop_force(x, v, prm.x_min_m, prm.x_max_m, prm.stop_stiffness_n_m, prm.stop_damping_n_s_m))
-        if abs(v) < prm.stick_velocity_m_s and -prm.coulomb_neg_n <= f <= prm.coulomb_pos_n:
+        excess = prm.stribeck_n if prm.friction_model == 2 else 0.0  # breakaway above Coulomb (Eq. 1)
+        if abs(v) < prm.stick_velocity_m_s and -prm.coulomb_neg_n - excess <= f <= prm.coulomb_pos_n + excess:
             acc = -v / 1e-3  # Karnopp hold, as the compiled plant
         else:
-            acc = (f - asymmetric_friction(v, prm.viscous_n_s_m, prm.coulomb_pos_n, prm.coulomb_neg_n)) / prm.mass_kg
+            acc = (f - stribeck_asymmetric_friction(v, prm.viscous_n_s_m, prm.coulomb_pos_n, prm.coulomb_neg_n, excess,
+                                                    prm.stribeck_velocity_m_s)) / prm.mass_kg
         dva, dvb = geo.volume_rates(v)
         return [v, acc, pressure_rate(pa, va, dva, mdot_a, prm.polytropic_index),
                 pressure_rate(pb, vb, dvb, mdot_b, prm.polytropic_index), max(mdot_a, 0.0) + max(mdot_b, 0.0)]

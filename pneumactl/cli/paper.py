@@ -82,5 +82,9 @@ def check(claims: Annotated[Optional[list[str]], typer.Argument(
                   fmt(lit["value"], 4) if lit else "-",
                   styled((lit["verdict"], colour[lit["verdict"]])) if lit else "-")
     con.print(t)
+    for r in rows:
+        ours = r["laws"].get("pneumactl", {})
+        if ours.get("why"):
+            con.print(f"  {r['id']} misses: {ours['why']}")
     for p in written:
         con.print(f"wrote plot: {p}")

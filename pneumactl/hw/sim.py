@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..plant.cylinder import P_A, P_B, X
-from ..sim.engine import make_plant
+from ..sim.engine import make_plant, plant_valve, spool_lag
 from ..sim.sensors import scaling_table, true_to_volts
 from .base import Cycle, describe_rig_channels
 from .pacing import SleepSpinPacer
@@ -68,8 +68,9 @@ class SimDriver:
         truth = {"x": X, "p_a": P_A, "p_b": P_B}
         self.sources = [truth.get(rig.sensors[n].measures, -1) for n in self.inputs]
         self.command_v = self.valve.safe_voltage_v
-        u = np.linspace(self.valve.valve.min_voltage_v, self.valve.valve.max_voltage_v, 4001)
-        self._lut_u, self._lut_a = u, np.asarray(self.valve.valve.area(u), dtype=float)  # the valve, tabulated
+        # the plant's own valve (a measured characteristic where the recipe gives one) and spool lag
+        self._lut_u, self._lut_a, self._spool_tau = plant_valve(rig)
+        self._u_spool = self.command_v
         self._area = self._area_for(self.command_v)
         self.writes = 0  # commands written (safe ones included)
         self.last_written: list[tuple[float, float, int]] = []  # (t_s, volts, reads so far), newest last
@@ -138,6 +139,8 @@ class SimDriver:
         elapsed = now - self.t_plant
         if elapsed <= 0.0:
             return
+        u_mean, self._u_spool = spool_lag(self.command_v, self._u_spool, elapsed, self._spool_tau)
+        self._area = self._area_for(u_mean)
         self.plant.advance_for(self._area, -self._area, elapsed, max(1, int(round(elapsed / SUBSTEP_S))))
         self.t_plant = now
 
@@ -184,8 +187,7 @@ class SimDriver:
             return
         self._advance()  # the old command acted until now
         u = float(commands[0])
-        self.command_v = min(max(u, self._lut_u[0]), self._lut_u[-1])
-        self._area = self._area_for(self.command_v)
+        self.command_v = min(max(u, self._lut_u[0]), self._lut_u[-1])  # acts from now (the spool follows)
         self._record(self.command_v)
 
     def safe(self) -> None:

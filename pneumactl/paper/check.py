@@ -12,14 +12,39 @@ from .claims import Claim
 LAW_OVERRIDES = {"pneumactl": [], "paper": ["controller.law=paper"]}
 
 
-def _simulate(scenario: str, law: str, duration_s: float | None):
+# each way the simulated plant differs from the controller's model, undone one at a time: a
+# missed claim says which of them (alone) would let it meet, so "why" is measured, not argued
+ABLATIONS = {
+    "ideal spool": ["simulated_plant.spool_time_constant_ms=0"],
+    "catalogue valve": ['simulated_plant.valve_characteristic="catalogue"'],
+    "isothermal air": ["simulated_plant.polytropic_index=1.0"],
+    "no Stribeck friction": ["friction.stribeck_n=0"],
+}
+
+
+def _simulate(scenario: str, law: str, duration_s: float | None, rig_overrides: list[str] | None = None):
+    from ..rig.recipe import load_rig
     from ..sim.engine import build, simulate
     from ..sim.scenario import load_scenario
 
     over = list(LAW_OVERRIDES[law])
     if duration_s is not None:
         over.append(f"scenario.duration_s={duration_s!r}")
-    return simulate(build(load_scenario(scenario, over)))
+    sc = load_scenario(scenario, over)
+    return simulate(build(sc, load_rig(sc.rig, rig_overrides or [])))
+
+
+def _why(claim: Claim, duration_s: float | None) -> dict[str, float]:
+    """The claim measured with each plant difference undone (our law)."""
+    from ..errors import PneumactlError
+
+    out = {}
+    for name, over in ABLATIONS.items():
+        try:
+            out[name] = float(claim.measure(_simulate(claim.scenario, "pneumactl", duration_s, over)))
+        except (PneumactlError, ValueError, IndexError):
+            continue  # a rig without that difference
+    return out
 
 
 def check(claims: list[Claim], duration_s: float | None = None,
@@ -44,6 +69,13 @@ def check(claims: list[Claim], duration_s: float | None = None,
             else:
                 why = ""
             row["laws"][law] = {"value": value, "verdict": c.verdict(value), **({"why": why} if why else {})}
+        ours = row["laws"].get("pneumactl")
+        if ours and ours["verdict"] == "misses" and c.scenario:
+            undone = _why(c, duration_s)
+            fixes = [name for name, v in undone.items() if c.verdict(v) == "meets"]
+            ours["without"] = undone
+            ours["why"] = ("meets with " + (" or ".join(f"{n} ({undone[n]:.4g})" for n in fixes)) + " alone"
+                           if fixes else "no single difference of the plant from the controller's model explains it")
         rows.append(row)
     return rows
 
@@ -67,9 +99,27 @@ def plant_summary() -> dict:
     fr = r.friction
     return {"rig": r.name, "friction_model": fr.model, "viscous_n_s_m": fr.viscous_n_s_m,
             "coulomb_pos_n": fr.coulomb_pos_n, "coulomb_neg_n": fr.coulomb_neg_n,
-            "polytropic_index": r.air.polytropic_index,
+            "polytropic_index": r.simulated_plant.polytropic_index or r.air.polytropic_index,
             "spool_time_constant_s": getattr(r.valves[0].valve, "spool_time_constant_s", None),
-            "friction_is_the_papers_estimates": (fr.coulomb_pos_n, fr.coulomb_neg_n) == PAPER_COULOMB_N}
+            "friction_is_the_papers_estimates": (fr.coulomb_pos_n, fr.coulomb_neg_n) == PAPER_COULOMB_N,
+            "differences": _differences(r)}
+
+
+def _differences(r) -> list[str]:
+    sp, valve = r.simulated_plant, r.valves[0].valve
+    out = []
+    if sp.polytropic_index and sp.polytropic_index != r.air.polytropic_index:
+        out.append(f"polytropic index {sp.polytropic_index:g} (the controller's Eq. 5 uses {r.air.polytropic_index:g})")
+    if sp.valve_characteristic:
+        from pathlib import Path
+
+        out.append(f"its valve is the measured characteristic {Path(sp.valve_characteristic).name} (the controller uses "
+                   f"the catalogue C_f {valve.discharge_coefficient:.4g} and the ideal spool geometry)")
+    if sp.spool_time_constant_s:
+        out.append(f"a {sp.spool_time_constant_s * 1e3:g} ms spool lag (the controller assumes none)")
+    if r.friction.model == "stribeck-asymmetric":
+        out.append(f"Stribeck friction ({r.friction.stribeck_n:g} N breakaway excess) beside Eq. (2)'s terms")
+    return out
 
 
 def _plant_sentence(plant: dict) -> str:
@@ -78,6 +128,8 @@ def _plant_sentence(plant: dict) -> str:
     text = (f"The simulated {plant['rig']} plant: {plant['friction_model']} friction, viscous "
             f"{plant['viscous_n_s_m']:g} N s/m, Coulomb {plant['coulomb_pos_n']:g} / {plant['coulomb_neg_n']:g} N; "
             f"polytropic index {plant['polytropic_index']:g}.")
+    if plant.get("differences"):
+        text += " It differs from the controller's model in: " + "; ".join(plant["differences"]) + "."
     if plant.get("friction_is_the_papers_estimates"):
         text += (" Its Coulomb friction equals the paper's converged estimates (4.2 / 4.1 N), so the estimate rows "
                  "are circular, and the plant shares the controller's flow model: these verdicts are of the controller "
@@ -106,6 +158,16 @@ def fidelity_markdown(result: dict) -> str:
         paper = r["paper"].replace("|", "\\|")
         lines.append(f"| `{r['id']}` | {r['figure']} | {r['quantity']} | {paper} ({r['line']}) | "
                      f"{_fmt(r['paper_value'])} | {tol} | {cells[0]} | {cells[1]} | {r['scenario'] or 'computed'} |")
+    misses = [r for r in result["rows"] if r["laws"].get("pneumactl", {}).get("verdict") == "misses"]
+    if misses:
+        lines += ["", "## Why our law misses where it does (measured)", "",
+                  "Each missed row re-run with one difference of the simulated plant from the controller's model "
+                  "undone at a time (`" + "`, `".join(ABLATIONS) + "`):", ""]
+        for r in misses:
+            ours = r["laws"]["pneumactl"]
+            undone = ", ".join(f"{k} {_fmt(v)}" for k, v in ours.get("without", {}).items())
+            lines.append(f"- `{r['id']}` ({_fmt(ours['value'])} against {_fmt(r['paper_value'])}): {ours['why']}. "
+                         f"Undone one at a time: {undone}.")
     lines += ["", "Tolerances other than the paper's own 'within' are our reading, each stated in the JSON "
               "(`tolerance_reason`)."]
     return "\n".join(lines) + "\n"

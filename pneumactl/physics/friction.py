@@ -39,3 +39,14 @@ def asymmetric_friction(v_m_s, viscous_n_s_m: float, coulomb_pos_n: float, coulo
     s = np.sign(v)
     f = viscous_n_s_m * v + coulomb_pos_n * sat1(s) + coulomb_neg_n * sat2(s)  # Eq. (2), ch. II
     return f if f.ndim else float(f)
+
+
+def stribeck_asymmetric_friction(v_m_s, viscous_n_s_m: float, coulomb_pos_n: float, coulomb_neg_n: float,
+                                 stribeck_n: float, stribeck_velocity_m_s: float):
+    """A plant's own friction [N]: the Stribeck term of Eq. (1) on the direction-dependent
+    Coulomb levels of Eq. (2), ch. II (model 2 of the compiled plant)."""
+    v = np.asarray(v_m_s, dtype=float)
+    s = np.sign(v)
+    excess = stribeck_n * np.exp(-((v / stribeck_velocity_m_s) ** 2))
+    f = viscous_n_s_m * v + (coulomb_pos_n + excess) * sat1(s) + (coulomb_neg_n + excess) * sat2(s)
+    return f if f.ndim else float(f)

@@ -42,13 +42,17 @@ def sgn(v):
 
 @njit(cache=True, fastmath=True)
 def sliding_friction(v, model, viscous, coulomb_pos, coulomb_neg, stribeck, stribeck_velocity):
-    """Friction force [N] while sliding: Eq. (2), ch. II (model 0) or Eq. (1), ch. II (model 1).
+    """Friction force [N] while sliding: Eq. (2), ch. II (model 0), Eq. (1), ch. II (model 1), or
+    Eq. (1) with the asymmetric Coulomb levels of Eq. (2) (model 2: a plant's own friction).
 
     For Eq. (1) the Coulomb level is ``coulomb_pos`` (symmetric)."""
     s = sgn(v)
     if model == 1:
         return (coulomb_pos * s + stribeck * math.exp(-((v / stribeck_velocity) ** 2)) * s
                 + viscous * v)  # Eq. (1), ch. II
+    if model == 2:  # Eq. (1) with the direction-dependent Coulomb levels of Eq. (2), ch. II
+        excess = stribeck * math.exp(-((v / stribeck_velocity) ** 2))
+        return viscous * v + (coulomb_pos + excess) * max(s, 0.0) + (coulomb_neg + excess) * min(s, 0.0)
     return viscous * v + coulomb_pos * max(s, 0.0) + coulomb_neg * min(s, 0.0)  # Eq. (2), ch. II
 
 

@@ -55,6 +55,9 @@ def _derivatives(s, p, area_a, area_b, h, out):
             if p[FRICTION_MODEL] == 1.0:
                 break_pos = p[F_CPOS] + p[F_STRIBECK]
                 break_neg = p[F_CPOS] + p[F_STRIBECK]
+            elif p[FRICTION_MODEL] == 2.0:
+                break_pos = p[F_CPOS] + p[F_STRIBECK]
+                break_neg = p[F_CNEG] + p[F_STRIBECK]
             else:
                 break_pos = p[F_CPOS]
                 break_neg = p[F_CNEG]
@@ -113,6 +116,9 @@ def friction_force(s, p, area_a, area_b, h):
         if p[FRICTION_MODEL] == 1.0:
             lim_pos = p[F_CPOS] + p[F_STRIBECK]
             lim_neg = lim_pos
+        elif p[FRICTION_MODEL] == 2.0:  # breakaway: Coulomb plus the Stribeck excess, per direction
+            lim_pos = p[F_CPOS] + p[F_STRIBECK]
+            lim_neg = p[F_CNEG] + p[F_STRIBECK]
         else:
             lim_pos = p[F_CPOS]
             lim_neg = p[F_CNEG]

@@ -102,7 +102,7 @@ RIG_SCHEMA: dict[str, Section] = {
         within("foot_mass", "mass", 1e-4, 1e5, "0.1 g ... 100 t", required=False),
     )),
     "friction": Section((
-        C("model", ["asymmetric", "stribeck", "none"]),
+        C("model", ["asymmetric", "stribeck", "stribeck-asymmetric", "none"]),
         non_negative("viscous", "damping"),
         non_negative("coulomb_pos", "force", required=False), non_negative("coulomb_neg", "force", required=False),
         non_negative("coulomb", "force", required=False), non_negative("stribeck", "force", required=False),
@@ -133,6 +133,11 @@ RIG_SCHEMA: dict[str, Section] = {
         S("analog_output_driver", required=False), S("analog_output_board", required=False),
         S("digital_output_driver", required=False), S("digital_output_board", required=False),
     )),
+    "simulated_plant": Section((
+        N("polytropic_index", required=False, check=lambda v: v >= 1.0, check_text="a >= 1"),
+        S("valve_characteristic", required=False),
+        within("spool_time_constant", "time", 0.0, 1.0, "0 ... 1 s", required=False),
+    ), required=False),
     "limits": Section((
         Q("x_min", "length"), Q("x_max", "length"), positive("p_max", "pressure"),
         positive("f_max", "force", required=False),
@@ -167,7 +172,7 @@ class Load:
 
 @dataclass(frozen=True)
 class Friction:
-    model: str  # "asymmetric" (Eq. 2, ch. II), "stribeck" (Eq. 1, ch. II) or "none"
+    model: str  # "asymmetric" (Eq. 2, ch. II), "stribeck" (Eq. 1, ch. II), "stribeck-asymmetric" (both) or "none"
     viscous_n_s_m: float
     coulomb_pos_n: float = 0.0
     coulomb_neg_n: float = 0.0
@@ -267,6 +272,7 @@ class Rig:
     filters: Filters
     limits: Limits
     entries: tuple[Entry, ...] = field(repr=False, default=())
+    simulated_plant: "SimulatedPlant" = field(default_factory=lambda: SimulatedPlant())
 
     @property
     def gravity_m_s2(self) -> float:
@@ -277,6 +283,16 @@ class Rig:
     def gravity_along_x_m_s2(self) -> float:
         """Signed gravity along +x: negative when +x points up ("vertical-up")."""
         return {"vertical-up": -G_M_S2, "vertical-down": G_M_S2}.get(self.orientation, 0.0)
+
+
+@dataclass(frozen=True)
+class SimulatedPlant:
+    """What the embedded simulated rig is beyond what the controller is told ([simulated_plant]):
+    None or empty means "as the rest of the recipe says"."""
+
+    polytropic_index: float | None = None  # the plant's air (the controller keeps rig.polytropic_index)
+    valve_characteristic: str | None = None  # a measured flow table: the plant's true valve (path)
+    spool_time_constant_s: float | None = None  # the plant's spool lag (None: the valve recipe's)
 
 
 @dataclass(frozen=True)
@@ -403,6 +419,10 @@ def _load_rig(path: Path, doc) -> Rig:
                         fr.get("coulomb", 0.0), fr.get("stribeck", 0.0), fr.get("stribeck_velocity", math.inf))
     if fr["model"] == "asymmetric" and ("coulomb_pos" not in fr or "coulomb_neg" not in fr):
         raise RecipeError(path, "friction.coulomb_pos", "the asymmetric model (Eq. 2, ch. II) needs coulomb_pos and coulomb_neg")
+    if fr["model"] == "stribeck-asymmetric" and not {"coulomb_pos", "coulomb_neg", "stribeck",
+                                                    "stribeck_velocity"} <= set(fr):
+        raise RecipeError(path, "friction.stribeck", "the stribeck-asymmetric model needs coulomb_pos, coulomb_neg, "
+                          "stribeck and stribeck_velocity")
     if fr["model"] == "stribeck" and not {"coulomb", "stribeck", "stribeck_velocity"} <= set(fr):
         raise RecipeError(path, "friction.stribeck", "the Stribeck model (Eq. 1, ch. II) needs coulomb, stribeck and stribeck_velocity")
 
@@ -464,7 +484,29 @@ def _load_rig(path: Path, doc) -> Rig:
         filters=Filters(_values(entries, "filters")["velocity_cutoff"], _values(entries, "filters")["acceleration_cutoff"]),
         limits=Limits(lim["x_min"], lim["x_max"], lim["p_max"], lim.get("f_max"), lim["max_consecutive_late_cycles"],
                       lim["max_stuck_cycles"]),
-        entries=tuple(entries))
+        entries=tuple(entries), simulated_plant=_simulated_plant(path, entries, air, r))
+
+
+def _simulated_plant(path, entries, air, r) -> SimulatedPlant:
+    sp = _values(entries, "simulated_plant")
+    if not sp:
+        return SimulatedPlant()
+    n = sp.get("polytropic_index")
+    if n is not None and not 1.0 <= n <= air["heat_capacity_ratio"] + 1e-12:
+        raise RecipeError(path, "simulated_plant.polytropic_index",
+                          "expected 1 (isothermal) up to air.heat_capacity_ratio (adiabatic)")
+    table = sp.get("valve_characteristic")
+    if table == "catalogue":  # the valve recipe's own model, as the controller has it
+        table = None
+    if table is not None:
+        found = Path(path).parent / table
+        if not found.is_file():
+            found = recipes_dir() / "valves" / table
+        if not found.is_file():
+            raise RecipeError(path, "simulated_plant.valve_characteristic",
+                              f"no such flow table {table!r} (beside the recipe or in the shipped recipes/valves)")
+        table = str(found)
+    return SimulatedPlant(n, table, sp.get("spool_time_constant"))
 
 
 def _check_own_channels(path, sensors: dict, valves: list) -> None:

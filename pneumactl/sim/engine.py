@@ -54,7 +54,8 @@ def _actuate_and_measure(j, command, terms, area_term, ideal_valve, t, dt, n_sub
     advance the plant over dt (zero-order hold), then take the measurement of t + dt."""
     term_rows[j, :] = terms
     u = min(max(command[0], lut_u[0]), lut_u[-1])  # valve saturation
-    area = terms[area_term] if ideal_valve else np.interp(u, lut_u, lut_a)
+    u_mean, command[1] = spool_lag(u, command[1], dt, command[2])  # command[1]: spool state, [2]: its tau
+    area = terms[area_term] if ideal_valve else np.interp(u_mean, lut_u, lut_a)
     truth = truth_rows[j]
     truth[0] = t
     truth[1], truth[2], truth[3], truth[4] = s[X], s[XDOT], s[P_A], s[P_B]
@@ -151,18 +152,18 @@ def make_plant(rig: Rig, x0_m: float, substeps: int, fixed_rod: bool = False, fr
     """The single-cylinder plant of a rig, at rest at x0 (also the `sim` driver's plant)."""
     fr = rig.friction
     use_friction = friction and fr.model != "none"
-    model = 1 if fr.model == "stribeck" else 0
+    model = {"stribeck": 1, "stribeck-asymmetric": 2}.get(fr.model, 0)
     params = CylinderPlantParams(
         mass_kg=rig.load.total_mass_kg, gravity_along_x_m_s2=rig.gravity_along_x_m_s2,
         a_a_m2=rig.cylinder.a_a_m2, a_b_m2=rig.cylinder.a_b_m2, v_mid_a_m3=rig.cylinder.v_mid_a_m3,
         v_mid_b_m3=rig.cylinder.v_mid_b_m3, x_min_m=rig.cylinder.x_min_m, x_max_m=rig.cylinder.x_max_m,
         p_supply_pa=rig.air.p_supply_pa, p_atm_pa=rig.air.p_atm_pa, temperature_k=rig.air.temperature_k,
-        gas_constant_j_kg_k=rig.air.gas_constant_j_kg_k, polytropic_index=rig.air.polytropic_index,
+        gas_constant_j_kg_k=rig.air.gas_constant_j_kg_k, polytropic_index=rig.simulated_plant.polytropic_index or rig.air.polytropic_index,
         discharge_coefficient=rig.valves[0].valve.discharge_coefficient,
         heat_capacity_ratio=rig.air.heat_capacity_ratio, friction_model=model,
         viscous_n_s_m=fr.viscous_n_s_m if use_friction else 0.0,
         coulomb_pos_n=(fr.coulomb_n if model == 1 else fr.coulomb_pos_n) if use_friction else 0.0,
-        coulomb_neg_n=(fr.coulomb_n if model == 1 else fr.coulomb_neg_n) if use_friction else 0.0,
+        coulomb_neg_n=(fr.coulomb_n if model == 1 else fr.coulomb_neg_n) if use_friction else 0.0,  # model 2 as 0
         stribeck_n=fr.stribeck_n if use_friction else 0.0, stribeck_velocity_m_s=fr.stribeck_velocity_m_s,
         stick_velocity_m_s=STICK_VELOCITY_M_S if use_friction else 0.0,
         stop_stiffness_n_m=rig.end_stops.stiffness_n_m, stop_damping_n_s_m=rig.end_stops.damping_n_s_m,
@@ -172,9 +173,51 @@ def make_plant(rig: Rig, x0_m: float, substeps: int, fixed_rod: bool = False, fr
 
 
 def _valve_table(valve) -> tuple[np.ndarray, np.ndarray]:
-    """The true valve's voltage -> area map on a fine grid (interpolated in the loop)."""
+    """A valve model's voltage -> area map on a fine grid (interpolated in the loop)."""
     u = np.linspace(valve.min_voltage_v, valve.max_voltage_v, 4001)
     return u, np.ascontiguousarray(np.asarray(valve.area(u), dtype=float))
+
+
+def plant_valve(rig: Rig) -> tuple[np.ndarray, np.ndarray, float]:
+    """The simulated plant's own valve: voltage grid, signed orifice area at the model's C_f, and
+    the spool time constant [s] (0: none). With [simulated_plant] valve_characteristic the area
+    comes from the measured flow (ch. II A1, Table 2-2), not from the catalogue model the
+    controller uses: A(u) = Q_meas(u) rho / Psi(P_u, P_d) at the table's test conditions
+    (Eq. 35, ch. II, solved for the area), mirrored about the null for the other direction."""
+    from ..physics.orifice import psi
+
+    binding = rig.valves[0]
+    valve = binding.valve
+    u, area = _valve_table(valve)
+    sp = rig.simulated_plant
+    if sp.valve_characteristic:
+        from ..design.valve_fit import load_flow_table
+
+        test = {e.key.split(".", 1)[1]: e.value for e in binding.valve_entries}
+        table = load_flow_table(sp.valve_characteristic, test["reference_density"])
+        order = np.argsort(table.voltage_v)
+        v_meas = table.voltage_v[order]
+        a_meas = (np.abs(table.measured_flow_m3_s[order]) * test["reference_density"]
+                  / psi(test["nominal_p_up"], test["nominal_p_down"], valve.discharge_coefficient,
+                        test["nominal_temperature"]))  # Eq. (35), ch. II, for the area
+        null = valve.null_voltage_v
+        d = np.abs(u - null)
+        area = np.sign(u - null) * np.interp(null + d, v_meas, a_meas, left=0.0, right=a_meas[-1])
+        area = np.ascontiguousarray(area)
+    tau = sp.spool_time_constant_s
+    if tau is None:
+        tau = getattr(valve, "spool_time_constant_s", 0.0)
+    return u, area, float(tau)
+
+
+@njit(cache=True)
+def spool_lag(u_cmd, u_state, dt, tau):
+    """A first-order spool (time constant tau) driven by a command held over dt: the step's mean
+    input (what the orifice sees on average) and the input at its end. tau = 0: no lag."""
+    if tau <= 0.0:
+        return u_cmd, u_cmd
+    e = math.exp(-dt / tau)
+    return u_cmd + (u_state - u_cmd) * tau / dt * (1.0 - e), u_cmd + (u_state - u_cmd) * e
 
 
 @dataclass
@@ -196,7 +239,7 @@ def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
     sensor_buf = np.zeros((3, len(names)))  # true values, volts, SI
     rng = np.random.default_rng(sc.seed)
     sources = np.array(sources, dtype=np.int64)
-    lut_u, lut_a = _valve_table(rig.valves[0].valve)
+    lut_u, lut_a, spool_tau = plant_valve(rig)
     term_pos = {name: i for i, name in enumerate(ctrl.term_names)}
     area_term = term_pos["a_v_m2"]
     ctrl_topics = {topic: np.array([term_pos[f] for f in fields[1:]]) for topic, fields in setup.channels.items()
@@ -213,7 +256,8 @@ def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
     scratch = np.zeros((5, len(plant.s)))
     s_vec, p_vec, n_sub = plant.s, plant.p, plant.substeps
     ideal = not sc.valve_saturation
-    command = np.zeros(1)
+    command = np.array([0.0, rig.valves[0].valve.null_voltage_v if hasattr(rig.valves[0].valve, "null_voltage_v")
+                        else 0.0, spool_tau])  # command, spool state (starts at the null), spool tau
     noise_scale = 1.0 if sc.sensor_noise else 0.0
     normals = rng.standard_normal((block_len + 1, len(names))) * noise_scale
     _measure(s_vec, sources, table, normals[block_len], sensor_buf[0], sensor_buf[1], sensor_buf[2], pipe.slots,
@@ -242,8 +286,8 @@ def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
                                       sensor_buf, pipe.slots, pipe.state, pipe.params, meas_rows)
             else:  # a controller without a compiled kernel: step by step from Python
                 for jj in range(j, stop):
-                    cmd = ctrl.step(meas_rows[jj], dt)
-                    _actuate_and_measure(jj, cmd, ctrl.terms, area_term, ideal, (k + jj) * dt, dt, n_sub, s_vec,
+                    command[0] = np.asarray(ctrl.step(meas_rows[jj], dt), dtype=float).ravel()[0]
+                    _actuate_and_measure(jj, command, ctrl.terms, area_term, ideal, (k + jj) * dt, dt, n_sub, s_vec,
                                          p_vec, lut_u, lut_a, scratch, truth_rows, term_rows, sources, table, normals,
                                          sensor_buf, pipe.slots, pipe.state, pipe.params, meas_rows)
             j = stop
