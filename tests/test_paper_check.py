@@ -91,3 +91,11 @@ def test_analyze_reports_estimates_against_the_simulated_plant(runner, app):
     viscous = load_rig("festo-slt16").friction.viscous_n_s_m
     assert e["plant_value"] == viscous and e["error_against_plant"] == pytest.approx(e["final_value"] - viscous)
     assert e["converged"] in (True, False)
+
+
+def test_check_plots_one_png_per_scenario_in_the_papers_panels(runner, app, tmp_path):
+    result = runner.invoke(app, ["paper", "check", "fig2-3.1hz", "fig2-6.rise", "--plot", str(tmp_path / "figs"),
+                                 "--duration", "4"])
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == ["force-1hz.png", "step-60mm.png"]
+    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in (tmp_path / "figs").iterdir())

@@ -20,7 +20,7 @@ def plot_claims(claims, folder: Path, duration_s: float | None = None) -> list[P
     for scenario in sorted({c.scenario for c in claims if c.scenario}):
         laws = sorted({law for c in claims if c.scenario == scenario for law in c.laws})
         runs = {law: _simulate(scenario, law, duration_s) for law in laws}
-        position = "/controller/estimate" in next(iter(runs.values())).data
+        position = "x_d_m" in next(iter(runs.values())).channels["/controller/reference"]
         names = (["x", "e", "f_v_hat_n_s_m", "f_cpos_hat_n", "f_cneg_hat_n"] if position else ["f", "ef"])
         fig, axes = plt.subplots(len(names), 1, figsize=(8, 1.7 * len(names) + 1), sharex=True)
         for law, res in runs.items():
