@@ -330,7 +330,10 @@ def test_sample_logs_are_in_log_time_order_with_bounded_chunks(log):
 
 def test_a_live_run_log_is_in_log_time_order(runner, app, tmp_path):
     log = tmp_path / "live.mcap"
-    assert runner.invoke(app, ["run", "mrac", "--duration", "0.5", "-o", str(log)]).exit_code == 0
+    result = runner.invoke(app, ["run", "mrac", "--duration", "0.5", "-o", str(log)])
+    # a loaded machine (a fresh CI one compiling its kernels) may trip the late-cycle interlock (exit 1):
+    # the log of that run must be in time order too
+    assert result.exit_code in (0, 1), result.output
     with open(log, "rb") as f:
         msgs = [(c.topic, m.log_time) for _, c, m in make_reader(f).iter_messages(log_time_order=False)]
     times = [t for _, t in msgs]

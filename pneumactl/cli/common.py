@@ -7,6 +7,7 @@ import json
 import math
 import os
 import sys
+import time
 from pathlib import Path
 from typing import Any, Callable
 
@@ -142,3 +143,33 @@ def warn_lines(warnings: list[str]) -> None:
     c = console(stderr=True)
     for w in warnings:
         c.print(styled(("warning:", "yellow"), " ", w))
+
+
+class ProgressBar:
+    """A progress bar with an M/N count and a note (e.g. the best score so far) on a terminal;
+    a plain line every few seconds otherwise (a pipe, a CI log)."""
+
+    def __init__(self, label: str, total: int):
+        self.label, self.total, self.t0, self.tty = label, total, time.perf_counter(), sys.stderr.isatty()
+        self.bar = self.task = None
+        self.next_line = 5.0
+
+    def update(self, done: int, extra: str = "") -> None:
+        elapsed = time.perf_counter() - self.t0
+        if not self.tty:
+            if elapsed >= self.next_line or done >= self.total:
+                self.next_line = elapsed + 5.0
+                typer.echo(f"pneumactl: {self.label}: {done}/{self.total} after {elapsed:.0f} s {extra}", err=True)
+            return
+        if self.bar is None:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(TextColumn(self.label), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                                TextColumn("{task.fields[extra]}"), console=console(stderr=True), transient=True)
+            self.bar.start()
+            self.task = self.bar.add_task(self.label, total=self.total, extra="")
+        self.bar.update(self.task, completed=done, extra=extra)
+
+    def stop(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()

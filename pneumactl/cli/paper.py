@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import console, fmt, handle_errors, new_app, print_json, styled, table, writable_file
+from .common import ProgressBar, console, fmt, handle_errors, new_app, print_json, styled, table, writable_file
 
 app = new_app(help="The dissertation's figures and tables as checked claims (paper value, ours, the paper's law).",
               no_args_is_help=True)
@@ -54,9 +54,7 @@ def check(claims: Annotated[Optional[list[str]], typer.Argument(
         if plot.exists() and not plot.is_dir():
             raise UsageError(f"--plot {plot}: expected a folder for the PNGs")
         writable_file(plot / "probe.png", "--plot")
-    from .study import _Bar
-
-    bar = _Bar("paper check", len({(c.scenario, law) for c in chosen for law in c.laws if c.scenario}) or 1)
+    bar = ProgressBar("paper check", len({(c.scenario, law) for c in chosen for law in c.laws if c.scenario}) or 1)
     try:
         rows = run_check(chosen, duration, progress=lambda done, total: bar.update(done))
     finally:

@@ -10,7 +10,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import UsageError
-from .common import console, fmt, print_json, styled, table, writable_file
+from .common import ProgressBar, console, fmt, print_json, styled, table, writable_file
 
 SCHEDULER = Annotated[Optional[str], typer.Option(
     "--scheduler", metavar="tcp://HOST:PORT",
@@ -53,7 +53,7 @@ def _check_baseline(job) -> None:
     from ..study.evaluate import evaluate
 
     first = evaluate(job, {})
-    if not first["ok"] and "failure" in first and not {"duration_s"} & set(first):
+    if "duration_s" not in first:  # refused before it simulated: a bad fixed value
         raise UsageError(first["failure"])
 
 
@@ -79,37 +79,6 @@ def _export(frame, path: Path, spec: dict) -> Path:
     else:
         raise UsageError(f"--export {path}: give a .csv or .parquet file name")
     return path
-
-
-class _Bar:
-    """A progress bar on a terminal (plain lines otherwise) with the best score so far."""
-
-    def __init__(self, label: str, total: int):
-        import sys
-
-        self.label, self.total, self.t0, self.tty = label, total, time.perf_counter(), sys.stderr.isatty()
-        self.bar = self.task = None
-        self.next_line = 5.0
-
-    def update(self, done: int, extra: str = "") -> None:
-        elapsed = time.perf_counter() - self.t0
-        if not self.tty:
-            if elapsed >= self.next_line or done >= self.total:
-                self.next_line = elapsed + 5.0
-                typer.echo(f"pneumactl: {self.label}: {done}/{self.total} after {elapsed:.0f} s {extra}", err=True)
-            return
-        if self.bar is None:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-            self.bar = Progress(TextColumn(self.label), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                                TextColumn("{task.fields[extra]}"), console=console(stderr=True), transient=True)
-            self.bar.start()
-            self.task = self.bar.add_task(self.label, total=self.total, extra="")
-        self.bar.update(self.task, completed=done, extra=extra)
-
-    def stop(self) -> None:
-        if self.bar is not None:
-            self.bar.stop()
 
 
 def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc.")],
@@ -150,7 +119,7 @@ def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force
     executor = make_executor(scheduler, workers, batch)
     # scipy rounds a Sobol initial population up to a power of two
     total = 2 ** math.ceil(math.log2(population * len(params))) * (generations + 1)
-    bar = _Bar(f"tune {controller}", total)
+    bar = ProgressBar(f"tune {controller}", total)
     t0 = time.perf_counter()
     try:
         result = run_tune(job, params, obj, reqs, executor, start, generations, population, seed,
@@ -280,7 +249,7 @@ def sweep(controller: Annotated[str, typer.Argument(help="Controller: mrac, forc
     try:
         from ..study.sweep import sample_points
 
-        bar = _Bar(f"sweep {controller}", len(sample_points(varies, samples, seed)))
+        bar = ProgressBar(f"sweep {controller}", len(sample_points(varies, samples, seed)))
         failed = [0]
 
         def progress(done, total, batch_done):
