@@ -65,3 +65,25 @@ def test_a_bad_value_in_a_scenario_file_names_the_file(runner, app, tmp_path):
     bad.write_text(text)
     result = runner.invoke(app, ["sim", "mrac", "--scenario", str(bad), "-o", str(tmp_path / "x.mcap")])
     assert result.exit_code == 65 and f"{bad}: controller.kp: expected a positive number" in result.stderr
+
+
+def test_sim_streams_and_reports_from_its_log(runner, app, tmp_path):
+    """`pneumactl sim` keeps no samples in memory (they go to the log block by block) and reads
+    its report back from the log: the same report as a run that kept every sample."""
+    from pneumactl.analyze.report import from_result
+    from pneumactl.sim.engine import build, simulate
+    from pneumactl.sim.scenario import load_scenario
+
+    sc = load_scenario("payload-step-60mm", ["scenario.duration_s=12"])
+    streamed = simulate(build(sc), keep=False)
+    assert streamed.samples == 12000 and all(len(rows) == 0 for rows in streamed.data.values())
+    kept = from_result(simulate(build(sc)))
+    out = tmp_path / "s.mcap"
+    result = runner.invoke(app, ["sim", "mrac", "--scenario", "payload-step-60mm", "--set", "scenario.duration_s=12",
+                                 "-o", str(out), "--json"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert data["samples"] == 12000
+    assert data["report"]["steps"] == json.loads(json.dumps(kept["steps"]))
+    for name, shift in kept["payload_changes"][0]["estimates"].items():
+        assert data["report"]["payload_changes"][0]["estimates"][name] == pytest.approx(shift)

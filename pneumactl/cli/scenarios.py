@@ -45,5 +45,5 @@ def samples(out_dir: Annotated[Path, typer.Argument(help="Where to write the log
     for name, duration_s in CHAPTER_II.items():
         sc = load_scenario(name, [f"scenario.duration_s={duration_s}"])
         path = out_dir / f"{sc.controller}-{name}.mcap"
-        outcome = run_simulation(sc, None, path)
+        outcome = run_simulation(sc, None, path, keep=False)
         con.print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, {outcome.wall_s:.2f} s)")

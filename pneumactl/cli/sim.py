@@ -25,7 +25,8 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     """Simulate CONTROLLER on a rig for a scenario; write an MCAP log and print a summary.
 
     Exit code 1 when the simulated plant leaves its physical range (the log keeps the run up to there)."""
-    from ..analyze.report import from_result
+    from ..analyze.log_report import NEEDED_COLUMNS, analyze
+    from ..log.reader import read_log
     from ..control.registry import controller_spec
     from ..log.paths import claim_log_path, release_if_empty
     from ..sim.run import run_simulation
@@ -38,15 +39,15 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     path = claim_log_path(output, controller, sc.name, force)
     progress = _LazyProgress(f"{controller} {sc.name}")
     try:
-        outcome = run_simulation(sc, rig, path, progress.update)
+        outcome = run_simulation(sc, rig, path, progress.update, keep=False)  # streamed: flat memory
     except BaseException:
         release_if_empty(path)
         raise
     finally:
         progress.stop()
-    report = from_result(outcome.result)
     res = outcome.result
-    n = len(res.data["/rig/state"])
+    report = analyze(read_log(path, columns=NEEDED_COLUMNS)).get("chapter2", {})  # from the log just written
+    n = res.samples
     summary = {"log": str(path), "controller": controller, "scenario": sc.name, "rig": res.setup.rig.name,
                "duration_s": sc.duration_s, "samples": n, "wall_time_s": outcome.wall_s,
                "exit_status": outcome.exit_status, "reason": outcome.reason, "report": report}

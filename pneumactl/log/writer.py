@@ -24,6 +24,7 @@ from . import schemas
 
 CHUNK_SIZE_BYTES = 256 * 1024
 FLUSH_EVERY_S = 1.0
+QUEUE_ITEMS = 32  # hand-overs (blocks, events, flushes) waiting for the writer thread
 
 
 class RunLogWriter:
@@ -47,7 +48,10 @@ class RunLogWriter:
         log_schema = self._mcap.register_schema("foxglove.Log", "jsonschema",
                                                 json.dumps(schemas.FOXGLOVE_LOG_SCHEMA).encode())
         self._events_channel = self._mcap.register_channel(schemas.EVENTS_TOPIC, "json", log_schema)
-        self._queue: queue.Queue = queue.Queue()
+        # bounded: a producer faster than compression and disk (an offline simulation runs ~200x real
+        # time) waits here instead of piling blocks up in memory; a live run never waits on it, it
+        # hands over to the writer process's feeder (log/process_writer.py)
+        self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_ITEMS)
         self._error: BaseException | None = None
         self._last_flush_wall = time.monotonic()
         self.samples_written: dict[str, int] = {}

@@ -138,14 +138,18 @@ def build(scenario: Scenario, rig: Rig | str | None = None, substep_rate_hz: flo
     setup.channels = {schemas.STATE_TOPIC: MEAS_FIELDS,
                       **{topic: ("t_s", *names) for topic, names in controller.log_channels.items()},
                       schemas.TRUTH_TOPIC: TRUTH_FIELDS}
-    held = setup.n_steps * sum(len(f) for f in setup.channels.values()) * 8 * 2  # the rows, then their stack
+    return setup
+
+
+def check_memory(setup: SimulationSetup, bytes_per_step: int, what: str) -> None:
+    """Refuse a run whose kept samples would not fit the budget (exit 2, before any work)."""
+    held = setup.n_steps * bytes_per_step
     if held > SIM_MEMORY_BUDGET_BYTES:
         from ..errors import UsageError
 
-        raise UsageError(f"a {scenario.duration_s:g} s simulation at {rig.control_rate_hz:g} Hz keeps about "
-                         f"{held / 2**30:.1f} GiB of samples in memory (the limit is "
-                         f"{SIM_MEMORY_BUDGET_BYTES / 2**30:g} GiB); shorten scenario.duration")
-    return setup
+        raise UsageError(f"a {setup.scenario.duration_s:g} s simulation at {setup.rig.control_rate_hz:g} Hz "
+                         f"{what} about {held / 2**30:.1f} GiB (the limit is {SIM_MEMORY_BUDGET_BYTES / 2**30:g} GiB); "
+                         "shorten scenario.duration")
 
 
 def make_plant(rig: Rig, x0_m: float, substeps: int, fixed_rod: bool = False, friction: bool = True) -> CylinderPlant:
@@ -307,13 +311,20 @@ class SimResult:
     data: dict[str, np.ndarray]
     events: list[tuple[float, int, str]]
     fault: str | None = None  # why the run stopped early (the plant left its physical range)
+    samples: int = 0  # control samples simulated (also when they were not kept)
 
     def column(self, topic: str, field_name: str) -> np.ndarray:
         return self.data[topic][:, self.channels[topic].index(field_name)]
 
 
-def simulate(setup: SimulationSetup, on_block: Callable[[Block], None] | None = None) -> SimResult:
+def simulate(setup: SimulationSetup, on_block: Callable[[Block], None] | None = None, keep: bool = True) -> SimResult:
+    """Run the scenario block by block. ``keep``: hold every sample in the result (what the
+    reports of `tune`, `sweep` and `paper check` read); without it memory does not grow with
+    the run's length: each block goes to ``on_block`` (the log writer) and is dropped."""
+    if keep:
+        check_memory(setup, sum(len(f) for f in setup.channels.values()) * 8 * 2, "keeps samples in memory of")
     parts: dict[str, list[np.ndarray]] = {t: [] for t in setup.channels}
+    samples = 0
     events = []
     fault = None
     blocks = run_blocks(setup)
@@ -333,13 +344,15 @@ def simulate(setup: SimulationSetup, on_block: Callable[[Block], None] | None = 
                 block = Block({t: r[:i + 1] for t, r in block.rows.items()},
                               [*block.events, (float(block.rows[schemas.TRUTH_TOPIC][i, 0]), schemas.ERROR, fault)],
                               block.done_steps)
-        for topic, rows in block.rows.items():
-            parts[topic].append(rows)
+        if keep:
+            for topic, rows in block.rows.items():
+                parts[topic].append(rows)
+        samples += len(block.rows.get(schemas.STATE_TOPIC, ()))
         events += block.events
         if on_block is not None:
             on_block(block)
     data = {t: np.vstack(p) if p else np.zeros((0, len(setup.channels[t]))) for t, p in parts.items()}
-    return SimResult(setup, setup.channels, data, events, fault)
+    return SimResult(setup, setup.channels, data, events, fault, samples)
 
 
 # how far past its end stops a piston may be pushed (the stops are springs) before the

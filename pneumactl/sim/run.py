@@ -28,10 +28,21 @@ class RunOutcome:
     reason: str
 
 
+# what reading a run's report back from its log holds per control sample: the columns
+# `analyze` decodes (NEEDED_COLUMNS, 10 fields) and three log-time arrays, 8 bytes each
+REPORT_BYTES_PER_STEP = (10 + 3) * 8
+
+
 def run_simulation(scenario: Scenario, rig: str | None, log_path: Path,
-                   on_progress: Callable[[int, int], None] | None = None) -> RunOutcome:
+                   on_progress: Callable[[int, int], None] | None = None, keep: bool = True) -> RunOutcome:
+    """Simulate and log. ``keep=False`` streams: memory stays flat however long the run (the
+    report is then read back from the log, `pneumactl sim` does so)."""
     t_wall = time.perf_counter()
     setup = build(scenario, rig)
+    if not keep:
+        from .engine import check_memory
+
+        check_memory(setup, REPORT_BYTES_PER_STEP, "would need for its report")
     start_ns = time.time_ns()
     meta = {
         "controller": scenario.controller, "rig": setup.rig.name, "scenario": scenario.name, "driver": "sim",
@@ -60,12 +71,12 @@ def run_simulation(scenario: Scenario, rig: str | None, log_path: Path,
 
     try:
         writer.event(0.0, schemas.INFO, f"simulation of {scenario.name} on {setup.rig.name} started")
-        result = simulate(setup, on_block)
+        result = simulate(setup, on_block, keep=keep)
     except KeyboardInterrupt:
         status, reason = "abort", "interrupted"
         writer.close({"exit_status": status, "reason": reason, "samples": 0, "late_cycles": 0})
         raise
-    n = len(result.data[schemas.STATE_TOPIC])
+    n = result.samples
     if result.fault is not None:
         status, reason = "fail", result.fault
     else:
