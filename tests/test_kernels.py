@@ -83,3 +83,35 @@ def test_compiled_blocks_match_the_python_step_path_exactly(scenario, monkeypatc
     for topic in fast.data:
         assert np.array_equal(fast.data[topic], slow.data[topic]), topic
     assert [e[0] for e in fast.events] == [e[0] for e in slow.events]
+
+
+def test_the_plant_valves_spool_step_reaches_63_percent_at_its_time_constant():
+    """The simulated rig's valve (the `sim` driver) with the recipe's first-order spool lag: after a
+    step of the command the spool has made 1 - 1/e of its travel at t = tau (within 5 %), and the
+    orifice is always the valve's area at where the spool is (the MPYE's round ports make that
+    area a nonlinear function of the spool, so it is the spool that is first order)."""
+    import math
+
+    from pneumactl.hw.sim import SimDriver
+    from pneumactl.rig.recipe import load_rig
+
+    rig = load_rig("festo-slt16", ['simulated_plant.valve_characteristic="catalogue"'])
+    tau = rig.simulated_plant.spool_time_constant_s
+    assert tau > 0
+    now = [0.0]
+    drv = SimDriver(rig, noise=False, clock=lambda: now[0])
+    drv.open()
+    drv.t_plant = 0.0
+    drv.write([7.0])  # from the 5 V null: 40 % of the travel
+    dt = tau / 200
+    spool = {}
+    for k in range(1, 1001):
+        now[0] = k * dt
+        before = drv._u_spool
+        drv._advance()
+        spool[k] = drv._u_spool
+        mid = 0.5 * (before + drv._u_spool)  # the orifice sees the step's mean spool position
+        assert drv._area == pytest.approx(drv._area_for(mid), rel=1e-3, abs=1e-12)
+    assert (spool[200] - 5.0) / (7.0 - 5.0) == pytest.approx(1 - math.exp(-1), rel=0.05)
+    assert (spool[1000] - 5.0) / (7.0 - 5.0) == pytest.approx(1.0, abs=0.01)  # settled after 5 tau
+    drv.close()
