@@ -16,7 +16,7 @@ import numpy as np
 
 from ..log import schemas
 from ..log.reader import RunLog
-from .report import Channels, chapter2_report
+from .report import Channels, chapter2_report, friction_truth
 
 
 def payload_change_times(log: RunLog) -> list[float]:
@@ -66,14 +66,12 @@ def plant_truth(log: RunLog) -> dict[str, float] | None:
         rig = json.loads(run.get("parameters", "{}")).get("rig", {})
     except (TypeError, ValueError, AttributeError):
         return None
-    model = rig.get("friction.model")
+    if not isinstance(rig, dict) or "friction.model" not in rig:
+        return None
     try:
-        if model == "none":
-            return {"f_v_hat_n_s_m": 0.0, "f_cpos_hat_n": 0.0, "f_cneg_hat_n": 0.0}
-        pos = rig["friction.coulomb"] if model == "stribeck" else rig["friction.coulomb_pos"]
-        neg = rig["friction.coulomb"] if model == "stribeck" else rig["friction.coulomb_neg"]
-        return {"f_v_hat_n_s_m": float(rig["friction.viscous"]), "f_cpos_hat_n": float(pos), "f_cneg_hat_n": float(neg)}
-    except (KeyError, TypeError, ValueError):
+        return friction_truth(rig["friction.model"], *(float(rig.get(f"friction.{k}", 0.0)) for k in
+                                                       ("viscous", "coulomb_pos", "coulomb_neg", "coulomb")))
+    except (TypeError, ValueError):
         return None
 
 

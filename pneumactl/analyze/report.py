@@ -133,7 +133,14 @@ def from_result(result) -> dict:
 def plant_friction(rig) -> dict[str, float]:
     """What each adaptive estimate estimates, as the simulated plant has it (Eq. 2, ch. II)."""
     fr = rig.friction
-    if fr.model == "none":
+    return friction_truth(fr.model, fr.viscous_n_s_m, fr.coulomb_pos_n, fr.coulomb_neg_n, fr.coulomb_n)
+
+
+def friction_truth(model: str, viscous: float, coulomb_pos: float, coulomb_neg: float,
+                   coulomb: float) -> dict[str, float]:
+    """Estimate name -> the plant's value for it, from a friction recipe's values (SI): Eq. (2)'s
+    Coulomb estimates estimate the Coulomb levels; a Stribeck excess has no estimate of its own."""
+    if model == "none":
         return {"f_v_hat_n_s_m": 0.0, "f_cpos_hat_n": 0.0, "f_cneg_hat_n": 0.0}
-    pos, neg = (fr.coulomb_n, fr.coulomb_n) if fr.model == "stribeck" else (fr.coulomb_pos_n, fr.coulomb_neg_n)
-    return {"f_v_hat_n_s_m": fr.viscous_n_s_m, "f_cpos_hat_n": pos, "f_cneg_hat_n": neg}
+    pos, neg = (coulomb, coulomb) if model == "stribeck" else (coulomb_pos, coulomb_neg)
+    return {"f_v_hat_n_s_m": viscous, "f_cpos_hat_n": pos, "f_cneg_hat_n": neg}

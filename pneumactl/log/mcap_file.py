@@ -165,8 +165,6 @@ class McapFile:
         order = np.lexsort((which, times))  # by log time, then by part
         ends = np.cumsum(sizes[order])
         starts = ends - sizes[order]
-        dest = np.empty(len(times), dtype=np.int64)
-        dest[order] = starts
         n0 = len(parts[0][1])
         if all(len(t) == n0 and np.array_equal(t, parts[0][1]) for _, t, _ in parts[1:]):
             # the usual block (every topic sampled at the same times): row k of each part in turn,
@@ -177,6 +175,8 @@ class McapFile:
                 rows[f"p{i}"] = r
             out = rows.view(np.uint8)
         else:
+            dest = np.empty(len(times), dtype=np.int64)  # each record's place in the ordered block
+            dest[order] = starts
             out = np.empty(int(ends[-1]), dtype=np.uint8)
             first = 0
             for _, t, r in parts:

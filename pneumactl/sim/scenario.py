@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..errors import RecipeError, UsageError
 from ..rig.recipe import _resolve, _values, list_names
-from ..rig.schema import B, C, Entry, I, N, Q, S, Section, non_negative, positive, read_recipe, read_toml, within
+from ..rig.schema import B, C, Entry, I, N, Q, S, Section, non_negative, read_recipe, read_toml, within
 
 _BASE = {
     "scenario": Section((
