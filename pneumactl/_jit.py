@@ -26,7 +26,7 @@ def _cache_dir() -> None:
 
 _cache_dir()
 
-from numba import njit  # noqa: E402  (after the cache folder is chosen)
+from numba import njit, types  # noqa: E402  (after the cache folder is chosen)
 from numba.core import event  # noqa: E402
 
 
@@ -51,4 +51,4 @@ class _SayCompilingOnce(event.Listener):
 
 event.register("numba:compile", _SayCompilingOnce())
 
-__all__ = ["njit"]
+__all__ = ["njit", "types"]

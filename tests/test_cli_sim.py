@@ -40,7 +40,7 @@ def test_default_log_path_is_under_runs(runner, app, tmp_path, monkeypatch):
     (["sim", "mrac", "--set", "controller.kq=1"], 2, "--set 'controller.kq=1': unknown key"),
     (["sim", "mrac", "--set", "controller.kp=-1"], 2, "--set 'controller.kp=-1': expected a positive number"),
     (["sim", "mrac", "--scenario", "nope"], 65, "no such scenario recipe"),
-    (["sim", "mrac", "--rig", "bimba-hopper"], 2, "one 4-way valve"),
+    (["sim", "mrac", "--rig", "bimba-hopper"], 2, "controller mrac cannot drive rig bimba-hopper"),
 ])
 def test_sim_errors_are_one_line(runner, app, tmp_path, args, code, text):
     result = runner.invoke(app, [*args, "-o", str(tmp_path / "x.mcap")])

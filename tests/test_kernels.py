@@ -49,7 +49,10 @@ def test_benchmark_python_plant_is_the_same_plant():
     out = np.zeros(5)
     for y in ([0.01, 0.2, 3e5, 2.5e5, 0.0], [-0.02, -0.1, 1.5e5, 5e5, 0.0], [0.0, 0.5, 6.9e5, 1.1e5, 0.0]):
         for area in (-2e-6, 1e-6):
-            _derivatives(np.array(y), setup.plant.p, area, -area, 2e-4, out)
+            cin = setup.plant.chamber_in.copy()
+            setup.valves.prepare(cin)
+            cin[0, 0], cin[1, 0] = area, -area  # a 4-way valve's openings, Eq. (7), ch. II
+            _derivatives(np.array(y), setup.plant.p, cin, out)
             assert np.allclose(rhs(np.array(y), area, -area), out, rtol=1e-9, atol=1e-12)
 
 
@@ -93,6 +96,8 @@ def test_the_plant_valves_spool_step_reaches_63_percent_at_its_time_constant():
     import math
 
     from pneumactl.hw.sim import SimDriver
+    from pneumactl.plant.base import OPENING
+    from pneumactl.plant.valve_set import V_POS
     from pneumactl.rig.recipe import load_rig
 
     rig = load_rig("festo-slt16", ['simulated_plant.valve_characteristic="catalogue"'])
@@ -101,17 +106,20 @@ def test_the_plant_valves_spool_step_reaches_63_percent_at_its_time_constant():
     now = [0.0]
     drv = SimDriver(rig, noise=False, clock=lambda: now[0])
     drv.open()
-    drv.t_plant = 0.0
+    drv.t_plant = drv.t_start = 0.0
     drv.write([7.0])  # from the 5 V null: 40 % of the travel
     dt = tau / 200
     spool = {}
+    valves = drv.valves
     for k in range(1, 1001):
         now[0] = k * dt
-        before = drv._u_spool
+        before = valves.state[0, V_POS]
         drv._advance()
-        spool[k] = drv._u_spool
-        mid = 0.5 * (before + drv._u_spool)  # the orifice sees the step's mean spool position
-        assert drv._area == pytest.approx(drv._area_for(mid), rel=1e-3, abs=1e-12)
+        spool[k] = valves.state[0, V_POS]
+        mid = 0.5 * (before + spool[k])  # the orifice sees the step's mean spool position
+        area = drv.plant.chamber_in[0, OPENING]
+        assert area == pytest.approx(float(np.interp(mid, valves.lut_u[0], valves.lut_a[0])), rel=1e-3, abs=1e-12)
+        assert drv.plant.chamber_in[1, OPENING] == -area  # the 4-way valve's other side, Eq. (7), ch. II
     assert (spool[200] - 5.0) / (7.0 - 5.0) == pytest.approx(1 - math.exp(-1), rel=0.05)
     assert (spool[1000] - 5.0) / (7.0 - 5.0) == pytest.approx(1.0, abs=0.01)  # settled after 5 tau
     drv.close()

@@ -49,20 +49,33 @@ def bench_engine(repeats: int) -> tuple[float, float]:
 def physics_core_rhs(setup):
     """The plant written with the package's numpy physics functions, as a user of the
     library would write it for solve_ivp (same equations as plant/cylinder.py)."""
+    from types import SimpleNamespace
+
     from ..physics.chamber import pressure_rate
     from ..physics.cylinder import actuator_force, end_stop_force
     from ..physics.friction import stribeck_asymmetric_friction
     from ..physics.orifice import chamber_mass_flow, psi
+    from ..plant import base, cylinder as c
 
-    prm, rig = setup.plant.params, setup.rig
+    p, rig = setup.plant.p, setup.rig
     geo = rig.cylinder
+    cf = setup.valves.chamber_setup[0, 1]
+    prm = SimpleNamespace(p_supply_pa=p[base.P_S], p_atm_pa=p[base.P_ATM], temperature_k=p[base.TEMP],
+                          discharge_coefficient=cf, mass_kg=p[c.MASS], gravity_along_x_m_s2=p[c.G_X],
+                          x_min_m=p[c.X_MIN], x_max_m=p[c.X_MAX], stop_stiffness_n_m=p[c.STOP_K],
+                          stop_damping_n_s_m=p[c.STOP_B], friction_model=int(p[c.FRICTION_MODEL]),
+                          stribeck_n=p[c.F_STRIBECK], stick_velocity_m_s=p[c.V_STICK], coulomb_pos_n=p[c.F_CPOS],
+                          coulomb_neg_n=p[c.F_CNEG], viscous_n_s_m=p[c.F_V], stribeck_velocity_m_s=p[c.V_STRIBECK],
+                          polytropic_index=p[base.POLY])
 
-    def _flow(area, p, prm):
+    def _flow(area, p_, prm):
         # Eq. (6)-(8), plus the reverse flows of the plant (kernels.plant_mass_flow)
         ps, pe, cf, t = prm.p_supply_pa, prm.p_atm_pa, prm.discharge_coefficient, prm.temperature_k
+        if area == 0.0:
+            return 0.0
         if area >= 0:
-            return chamber_mass_flow(area, p, ps, pe, cf, t) if p <= ps else -area * psi(p, ps, cf, t)
-        return chamber_mass_flow(area, p, ps, pe, cf, t) if p >= pe else -area * psi(pe, p, cf, t)
+            return chamber_mass_flow(area, p_, ps, pe, cf, t) if p_ <= ps else -area * psi(p_, ps, cf, t)
+        return chamber_mass_flow(area, p_, ps, pe, cf, t) if p_ >= pe else -area * psi(pe, p_, cf, t)
 
     def rhs(y, area_a, area_b):
         x, v, pa, pb, _ = y
@@ -79,7 +92,8 @@ def physics_core_rhs(setup):
                                                     prm.stribeck_velocity_m_s)) / prm.mass_kg
         dva, dvb = geo.volume_rates(v)
         return [v, acc, pressure_rate(pa, va, dva, mdot_a, prm.polytropic_index),
-                pressure_rate(pb, vb, dvb, mdot_b, prm.polytropic_index), max(mdot_a, 0.0) + max(mdot_b, 0.0)]
+                pressure_rate(pb, vb, dvb, mdot_b, prm.polytropic_index),
+                (max(mdot_a, 0.0) if area_a > 0 else 0.0) + (max(mdot_b, 0.0) if area_b > 0 else 0.0)]
 
     return rhs
 
@@ -92,22 +106,21 @@ def bench_solve_ivp(sim_seconds: float, compiled_rhs: bool) -> float:
     derivative."""
     from scipy.integrate import solve_ivp
 
+    from ..plant.base import OPENING
     from ..plant.cylinder import _derivatives
     from ..sim import engine
     from ..sim.scenario import load_scenario
 
     sc = load_scenario("step-60mm", [f"scenario.duration_s={sim_seconds}"])
     setup = engine.build(sc)
-    p = setup.plant.p
     out = np.zeros_like(setup.plant.s)
-
     python_rhs = physics_core_rhs(setup)
 
-    def advance_ivp(s, p_, area_a, area_b, dt, n_sub, k1, k2, k3, k4, tmp):
+    def advance_ivp(s, p_, cin, dt):
         def rhs(_t, y):
             if not compiled_rhs:
-                return python_rhs(y, area_a, area_b)
-            _derivatives(y, p_, area_a, area_b, dt / n_sub, out)
+                return python_rhs(y, cin[0, OPENING], cin[1, OPENING])
+            _derivatives(y, p_, cin, out)
             return out.copy()
 
         sol = solve_ivp(rhs, (0.0, dt), s.copy(), method="RK45", rtol=1e-6, atol=[1e-9, 1e-7, 1.0, 1.0, 1e-12])
@@ -115,17 +128,16 @@ def bench_solve_ivp(sim_seconds: float, compiled_rhs: bool) -> float:
 
     # run the engine's loop with the plant step swapped for solve_ivp (pure Python wrapper)
     original_actuate = engine._actuate_and_measure
-    lut_u, lut_a = engine._valve_table(setup.rig.valves[0].valve)
 
-    def actuate_py(j, command, terms, area_term, ideal, t, dt, n_sub, s, p_, lu, la, scratch, truth_rows,
-                   term_rows, sources, table, normals, sensor_buf, slots, pipe_state, pipe_prm, meas_rows):
+    def actuate_py(advance, truth_fn, j, command, area_term, ideal, n_valves, t, dt, n_sub, vprm, vstate, lut_u,
+                   lut_a, cin, s, p_, scratch, truth_rows, term_rows, terms, sources, table, normals, sensor_buf,
+                   slots, pipe_state, pipe_prm, meas_rows, row):
         term_rows[j, :] = terms
-        u = min(max(command[0], lu[0]), lu[-1])
-        area = float(np.interp(u, lu, la))
-        truth_rows[j, 0] = t
-        advance_ivp(s, p_, area, -area, dt, n_sub, *scratch)
-        engine._measure(s, sources, table, normals[j], sensor_buf[0], sensor_buf[1], sensor_buf[2], slots, t + dt,
-                        pipe_state, pipe_prm, dt, meas_rows[j + 1])
+        engine.actuate(command, vprm, vstate, lut_u, lut_a, dt, np.nan, cin)
+        truth_fn(t, s, p_, cin, truth_rows[j])
+        advance_ivp(s, p_, cin, dt)
+        engine._measure(truth_fn, s, p_, cin, sources, table, normals[j], sensor_buf[0], sensor_buf[1], sensor_buf[2],
+                        slots, t + dt, pipe_state, pipe_prm, dt, meas_rows[j + 1], row)
 
     engine._actuate_and_measure = actuate_py
     engine.COMPILED_BLOCKS = False
@@ -136,7 +148,6 @@ def bench_solve_ivp(sim_seconds: float, compiled_rhs: bool) -> float:
     finally:
         engine._actuate_and_measure = original_actuate
         engine.COMPILED_BLOCKS = True
-    del p, lut_u, lut_a
     return wall / sim_seconds
 
 

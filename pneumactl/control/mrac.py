@@ -21,6 +21,7 @@ import math
 import numpy as np
 from .._jit import njit
 
+from .base import CONTROL_SIG, check_drives, pack, part
 from .measurement import F_A, P_A, P_B, X_M, XDOT
 from .references import evaluate, reference_params
 from .smc_force import commanded_mass_flows, force_loop_params, smc_area, valve_lookup
@@ -100,6 +101,13 @@ def mrac_step(t, dt, meas, prm, force_prm, ref, state, lut_u, lut_a, terms, ref_
     return u_v
 
 
+@njit(CONTROL_SIG, cache=True)
+def mrac_kernel(t, dt, meas, prm, state, terms, command):
+    """`mrac_step` in the kernel contract: prm packs (outer loop, force loop, reference, lookup)."""
+    command[0] = mrac_step(t, dt, meas, part(prm, 0), part(prm, 1), part(prm, 2), state[:N_MRAC_STATE],
+                           part(prm, 3), part(prm, 4), terms, state[N_MRAC_STATE:])
+
+
 class MRAC:
     """MRAC position loop over the SMC force loop (ch. II, Figs. 2-1, 2-5 ... 2-10)."""
 
@@ -117,6 +125,7 @@ class MRAC:
                  f_v_hat0_n_s_m: float, f_cpos_hat0_n: float, f_cneg_hat0_n: float, kappa_m2: float, phi_n: float,
                  fdot_filter_hz: float, velocity_threshold_m_s: float, reference_kind: str, reference_offset_m: float,
                  reference_amplitude_m: float, reference_frequency_hz: float, rest_band_m: float = math.inf):
+        check_drives(self.name, rig, valves=1, connection="4-way", proportional=True, plants=("cylinder", "wall"))
         if min(kp, kv, eta, model_mass_kg) <= 0:
             raise ValueError("kp, kv, eta and the model mass must be positive (Eq. 18, 25)")
         self.settings = dict(kp=kp, kv=kv, eta=eta, gamma_viscous=gamma_viscous, gamma_coulomb_pos=gamma_coulomb_pos,
@@ -140,17 +149,18 @@ class MRAC:
         self.reference = reference_params(reference_kind, reference_offset_m, reference_amplitude_m,
                                           reference_frequency_hz)
         self.lut_u, self.lut_a = valve_lookup(rig)
-        self.state = np.zeros(N_MRAC_STATE)
+        self._kernel_state = np.zeros(N_MRAC_STATE + 3)  # the law's state, then the reference's scratch
+        self.state = self._kernel_state[:N_MRAC_STATE]
         self.terms = np.zeros(len(MRAC_TERMS))
-        self._ref = np.zeros(3)
         self._command = np.zeros(1)
+        self._kernel_prm = pack(self.params, self.force_params, self.reference, self.lut_u, self.lut_a)
         self.reset()
 
     @property
     def compiled(self) -> tuple:
-        """(kind, arrays...) for `control.compiled.controller_step`."""
-        return (1, self.params, self.force_params, self.reference, self.state, self.lut_u, self.lut_a, self.terms,
-                self._ref)
+        """(kernel, prm, state) for the simulation engine's compiled blocks."""
+        self._kernel_prm[:] = pack(self.params, self.force_params, self.reference, self.lut_u, self.lut_a)
+        return mrac_kernel, self._kernel_prm, self._kernel_state
 
     def reset(self) -> None:
         self.t_s = 0.0
@@ -161,8 +171,9 @@ class MRAC:
         self.terms[:] = 0.0
 
     def step(self, meas: np.ndarray, dt_s: float) -> np.ndarray:
-        self._command[0] = mrac_step(self.t_s, dt_s, meas, self.params, self.force_params, self.reference,
-                                     self.state, self.lut_u, self.lut_a, self.terms, self._ref)
+        kernel = mrac_kernel
+        kernel(self.t_s, dt_s, np.ascontiguousarray(meas, dtype=float), self._kernel_prm, self._kernel_state,
+               self.terms, self._command)
         self.t_s += dt_s
         return self._command
 

@@ -14,12 +14,12 @@ from ..rig.schema import C, N, Q, Section, non_negative, positive
 class ControllerSpec:
     name: str
     summary: str
-    reference_quantity: str  # "position" or "force"
+    reference_quantity: str | None  # "position", "force", or None (nothing to track: open loop)
     settings: Section
-    build: Callable  # (rig, settings dict, reference dict) -> Controller
+    build: Callable  # (rig, settings dict, reference dict, scenario) -> Controller
 
 
-def _build_mrac(rig, s: dict, ref: dict):
+def _build_mrac(rig, s: dict, ref: dict, scenario=None):
     from .mrac import MRAC
 
     return MRAC(rig, kp=s["kp"], kv=s["kv"], eta=s["eta"], gamma_viscous=s["gamma_viscous"],
@@ -34,13 +34,19 @@ def _build_mrac(rig, s: dict, ref: dict):
                 reference_frequency_hz=ref["frequency"])
 
 
-def _build_force_smc(rig, s: dict, ref: dict):
+def _build_force_smc(rig, s: dict, ref: dict, scenario=None):
     from .smc_force import ForceSMC
 
     if ref["kind"] != "sine":
         raise ValueError("force-smc tracks a sinusoidal force: reference.kind must be 'sine'")
     return ForceSMC(rig, kappa_m2=s["kappa"], phi_n=s["phi"], force_offset_n=ref["offset"],
                     force_amplitude_n=ref["amplitude"], frequency_hz=ref["frequency"])
+
+
+def _build_open_loop(rig, s: dict, ref: dict, scenario=None):
+    from .open_loop import OpenLoop
+
+    return OpenLoop(rig, scenario.commands if scenario is not None else ())
 
 
 _FORCE_LOOP = (positive("kappa", "area"), positive("phi", "force"))
@@ -66,6 +72,9 @@ CONTROLLERS: dict[str, ControllerSpec] = {
     "force-smc": ControllerSpec(
         "force-smc", "sliding-mode actuator-force tracking, rod held (ch. II §3, Eq. 11-16)", "force",
         Section(_FORCE_LOOP), _build_force_smc),
+    "open-loop": ControllerSpec(
+        "open-loop", "per-valve steps and ramps from the scenario's [[command]] tables (rig characterisation)",
+        None, Section((), required=False), _build_open_loop),
 }
 
 

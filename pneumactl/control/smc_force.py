@@ -13,6 +13,7 @@ from .._jit import njit
 
 from ..physics import kernels
 from ..physics.orifice import flow_constants
+from .base import CONTROL_SIG, check_drives, pack, part
 from .measurement import F_A, P_A, P_B, X_M, XDOT
 from .references import evaluate, reference_params
 
@@ -106,6 +107,12 @@ def force_smc_step(t, meas, prm, ref, lut_u, lut_a, terms, ref_out):
     return u_v
 
 
+@njit(CONTROL_SIG, cache=True)
+def force_smc_kernel(t, dt, meas, prm, state, terms, command):
+    """`force_smc_step` in the kernel contract: prm packs (force loop, reference, lookup)."""
+    command[0] = force_smc_step(t, meas, part(prm, 0), part(prm, 1), part(prm, 2), part(prm, 3), terms, state)
+
+
 class ForceSMC:
     """Actuator-force tracking of a sinusoid with the rod held (ch. II §3, Fig. 2-3)."""
 
@@ -119,30 +126,33 @@ class ForceSMC:
 
     def __init__(self, rig, *, kappa_m2: float, phi_n: float, force_offset_n: float, force_amplitude_n: float,
                  frequency_hz: float):
+        check_drives(self.name, rig, valves=1, connection="4-way", proportional=True, plants=("cylinder", "wall"))
         self.params = force_loop_params(rig, kappa_m2, phi_n)
         self.reference = reference_params("sine", force_offset_n, force_amplitude_n, frequency_hz)
         self.lut_u, self.lut_a = valve_lookup(rig)
         self.terms = np.zeros(len(FORCE_TERMS))
         self._ref = np.zeros(3)
         self._command = np.zeros(1)
-        self._unused = np.zeros(1)
+        self._kernel_prm = pack(self.params, self.reference, self.lut_u, self.lut_a)
+        self._kernel_state = self._ref
         self.t_s = 0.0
         self.settings = {"kappa_m2": kappa_m2, "phi_n": phi_n, "force_offset_n": force_offset_n,
                          "force_amplitude_n": force_amplitude_n, "frequency_hz": frequency_hz}
 
     @property
     def compiled(self) -> tuple:
-        """(kind, arrays...) for `control.compiled.controller_step`."""
-        return (2, self._unused, self.params, self.reference, self._unused, self.lut_u, self.lut_a, self.terms,
-                self._ref)
+        """(kernel, prm, state) for the simulation engine's compiled blocks."""
+        self._kernel_prm[:] = pack(self.params, self.reference, self.lut_u, self.lut_a)
+        return force_smc_kernel, self._kernel_prm, self._ref
 
     def reset(self) -> None:
         self.t_s = 0.0
         self.terms[:] = 0.0
 
     def step(self, meas: np.ndarray, dt_s: float) -> np.ndarray:
-        self._command[0] = force_smc_step(self.t_s, meas, self.params, self.reference, self.lut_u, self.lut_a,
-                                          self.terms, self._ref)
+        kernel = force_smc_kernel
+        kernel(self.t_s, dt_s, np.ascontiguousarray(meas, dtype=float), self._kernel_prm, self._kernel_state,
+               self.terms, self._command)
         self.t_s += dt_s
         return self._command
 

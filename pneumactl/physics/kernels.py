@@ -19,8 +19,8 @@ def psi(p_up, p_down, cf, temperature, k, c1, c2, cr):
     scale = cf * p_up / math.sqrt(temperature)
     if ratio <= cr:
         return c1 * scale  # Eq. (9), ch. II, choked
-    log_r = math.log(ratio)  # r^(1/k) and r^((k-1)/k) from one logarithm
-    return c2 * scale * math.exp(log_r / k) * math.sqrt(max(1.0 - math.exp(log_r * (k - 1.0) / k), 0.0))  # Eq. (9), unchoked
+    r_1k = math.exp(math.log(ratio) / k)  # r^(1/k); r^((k-1)/k) = r / r^(1/k)
+    return c2 * scale * r_1k * math.sqrt(max(1.0 - ratio / r_1k, 0.0))  # Eq. (9), ch. II, unchoked
 
 
 @njit(cache=True, fastmath=True)

@@ -61,6 +61,8 @@ class ProportionalValve(_SpoolFlows):
     discharge_coefficient: float  # Cf of Eq. (9), ch. II
     spool_offset_m: float = 0.0  # spool displacement at the null voltage (null error)
     spool_time_constant_s: float = 0.0  # first-order spool lag; 0 = ideal (ch. II A1)
+    spool_bandwidth_hz: float = 0.0  # a second-order spool (datasheet bandwidth and damping); 0 = none
+    spool_damping: float = 0.0
 
     @property
     def max_area_m2(self) -> float:

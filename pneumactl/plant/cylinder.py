@@ -1,10 +1,12 @@
 """A double-acting cylinder with payload, friction, gravity and end stops
-(ch. II §3-5), integrated with fixed RK4 sub-steps.
+(ch. II §3-5), integrated with fixed RK4 sub-steps -- optionally meeting a wall
+(`plant.wall`) or driven by two 3-way valves (`plant.oscillator`).
 
 State: x [m] from mid-stroke, xdot [m/s], P_a, P_b [Pa abs], and the air mass
-drawn from the supply [kg].  Inputs are the signed orifice areas seen by each
-chamber (Eq. 6-8, ch. II): a 4-way valve gives (A, -A), two 3-way valves give
-(A_1, A_2).  The voltage -> area map belongs to the valve, not to the plant.
+drawn from the supply [kg].  The valves reach the chambers as rows of
+``chamber_in`` (`plant.base`): a 4-way valve opens (A, -A), Eq. (6)-(8), ch. II,
+two 3-way valves (A_1, A_2).  The voltage -> area map belongs to the valve, not
+to the plant.
 
 Friction while stuck follows Karnopp's model: below a small velocity band the
 piston stays put until the other forces exceed the break-away level; outside
@@ -14,53 +16,55 @@ chatters around zero velocity and creeps.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
 
 import numpy as np
 from .._jit import njit
 
 from ..physics import kernels
-from ..physics.orifice import flow_constants
+from .base import (ADVANCE_SIG, N_AIR, P_ATM, P_S, POLY, R_GAS, TEMP, TRUTH_SIG, V_MIN, Plant, air_block,
+                   chamber_flow, range_fault_from, rk4_stage, rk4_update, stop_force, supply_draw)
 
 # state indices
 X, XDOT, P_A, P_B, M_SUPPLY = range(5)
 N_STATE = 5
 
-# parameter indices
-(MASS, G_X, A_A, A_B, V_MID_A, V_MID_B, X_MIN, X_MAX, P_S, P_ATM, TEMP, R_GAS, POLY, CF, K_HEAT, C1, C2, CR,
- FRICTION_MODEL, F_V, F_CPOS, F_CNEG, F_STRIBECK, V_STRIBECK, V_STICK, STOP_K, STOP_B, FIXED_ROD, V_MIN,
- TAU_STICK, F_EXTERNAL, N_PARAM) = range(32)
+# parameter indices, after the air block
+(MASS, G_X, A_A, A_B, V_MID_A, V_MID_B, X_MIN, X_MAX, FRICTION_MODEL, F_V, F_CPOS, F_CNEG, F_STRIBECK, V_STRIBECK,
+ V_STICK, STOP_K, STOP_B, FIXED_ROD, TAU_STICK, F_EXTERNAL, WALL_X, WALL_K, WALL_B, N_PARAM) = range(N_AIR, N_AIR + 24)
+
+TRUTH_FIELDS = ("t_s", "x_m", "xdot_m_s", "p_a_pa", "p_b_pa", "f_friction_n", "mass_kg", "m_supply_kg")
+STICK_VELOCITY_M_S = 1e-4  # Karnopp band: below 0.1 mm/s the piston is treated as stuck
+NO_WALL_M = 1e9  # a wall this far away is never met
+TINY_VELOCITY_M_S = 1e-250
 
 
 @njit(cache=True, fastmath=True)
-def _derivatives(s, p, area_a, area_b, h, out):
+def wall_force(x, v, p):
+    """The force the environment puts on the rod [N]: free space before the wall at WALL_X, a
+    spring-damper beyond it that can only push back (ch. III: F_e = k_e (x - x_e))."""
+    if p[WALL_K] <= 0.0 or x <= p[WALL_X]:
+        return 0.0
+    return min(-p[WALL_K] * (x - p[WALL_X]) - p[WALL_B] * v, 0.0)
+
+
+@njit(cache=True, fastmath=True)
+def _derivatives(s, p, cin, out):
     x, v, pa, pb = s[X], s[XDOT], s[P_A], s[P_B]
     va = max(p[V_MID_A] + p[A_A] * x, p[V_MIN])  # Eq. (10), ch. IV
     vb = max(p[V_MID_B] - p[A_B] * x, p[V_MIN])  # Eq. (11), ch. IV
-    mdot_a = kernels.plant_mass_flow(area_a, pa, p[P_S], p[P_ATM], p[CF], p[TEMP], p[K_HEAT], p[C1], p[C2], p[CR])  # Eq. (6), ch. II
-    mdot_b = kernels.plant_mass_flow(area_b, pb, p[P_S], p[P_ATM], p[CF], p[TEMP], p[K_HEAT], p[C1], p[C2], p[CR])  # Eq. (7), ch. II
+    mdot_a = chamber_flow(cin, 0, pa, p)  # Eq. (6), ch. II
+    mdot_b = chamber_flow(cin, 1, pb, p)  # Eq. (7), ch. II
     acc = 0.0
     if p[FIXED_ROD] > 0.5:
         v = 0.0
     else:
         f_a = pa * p[A_A] - pb * p[A_B] - p[P_ATM] * (p[A_A] - p[A_B])  # Eq. (3), ch. II
-        f_other = f_a + p[MASS] * p[G_X] + p[F_EXTERNAL]
-        # end stops: a stiff one-sided spring-damper
-        if x > p[X_MAX]:
-            f_other += min(-p[STOP_K] * (x - p[X_MAX]) - p[STOP_B] * v, 0.0)
-        elif x < p[X_MIN]:
-            f_other += max(-p[STOP_K] * (x - p[X_MIN]) - p[STOP_B] * v, 0.0)
+        f_other = f_a + p[MASS] * p[G_X] + p[F_EXTERNAL] + wall_force(x, v, p)
+        f_other += stop_force(x, v, p[X_MIN], p[X_MAX], p[STOP_K], p[STOP_B])
         if abs(v) < p[V_STICK]:
             # Karnopp: stuck unless the applied force beats break-away (Eq. 1/2 at v -> 0+)
-            if p[FRICTION_MODEL] == 1.0:
-                break_pos = p[F_CPOS] + p[F_STRIBECK]
-                break_neg = p[F_CPOS] + p[F_STRIBECK]
-            elif p[FRICTION_MODEL] == 2.0:
-                break_pos = p[F_CPOS] + p[F_STRIBECK]
-                break_neg = p[F_CNEG] + p[F_STRIBECK]
-            else:
-                break_pos = p[F_CPOS]
-                break_neg = p[F_CNEG]
+            break_pos, break_neg = _breakaway(p)
             if f_other > break_pos:
                 acc = (f_other - break_pos) / p[MASS]
             elif f_other < -break_neg:
@@ -76,131 +80,137 @@ def _derivatives(s, p, area_a, area_b, h, out):
     r_t = p[POLY] * p[R_GAS] * p[TEMP]
     out[P_A] = r_t / va * mdot_a - p[POLY] * pa * p[A_A] * v / va  # Eq. (5), ch. II
     out[P_B] = r_t / vb * mdot_b + p[POLY] * pb * p[A_B] * v / vb  # Eq. (5), ch. II (dV_b/dt = -A_b xdot)
-    out[M_SUPPLY] = max(mdot_a, 0.0) * (area_a > 0.0) + max(mdot_b, 0.0) * (area_b > 0.0)
+    out[M_SUPPLY] = supply_draw(mdot_a, cin, 0) + supply_draw(mdot_b, cin, 1)
 
 
 @njit(cache=True, fastmath=True)
-def advance(s, p, area_a, area_b, dt, n_sub, k1, k2, k3, k4, tmp):
+def _breakaway(p):
+    if p[FRICTION_MODEL] == 1.0:
+        return p[F_CPOS] + p[F_STRIBECK], p[F_CPOS] + p[F_STRIBECK]
+    if p[FRICTION_MODEL] == 2.0:  # breakaway: Coulomb plus the Stribeck excess, per direction
+        return p[F_CPOS] + p[F_STRIBECK], p[F_CNEG] + p[F_STRIBECK]
+    return p[F_CPOS], p[F_CNEG]
+
+
+@njit(ADVANCE_SIG, cache=True, fastmath=True)
+def advance(t, s, p, cin, dt, n_sub, scratch):
     """Integrate the state over dt with n_sub RK4 steps, inputs held (zero-order hold)."""
     h = dt / n_sub
-    n = s.shape[0]
+    k1, k2, k3, k4, tmp = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4]
     for _ in range(n_sub):
-        _derivatives(s, p, area_a, area_b, h, k1)
-        for i in range(n):
-            tmp[i] = s[i] + 0.5 * h * k1[i]
-        _derivatives(tmp, p, area_a, area_b, h, k2)
-        for i in range(n):
-            tmp[i] = s[i] + 0.5 * h * k2[i]
-        _derivatives(tmp, p, area_a, area_b, h, k3)
-        for i in range(n):
-            tmp[i] = s[i] + h * k3[i]
-        _derivatives(tmp, p, area_a, area_b, h, k4)
-        for i in range(n):
-            s[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        _derivatives(s, p, cin, k1)
+        rk4_stage(s, k1, 0.5 * h, tmp)
+        _derivatives(tmp, p, cin, k2)
+        rk4_stage(s, k2, 0.5 * h, tmp)
+        _derivatives(tmp, p, cin, k3)
+        rk4_stage(s, k3, h, tmp)
+        _derivatives(tmp, p, cin, k4)
+        rk4_update(s, k1, k2, k3, k4, h)
         s[P_A] = max(s[P_A], 1.0)  # an absolute pressure cannot go below vacuum
         s[P_B] = max(s[P_B], 1.0)
+        if abs(s[XDOT]) < TINY_VELOCITY_M_S:  # a stuck piston's bled-off velocity: zero before it turns
+            s[XDOT] = 0.0  # denormal, which the CPU computes a hundred times slower
         if p[FIXED_ROD] > 0.5:
             s[X] = 0.0
             s[XDOT] = 0.0
 
 
 @njit(cache=True, fastmath=True)
-def friction_force(s, p, area_a, area_b, h):
-    """The friction force [N] acting at state s (for /sim/truth)."""
+def friction_force(s, p):
+    """The friction force [N] acting at state s."""
     x, v = s[X], s[XDOT]
     if p[FIXED_ROD] > 0.5:
         return 0.0
     f_a = s[P_A] * p[A_A] - s[P_B] * p[A_B] - p[P_ATM] * (p[A_A] - p[A_B])
     f_other = f_a + p[MASS] * p[G_X] + p[F_EXTERNAL]
     if abs(v) < p[V_STICK]:
-        if p[FRICTION_MODEL] == 1.0:
-            lim_pos = p[F_CPOS] + p[F_STRIBECK]
-            lim_neg = lim_pos
-        elif p[FRICTION_MODEL] == 2.0:  # breakaway: Coulomb plus the Stribeck excess, per direction
-            lim_pos = p[F_CPOS] + p[F_STRIBECK]
-            lim_neg = p[F_CNEG] + p[F_STRIBECK]
-        else:
-            lim_pos = p[F_CPOS]
-            lim_neg = p[F_CNEG]
+        lim_pos, lim_neg = _breakaway(p)
         return min(max(f_other, -lim_neg), lim_pos)
     return kernels.sliding_friction(v, int(p[FRICTION_MODEL]), p[F_V], p[F_CPOS], p[F_CNEG], p[F_STRIBECK],
                                     p[V_STRIBECK])
 
 
-@dataclass(frozen=True)
-class CylinderPlantParams:
-    mass_kg: float
-    gravity_along_x_m_s2: float
-    a_a_m2: float
-    a_b_m2: float
-    v_mid_a_m3: float
-    v_mid_b_m3: float
-    x_min_m: float
-    x_max_m: float
-    p_supply_pa: float
-    p_atm_pa: float
-    temperature_k: float
-    gas_constant_j_kg_k: float
-    polytropic_index: float
-    discharge_coefficient: float
-    heat_capacity_ratio: float
-    friction_model: int  # 0: Eq. (2), 1: Eq. (1), ch. II
-    viscous_n_s_m: float
-    coulomb_pos_n: float
-    coulomb_neg_n: float
-    stribeck_n: float
-    stribeck_velocity_m_s: float
-    stick_velocity_m_s: float
-    stop_stiffness_n_m: float
-    stop_damping_n_s_m: float
-    fixed_rod: bool
-
-    def to_array(self) -> np.ndarray:
-        c1, c2, cr = flow_constants(self.heat_capacity_ratio, self.gas_constant_j_kg_k)
-        p = np.zeros(N_PARAM)
-        p[MASS], p[G_X] = self.mass_kg, self.gravity_along_x_m_s2
-        p[A_A], p[A_B], p[V_MID_A], p[V_MID_B] = self.a_a_m2, self.a_b_m2, self.v_mid_a_m3, self.v_mid_b_m3
-        p[X_MIN], p[X_MAX] = self.x_min_m, self.x_max_m
-        p[P_S], p[P_ATM], p[TEMP], p[R_GAS] = self.p_supply_pa, self.p_atm_pa, self.temperature_k, self.gas_constant_j_kg_k
-        p[POLY], p[CF], p[K_HEAT], p[C1], p[C2], p[CR] = (self.polytropic_index, self.discharge_coefficient,
-                                                           self.heat_capacity_ratio, c1, c2, cr)
-        p[FRICTION_MODEL] = float(self.friction_model)
-        p[F_V], p[F_CPOS], p[F_CNEG] = self.viscous_n_s_m, self.coulomb_pos_n, self.coulomb_neg_n
-        p[F_STRIBECK] = self.stribeck_n
-        p[V_STRIBECK] = self.stribeck_velocity_m_s if np.isfinite(self.stribeck_velocity_m_s) else 1.0
-        p[V_STICK], p[STOP_K], p[STOP_B] = self.stick_velocity_m_s, self.stop_stiffness_n_m, self.stop_damping_n_s_m
-        p[FIXED_ROD] = 1.0 if self.fixed_rod else 0.0
-        p[V_MIN] = 1e-9  # keeps a chamber volume positive at a stop
-        p[TAU_STICK] = 1e-3  # time constant that holds a stuck piston still
-        return p
+@njit(TRUTH_SIG, cache=True)
+def truth(t, s, p, cin, out):
+    out[0] = t  # (every truth kernel: the row starts with t_s)
+    out[1], out[2], out[3], out[4] = s[X], s[XDOT], s[P_A], s[P_B]
+    out[5] = friction_force(s, p)
+    out[6] = p[MASS]
+    out[7] = s[M_SUPPLY]
 
 
-class CylinderPlant:
-    """The plant as an object: state, parameters and RK4 scratch space."""
+def parameters(rig, *, polytropic_index: float, fixed_rod: bool = False, friction: bool = True,
+               gravity_along_x_m_s2: float | None = None) -> np.ndarray:
+    """The parameter vector of a rig's cylinder (air block first)."""
+    fr, c = rig.friction, rig.cylinder
+    use = friction and fr.model != "none"
+    model = {"stribeck": 1, "stribeck-asymmetric": 2}.get(fr.model, 0)
+    p = np.zeros(N_PARAM)
+    p[:N_AIR] = air_block(rig, polytropic_index)
+    p[MASS] = rig.load.total_mass_kg
+    p[G_X] = rig.gravity_along_x_m_s2 if gravity_along_x_m_s2 is None else gravity_along_x_m_s2
+    p[A_A], p[A_B], p[V_MID_A], p[V_MID_B] = c.a_a_m2, c.a_b_m2, c.v_mid_a_m3, c.v_mid_b_m3
+    p[X_MIN], p[X_MAX] = c.x_min_m, c.x_max_m
+    p[FRICTION_MODEL] = float(model)
+    if use:
+        p[F_V] = fr.viscous_n_s_m
+        p[F_CPOS] = fr.coulomb_n if model == 1 else fr.coulomb_pos_n
+        p[F_CNEG] = fr.coulomb_n if model == 1 else fr.coulomb_neg_n
+        p[F_STRIBECK] = fr.stribeck_n
+        p[V_STICK] = STICK_VELOCITY_M_S
+    p[V_STRIBECK] = fr.stribeck_velocity_m_s if np.isfinite(fr.stribeck_velocity_m_s) else 1.0
+    p[STOP_K], p[STOP_B] = rig.end_stops.stiffness_n_m, rig.end_stops.damping_n_s_m
+    p[FIXED_ROD] = 1.0 if fixed_rod else 0.0
+    p[TAU_STICK] = 1e-3  # time constant that holds a stuck piston still
+    p[WALL_X] = NO_WALL_M
+    return p
 
-    def __init__(self, params: CylinderPlantParams, x0_m: float, p_a0_pa: float, p_b0_pa: float,
-                 substeps: int):
-        self.params = params
-        self.p = params.to_array()
-        self.substeps = int(substeps)
-        self.s = np.zeros(N_STATE)
-        self.s[X], self.s[P_A], self.s[P_B] = (0.0 if params.fixed_rod else x0_m), p_a0_pa, p_b0_pa
-        self._scratch = [np.zeros(N_STATE) for _ in range(5)]
 
-    def set_external_force(self, force_n: float) -> None:
-        """A push on the rod from outside (a hand, a collision): the sim driver's fault injection."""
-        self.p[F_EXTERNAL] = force_n
+def holding_pressures(rig, mass_kg: float, gravity_along_x: float, x0: float) -> tuple[float, float]:
+    """Chamber pressures that hold the piston still at x0 against gravity: P_b at the
+    middle of supply and atmosphere, P_a from the force balance (Eq. 3, ch. II)."""
+    c, air = rig.cylinder, rig.air
+    p_b = 0.5 * (air.p_supply_pa + air.p_atm_pa)
+    f_needed = -mass_kg * gravity_along_x
+    p_a = (f_needed + p_b * c.a_b_m2 + air.p_atm_pa * c.a_r_m2) / c.a_a_m2
+    return min(max(p_a, air.p_atm_pa), air.p_supply_pa), p_b
 
-    def set_mass(self, mass_kg: float) -> None:
-        """A payload change (ch. II §5: 1.05 kg -> 1.78 kg)."""
-        self.p[MASS] = mass_kg
 
-    def advance(self, area_a_m2: float, area_b_m2: float, dt_s: float) -> None:
-        advance(self.s, self.p, area_a_m2, area_b_m2, dt_s, self.substeps, *self._scratch)
+def plant_polytropic_index(rig, options: dict) -> float:
+    """The plant's own polytropic index: the scenario's, else [simulated_plant], else the rig's."""
+    return options.get("polytropic_index") or rig.simulated_plant.polytropic_index or rig.air.polytropic_index
 
-    def advance_for(self, area_a_m2: float, area_b_m2: float, dt_s: float, substeps: int) -> None:
-        """Integrate over an arbitrary interval (the sim driver follows the wall clock)."""
-        advance(self.s, self.p, area_a_m2, area_b_m2, dt_s, substeps, *self._scratch)
 
-    def friction_n(self, area_a_m2: float, area_b_m2: float, dt_s: float) -> float:
-        return friction_force(self.s, self.p, area_a_m2, area_b_m2, dt_s / self.substeps)
+def cylinder_range_check(rig, truth_fields=("x_m", "p_a_pa", "p_b_pa"), x_field="x_m", stroke_m=None):
+    half = (stroke_m or rig.cylinder.stroke_m) / 2.0 + END_STOP_PENETRATION_M
+    checks = [(x_field, -half, half, lambda v: f"{x_field[0]} = {v * 1e3:.1f} mm, beyond the stroke of "
+                                              f"+-{(half - END_STOP_PENETRATION_M) * 1e3:g} mm and its end stops")]
+    checks += [(f, 0.0, math.inf, lambda v: f"a chamber pressure fell to {v:.3g} Pa (absolute)")
+               for f in truth_fields if f.startswith("p_")]
+    return checks
+
+
+# how far past its end stops a piston may be pushed (the stops are springs) before the
+# simulated plant is outside what it models
+END_STOP_PENETRATION_M = 2e-3
+
+
+def build(rig, substeps: int, options: dict, *, truth_kernel=truth, truth_fields=TRUTH_FIELDS,
+          wall: tuple[float, float, float] | None = None, name: str = "cylinder") -> Plant:
+    """The cylinder at rest at options["x0_m"], holding itself against gravity (or at the
+    scenario's initial pressures)."""
+    fixed = bool(options.get("fixed_rod", False))
+    p = parameters(rig, polytropic_index=plant_polytropic_index(rig, options), fixed_rod=fixed,
+                   friction=options.get("friction", True))
+    if wall is not None:
+        p[WALL_X], p[WALL_K], p[WALL_B] = wall
+    x0 = 0.0 if fixed else float(options.get("x0_m", 0.0))
+    p_a0, p_b0 = holding_pressures(rig, p[MASS], p[G_X], x0)
+    p_a0 = options.get("p_a0_pa") or p_a0
+    p_b0 = options.get("p_b0_pa") or p_b0
+    s = np.zeros(N_STATE)
+    s[X], s[XDOT], s[P_A], s[P_B] = x0, float(options.get("xdot0_m_s", 0.0)), p_a0, p_b0
+    checks = cylinder_range_check(rig)
+    return Plant(name, s, p, advance, truth_kernel, truth_fields, ("a", "b"), int(substeps),
+                 params={"polytropic_index": p[POLY], "mass_kg": p[MASS], "wall": wall},
+                 mass_index=MASS, force_index=F_EXTERNAL, range_check=range_fault_from(truth_fields, checks))

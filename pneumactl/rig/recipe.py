@@ -63,6 +63,8 @@ _PROPORTIONAL = Section((
     N("discharge_coefficient", required=False, check=lambda v: 0.0 < v <= 1.5, check_text="a positive"),
     Q("spool_offset", "length", required=False),
     non_negative("spool_time_constant", "time", required=False),
+    positive("spool_bandwidth", "frequency", required=False),  # with spool_damping: a second-order spool
+    N("spool_damping", required=False, check=lambda v: v > 0.0, check_text="a positive"),
 ))
 
 _SOLENOID = Section((
@@ -81,6 +83,7 @@ RIG_SCHEMA: dict[str, Section] = {
         within("control_rate", "frequency", 1.0, 1e5, "1 Hz ... 100 kHz"),
         N("polytropic_index", check=lambda v: v >= 1.0, check_text="a >= 1"),
         S("chapter", required=False),
+        S("plant", required=False),  # the plant model, pneumactl/plant/<plant>.py (default: cylinder)
     )),
     "air": Section((
         within("supply_pressure", "pressure", 1e3, 1e8, "1 kPa ... 1000 bar"),
@@ -108,6 +111,15 @@ RIG_SCHEMA: dict[str, Section] = {
         non_negative("coulomb", "force", required=False), non_negative("stribeck", "force", required=False),
         positive("stribeck_velocity", "velocity", required=False),
     )),
+    "axis_z": Section((  # a second, vertical cylinder (the 2-DOF arm of ch. II A3)
+        S("model"), within("bore", "length", 1e-3, 1.0, "1 mm ... 1 m"),
+        within("rod", "length", 1e-4, 1.0, "0.1 mm ... 1 m"),
+        within("stroke", "length", 1e-3, 20.0, "1 mm ... 20 m"),
+        within("dead_volume_a", "volume", 0.0, 1.0, "0 ... 1 m3"),
+        within("dead_volume_b", "volume", 0.0, 1.0, "0 ... 1 m3"),
+        within("moving_mass", "mass", 1e-4, 1e5, "0.1 g ... 100 t"),
+        non_negative("viscous", "damping"), non_negative("coulomb", "force"),
+    ), required=False),
     "end_stops": Section((positive("stiffness", "stiffness"), non_negative("damping", "damping"))),
     "ground": Section((positive("stiffness", "stiffness"), non_negative("damping", "damping")), required=False),
     "valve": Section((
@@ -116,6 +128,7 @@ RIG_SCHEMA: dict[str, Section] = {
         Q("safe_voltage", "voltage", required=False),
         C("safe_state", ["seal", "exhaust", "charge"], required=False),
         S("lookup", required=False),
+        C("axis", ["x", "z"], required=False),  # the cylinder it drives on a 2-DOF rig (default x)
     ), many="array"),
     "sensors": Section((
         C("quantity", list(_SENSOR_DIMENSIONS)), S("measures"), S("model"), S("driver"), S("channel"),
@@ -141,6 +154,8 @@ RIG_SCHEMA: dict[str, Section] = {
     "limits": Section((
         Q("x_min", "length"), Q("x_max", "length"), positive("p_max", "pressure"),
         positive("f_max", "force", required=False),
+        Q("y_min", "length", required=False), Q("y_max", "length", required=False),  # the hopper's foot
+        Q("z_min", "length", required=False), Q("z_max", "length", required=False),  # a 2-DOF rig's Z axis
         I("max_consecutive_late_cycles", check=lambda v: v >= 1, check_text="a positive"),
         I("max_stuck_cycles", check=lambda v: v >= 2, check_text="a >= 2"),
     )),
@@ -199,6 +214,21 @@ class ValveBinding:
     safe_voltage_v: float | None
     safe_state: SolenoidState | None
     valve_entries: tuple[Entry, ...] = field(repr=False, default=())  # the valve recipe's values
+    axis: str = "x"  # the cylinder it drives ("z": the second axis of a 2-DOF rig)
+
+    @property
+    def is_solenoid(self) -> bool:
+        return self.safe_state is not None
+
+    @property
+    def command_field(self) -> str:
+        """Its field in /controller/command: volts or a solenoid state."""
+        return f"s_{self.name}" if self.is_solenoid else f"u_{self.name}_v"
+
+    @property
+    def safe_command(self) -> float:
+        """What it is sent to be safe: the recipe's closed voltage, or its solenoid state."""
+        return float(int(self.safe_state)) if self.is_solenoid else float(self.safe_voltage_v)
 
 
 @dataclass(frozen=True)
@@ -249,6 +279,10 @@ class Limits:
     f_max_n: float | None
     max_consecutive_late_cycles: int
     max_stuck_cycles: int  # identical readings in a row that count as a dead sensor
+    y_min_m: float | None = None  # the hopper's foot (ch. IV: y = 0 on the ground)
+    y_max_m: float | None = None
+    z_min_m: float | None = None  # a 2-DOF rig's Z axis
+    z_max_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -273,6 +307,8 @@ class Rig:
     limits: Limits
     entries: tuple[Entry, ...] = field(repr=False, default=())
     simulated_plant: "SimulatedPlant" = field(default_factory=lambda: SimulatedPlant())
+    plant: str = "cylinder"  # the plant model: pneumactl/plant/<plant>.py
+    axis_z: "AxisZ | None" = None  # the vertical axis of a 2-DOF rig
 
     @property
     def gravity_m_s2(self) -> float:
@@ -283,6 +319,17 @@ class Rig:
     def gravity_along_x_m_s2(self) -> float:
         """Signed gravity along +x: negative when +x points up ("vertical-up")."""
         return {"vertical-up": -G_M_S2, "vertical-down": G_M_S2}.get(self.orientation, 0.0)
+
+
+@dataclass(frozen=True)
+class AxisZ:
+    """The second (vertical) cylinder of a 2-DOF rig and the mass it carries."""
+
+    model: str
+    cylinder: CylinderGeometry
+    moving_mass_kg: float
+    viscous_n_s_m: float
+    coulomb_n: float
 
 
 @dataclass(frozen=True)
@@ -348,7 +395,10 @@ def load_valve(name_or_path: str | Path) -> ValveRecipe:
         model=v["model"], port_diameter_m=v["port_diameter"], port_count=v["port_count"],
         null_voltage_v=v["null_voltage"], min_voltage_v=v["min_voltage"], max_voltage_v=v["max_voltage"],
         spool_gain_m_v=gain, discharge_coefficient=cf, spool_offset_m=v.get("spool_offset", 0.0),
-        spool_time_constant_s=v.get("spool_time_constant", 0.0))
+        spool_time_constant_s=v.get("spool_time_constant", 0.0), spool_bandwidth_hz=v.get("spool_bandwidth", 0.0),
+        spool_damping=v.get("spool_damping", 0.0))
+    if ("spool_bandwidth" in v) != ("spool_damping" in v):
+        raise RecipeError(path, "valve.spool_damping", "a second-order spool needs spool_bandwidth and spool_damping")
     return ValveRecipe(valve, str(path), tuple(entries), v["nominal_flow"], v["nominal_p_up"],
                        v["nominal_p_down"], v["nominal_temperature"], v["reference_density"])
 
@@ -452,7 +502,9 @@ def _load_rig(path: Path, doc) -> Rig:
             safe_state = None
         valves.append(ValveBinding(vb["name"], vb["connection"], valve, vb["driver"], vb.get("channel"),
                                    vb.get("charge_line"), vb.get("exhaust_line"), safe_v, safe_state,
-                                   recipe.entries))
+                                   recipe.entries, vb.get("axis", "x")))
+    if len({vb.name for vb in valves}) != len(valves):
+        raise RecipeError(path, "[[valve]]", "expected a different name for every valve")
 
     sensors = {}
     names = sorted({e.key.split(".")[1] for e in entries if e.key.startswith("sensors.")})
@@ -483,8 +535,28 @@ def _load_rig(path: Path, doc) -> Rig:
         valves=tuple(valves), sensors=sensors, daq=dict(daq),
         filters=Filters(_values(entries, "filters")["velocity_cutoff"], _values(entries, "filters")["acceleration_cutoff"]),
         limits=Limits(lim["x_min"], lim["x_max"], lim["p_max"], lim.get("f_max"), lim["max_consecutive_late_cycles"],
-                      lim["max_stuck_cycles"]),
-        entries=tuple(entries), simulated_plant=_simulated_plant(path, entries, air, r))
+                      lim["max_stuck_cycles"], lim.get("y_min"), lim.get("y_max"), lim.get("z_min"), lim.get("z_max")),
+        entries=tuple(entries), simulated_plant=_simulated_plant(path, entries, air, r),
+        plant=_plant_name(path, r), axis_z=_axis_z(path, entries, valves))
+
+
+def _plant_name(path, r) -> str:
+    name = r.get("plant", "cylinder")
+    if not name.isidentifier() or not (Path(__file__).resolve().parent.parent / "plant" / f"{name}.py").is_file():
+        raise RecipeError(path, "rig.plant", f"expected a plant model of pneumactl/plant/, got {name!r}")
+    return name
+
+
+def _axis_z(path, entries, valves) -> "AxisZ | None":
+    if not any(e.key.startswith("axis_z.") for e in entries):
+        if any(vb.axis == "z" for vb in valves):
+            raise RecipeError(path, "[axis_z]", "missing: a valve drives axis z")
+        return None
+    z = _values(entries, "axis_z")
+    if z["rod"] >= z["bore"]:
+        raise RecipeError(path, "axis_z.rod", "expected a rod smaller than the bore")
+    return AxisZ(z["model"], CylinderGeometry(z["bore"], z["rod"], z["stroke"], z["dead_volume_a"],
+                                              z["dead_volume_b"]), z["moving_mass"], z["viscous"], z["coulomb"])
 
 
 def _simulated_plant(path, entries, air, r) -> SimulatedPlant:

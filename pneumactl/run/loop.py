@@ -23,7 +23,7 @@ from .. import __version__
 from ..control.measurement import MEAS_FIELDS, MeasurementPipeline, X_M, P_A, P_B
 from ..log import schemas
 from ..log.process_writer import ProcessLogWriter
-from ..sim.sensors import scaling_table, volts_to_si
+from ..rig.scaling import scaling_table, volts_to_si
 from .interlocks import Interlocks
 
 TIMING_FIELDS = ("t_s", "period_s", "wake_error_s", "compute_s", "late", "missed")

@@ -3,8 +3,12 @@
 The controller runs at the rig's control rate with zero-order hold; the plant is
 integrated with fixed RK4 sub-steps at the scenario's sub-step rate.  Every step
 goes through the same path a live rig does: plant truth -> sensor volts (noise,
-ADC quantisation) -> recipe scaling -> filters -> controller -> valve command
-volts -> valve saturation -> orifice area -> plant.
+ADC quantisation) -> recipe scaling -> filters -> controller -> valve commands
+-> valve saturation and dynamics -> chamber openings -> plant.
+
+The controller's law, the plant's integrator and its truth are compiled kernels passed in
+as first-class functions (`control.base.CONTROL_SIG`, `plant.base.ADVANCE_SIG`,
+`TRUTH_SIG`): the block loop below is one compiled function for every law and plant.
 
 Results come in blocks of about one second of simulated time, so a log writer
 can take them as they are made; `simulate` gathers them into arrays.
@@ -17,69 +21,72 @@ from dataclasses import dataclass, field
 from typing import Callable, Iterator
 
 import numpy as np
-from .._jit import njit
+from .._jit import njit, types
 
-from ..control.compiled import controller_step
-from ..control.measurement import MEAS_FIELDS, MeasurementPipeline, pipeline_step
+from ..control.base import CONTROL_FN
+from ..control.measurement import MeasurementPipeline, pipeline_step
 from ..control.registry import controller_spec
 from ..log import schemas
-from ..plant.cylinder import (MASS, M_SUPPLY, P_A, P_B, X, XDOT, CylinderPlant, CylinderPlantParams, advance,
-                              friction_force)
+from ..plant.base import ADVANCE_FN, TRUTH_FN, Plant, build_plant
+from ..plant.valve_set import ValveSet, actuate
 from ..rig.recipe import Rig, load_rig
 from .scenario import Scenario, check_fits_rig
-from .sensors import scaling_table, true_to_volts, volts_to_si
+from ..rig.scaling import scaling_table, true_to_volts, volts_to_si
 
-TRUTH_FIELDS = ("t_s", "x_m", "xdot_m_s", "p_a_pa", "p_b_pa", "f_friction_n", "mass_kg", "m_supply_kg")
-STICK_VELOCITY_M_S = 1e-4  # Karnopp band: below 0.1 mm/s the piston is treated as stuck
 # an offline run keeps every sample for its report: refuse one that would not fit
 SIM_MEMORY_BUDGET_BYTES = 4 * 2**30
 COMPILED_BLOCKS = True  # False: step controllers from Python (what a benchmark of other plants needs)
 
+_F8, _I8, _B = types.float64, types.int64, types.boolean
+_VEC, _MAT, _IVEC = types.float64[::1], types.float64[:, ::1], types.int64[::1]
 
-@njit(cache=True)
-def _measure(s, sources, table, normals, true_vals, volts, raw, slots, t, pipe_state, pipe_prm, dt, meas):
+
+@njit(types.void(TRUTH_FN, _VEC, _VEC, _MAT, _IVEC, _MAT, _VEC, _VEC, _VEC, _VEC, _IVEC, _F8, _VEC, _VEC, _F8, _VEC,
+                 _VEC), cache=True)
+def _measure(truth_fn, s, p, cin, sources, table, normals, true_vals, volts, raw, slots, t, pipe_state, pipe_prm,
+             dt, meas, row):
     """Plant truth -> ADC volts -> SI -> filtered measurement (what a rig gives a controller)."""
+    truth_fn(t, s, p, cin, row)
     for i in range(sources.shape[0]):
-        true_vals[i] = s[sources[i]] if sources[i] >= 0 else 0.0
+        true_vals[i] = row[sources[i]] if sources[i] >= 0 else 0.0
     true_to_volts(true_vals, table, normals, volts)
     volts_to_si(volts, table, raw)
     pipeline_step(raw, slots, t, pipe_state, pipe_prm, dt, meas)
 
 
-@njit(cache=True)
-def _actuate_and_measure(j, command, terms, area_term, ideal_valve, t, dt, n_sub, s, p, lut_u, lut_a, scratch,
-                         truth_rows, term_rows, sources, table, normals, sensor_buf, slots, pipe_state, pipe_prm,
-                         meas_rows):
-    """Record step j (controller terms, truth at t), saturate the command, open the valve,
+_STEP_ARGS = (_I8, _VEC, _I8, _B, _I8, _F8, _F8, _I8,  # j, command, area_term, ideal, n_valves.., t, dt, n_sub
+              _MAT, _MAT, _MAT, _MAT, _MAT,  # vprm, vstate, lut_u, lut_a, cin
+              _VEC, _VEC, _MAT, _MAT, _MAT, _VEC,  # s, p, scratch, truth_rows, term_rows, terms
+              _IVEC, _MAT, _MAT, _MAT, _IVEC, _VEC, _VEC, _MAT, _VEC)  # sensors, pipeline, meas_rows, scratch row
+
+
+@njit(types.void(ADVANCE_FN, TRUTH_FN, *_STEP_ARGS), cache=True)
+def _actuate_and_measure(advance, truth_fn, j, command, area_term, ideal, _unused, t, dt, n_sub, vprm, vstate, lut_u,
+                         lut_a, cin, s, p, scratch, truth_rows, term_rows, terms, sources, table, normals, sensor_buf,
+                         slots, pipe_state, pipe_prm, meas_rows, row):
+    """Record step j (controller terms, truth at t), drive the valves with the held commands,
     advance the plant over dt (zero-order hold), then take the measurement of t + dt."""
     term_rows[j, :] = terms
-    u = min(max(command[0], lut_u[0]), lut_u[-1])  # valve saturation
-    u_mean, command[1] = spool_lag(u, command[1], dt, command[2])  # command[1]: spool state, [2]: its tau
-    area = terms[area_term] if ideal_valve else np.interp(u_mean, lut_u, lut_a)
-    truth = truth_rows[j]
-    truth[0] = t
-    truth[1], truth[2], truth[3], truth[4] = s[X], s[XDOT], s[P_A], s[P_B]
-    truth[5] = friction_force(s, p, area, -area, dt / n_sub)
-    truth[6] = p[MASS]
-    truth[7] = s[M_SUPPLY]
-    advance(s, p, area, -area, dt, n_sub, scratch[0], scratch[1], scratch[2], scratch[3], scratch[4])  # A_b = -A_v, Eq. (7), ch. II
-    _measure(s, sources, table, normals[j], sensor_buf[0], sensor_buf[1], sensor_buf[2], slots, t + dt, pipe_state,
-             pipe_prm, dt, meas_rows[j + 1])
+    actuate(command, vprm, vstate, lut_u, lut_a, dt, terms[area_term] if ideal else math.nan, cin)
+    truth_fn(t, s, p, cin, truth_rows[j])
+    advance(t, s, p, cin, dt, n_sub, scratch)
+    _measure(truth_fn, s, p, cin, sources, table, normals[j], sensor_buf[0], sensor_buf[1], sensor_buf[2], slots,
+             t + dt, pipe_state, pipe_prm, dt, meas_rows[j + 1], row)
 
 
-@njit(cache=True)
-def _run_steps(j0, j1, k0, t_ctrl, kind, prm, force_prm, ref, state, lut_cu, lut_ca, terms, ref_out, command,
-               area_term, ideal_valve, dt, n_sub, s, p, lut_u, lut_a, scratch, truth_rows, term_rows, sources, table,
-               normals, sensor_buf, slots, pipe_state, pipe_prm, meas_rows):
+@njit(_F8(CONTROL_FN, ADVANCE_FN, TRUTH_FN, _I8, _I8, _I8, _F8, _VEC, _VEC, *_STEP_ARGS[1:5], _F8, _I8,
+          *_STEP_ARGS[8:]), cache=True)
+def _run_steps(law, advance, truth_fn, j0, j1, k0, t_ctrl, cprm, cstate, command, area_term, ideal, n_valves, dt,
+               n_sub, vprm, vstate, lut_u, lut_a, cin, s, p, scratch, truth_rows, term_rows, terms, sources, table,
+               normals, sensor_buf, slots, pipe_state, pipe_prm, meas_rows, row):
     """Steps j0..j1-1 of a block entirely compiled: the controller's own kernel, then the
-    plant and sensors exactly as in the per-step path.  Returns the controller's clock."""
+    valves, plant and sensors exactly as in the per-step path.  Returns the controller's clock."""
     for j in range(j0, j1):
-        command[0] = controller_step(kind, t_ctrl, dt, meas_rows[j], prm, force_prm, ref, state, lut_cu, lut_ca,
-                                     terms, ref_out)
+        law(t_ctrl, dt, meas_rows[j], cprm, cstate, terms, command)
         t_ctrl += dt
-        _actuate_and_measure(j, command, terms, area_term, ideal_valve, (k0 + j) * dt, dt, n_sub, s, p, lut_u,
-                             lut_a, scratch, truth_rows, term_rows, sources, table, normals, sensor_buf, slots,
-                             pipe_state, pipe_prm, meas_rows)
+        _actuate_and_measure(advance, truth_fn, j, command, area_term, ideal, n_valves, (k0 + j) * dt, dt, n_sub,
+                             vprm, vstate, lut_u, lut_a, cin, s, p, scratch, truth_rows, term_rows, terms, sources,
+                             table, normals, sensor_buf, slots, pipe_state, pipe_prm, meas_rows, row)
     return t_ctrl
 
 
@@ -88,7 +95,8 @@ class SimulationSetup:
     rig: Rig
     scenario: Scenario
     controller: object
-    plant: CylinderPlant
+    plant: Plant
+    valves: ValveSet
     pipeline: MeasurementPipeline
     control_dt_s: float
     n_steps: int
@@ -101,43 +109,35 @@ class SimulationSetup:
             "controller": self.controller.describe(),
             "scenario": {e.key: e.value for e in self.scenario.entries},
             "rig": {e.key: e.value for e in self.rig.entries},
-            "plant": dict(self.plant.params.__dict__),
+            "plant": {"model": self.plant.name, **self.plant.params},
             "control_dt_s": self.control_dt_s, "substeps": self.substeps,
         }
 
 
-def _initial_pressures(rig: Rig, mass_kg: float, x0: float) -> tuple[float, float]:
-    """Chamber pressures that hold the piston still at x0 against gravity: P_b at the
-    middle of supply and atmosphere, P_a from the force balance (Eq. 3, ch. II)."""
-    c, air = rig.cylinder, rig.air
-    p_b = 0.5 * (air.p_supply_pa + air.p_atm_pa)
-    f_needed = -mass_kg * rig.gravity_along_x_m_s2
-    p_a = (f_needed + p_b * c.a_b_m2 + air.p_atm_pa * c.a_r_m2) / c.a_a_m2
-    return min(max(p_a, air.p_atm_pa), air.p_supply_pa), p_b
+def plant_options(scenario: Scenario, x0_m: float) -> dict:
+    """What a scenario says of the plant it runs (start, thermodynamics, environment)."""
+    return {"x0_m": x0_m, "fixed_rod": scenario.fixed_rod, "friction": scenario.friction, **scenario.plant_options}
 
 
 def build(scenario: Scenario, rig: Rig | str | None = None, substep_rate_hz: float | None = None) -> SimulationSetup:
-    """Compose rig, plant, sensors and controller for a scenario (rig: name, path or Rig)."""
+    """Compose rig, plant, valves, sensors and controller for a scenario (rig: name, path or Rig)."""
     rig = load_rig(rig or scenario.rig) if not isinstance(rig, Rig) else rig
-    if len(rig.valves) != 1 or rig.valves[0].connection != "4-way":
-        from ..errors import UsageError
-
-        raise UsageError(f"rig {rig.name}: the single-cylinder simulation needs one 4-way valve")
     check_fits_rig(scenario, rig)
     spec = controller_spec(scenario.controller)
-    controller = spec.build(rig, scenario.controller_settings, scenario.reference)
+    controller = spec.build(rig, scenario.controller_settings, scenario.reference, scenario)
     dt = 1.0 / rig.control_rate_hz
     rate = substep_rate_hz or scenario.substep_rate_hz
     substeps = max(1, int(round(rate * dt)))
     x0 = scenario.initial_position_m
     if x0 is None:
         x0 = controller.reference_at(0.0) if hasattr(controller, "reference_at") else 0.0
-    plant = make_plant(rig, x0, substeps, fixed_rod=scenario.fixed_rod, friction=scenario.friction)
-    setup = SimulationSetup(rig, scenario, controller, plant, MeasurementPipeline(rig), dt,
+    plant = build_plant(rig, substeps, plant_options(scenario, x0))
+    valves = ValveSet(rig, plant.chambers)
+    setup = SimulationSetup(rig, scenario, controller, plant, valves, MeasurementPipeline(rig), dt,
                             int(math.floor(scenario.duration_s / dt + 0.5)), substeps)
-    setup.channels = {schemas.STATE_TOPIC: MEAS_FIELDS,
+    setup.channels = {schemas.STATE_TOPIC: setup.pipeline.fields,
                       **{topic: ("t_s", *names) for topic, names in controller.log_channels.items()},
-                      schemas.TRUTH_TOPIC: TRUTH_FIELDS}
+                      schemas.TRUTH_TOPIC: plant.truth_fields}
     return setup
 
 
@@ -152,76 +152,9 @@ def check_memory(setup: SimulationSetup, bytes_per_step: int, what: str) -> None
                          "shorten scenario.duration")
 
 
-def make_plant(rig: Rig, x0_m: float, substeps: int, fixed_rod: bool = False, friction: bool = True) -> CylinderPlant:
-    """The single-cylinder plant of a rig, at rest at x0 (also the `sim` driver's plant)."""
-    fr = rig.friction
-    use_friction = friction and fr.model != "none"
-    model = {"stribeck": 1, "stribeck-asymmetric": 2}.get(fr.model, 0)
-    params = CylinderPlantParams(
-        mass_kg=rig.load.total_mass_kg, gravity_along_x_m_s2=rig.gravity_along_x_m_s2,
-        a_a_m2=rig.cylinder.a_a_m2, a_b_m2=rig.cylinder.a_b_m2, v_mid_a_m3=rig.cylinder.v_mid_a_m3,
-        v_mid_b_m3=rig.cylinder.v_mid_b_m3, x_min_m=rig.cylinder.x_min_m, x_max_m=rig.cylinder.x_max_m,
-        p_supply_pa=rig.air.p_supply_pa, p_atm_pa=rig.air.p_atm_pa, temperature_k=rig.air.temperature_k,
-        gas_constant_j_kg_k=rig.air.gas_constant_j_kg_k, polytropic_index=rig.simulated_plant.polytropic_index or rig.air.polytropic_index,
-        discharge_coefficient=rig.valves[0].valve.discharge_coefficient,
-        heat_capacity_ratio=rig.air.heat_capacity_ratio, friction_model=model,
-        viscous_n_s_m=fr.viscous_n_s_m if use_friction else 0.0,
-        coulomb_pos_n=(fr.coulomb_n if model == 1 else fr.coulomb_pos_n) if use_friction else 0.0,
-        coulomb_neg_n=(fr.coulomb_n if model == 1 else fr.coulomb_neg_n) if use_friction else 0.0,  # model 2 as 0
-        stribeck_n=fr.stribeck_n if use_friction else 0.0, stribeck_velocity_m_s=fr.stribeck_velocity_m_s,
-        stick_velocity_m_s=STICK_VELOCITY_M_S if use_friction else 0.0,
-        stop_stiffness_n_m=rig.end_stops.stiffness_n_m, stop_damping_n_s_m=rig.end_stops.damping_n_s_m,
-        fixed_rod=fixed_rod)
-    p_a0, p_b0 = _initial_pressures(rig, params.mass_kg, 0.0 if fixed_rod else x0_m)
-    return CylinderPlant(params, x0_m, p_a0, p_b0, substeps)
-
-
-def _valve_table(valve) -> tuple[np.ndarray, np.ndarray]:
-    """A valve model's voltage -> area map on a fine grid (interpolated in the loop)."""
-    u = np.linspace(valve.min_voltage_v, valve.max_voltage_v, 4001)
-    return u, np.ascontiguousarray(np.asarray(valve.area(u), dtype=float))
-
-
-def plant_valve(rig: Rig) -> tuple[np.ndarray, np.ndarray, float]:
-    """The simulated plant's own valve: voltage grid, signed orifice area at the model's C_f, and
-    the spool time constant [s] (0: none). With [simulated_plant] valve_characteristic the area
-    comes from the measured flow (ch. II A1, Table 2-2), not from the catalogue model the
-    controller uses: A(u) = Q_meas(u) rho / Psi(P_u, P_d) at the table's test conditions
-    (Eq. 35, ch. II, solved for the area), mirrored about the null for the other direction."""
-    from ..physics.orifice import psi
-
-    binding = rig.valves[0]
-    valve = binding.valve
-    u, area = _valve_table(valve)
-    sp = rig.simulated_plant
-    if sp.valve_characteristic:
-        from ..design.valve_fit import load_flow_table
-
-        test = {e.key.split(".", 1)[1]: e.value for e in binding.valve_entries}
-        table = load_flow_table(sp.valve_characteristic, test["reference_density"])
-        order = np.argsort(table.voltage_v)
-        v_meas = table.voltage_v[order]
-        a_meas = (np.abs(table.measured_flow_m3_s[order]) * test["reference_density"]
-                  / psi(test["nominal_p_up"], test["nominal_p_down"], valve.discharge_coefficient,
-                        test["nominal_temperature"]))  # Eq. (35), ch. II, for the area
-        null = valve.null_voltage_v
-        d = np.abs(u - null)
-        area = np.sign(u - null) * np.interp(null + d, v_meas, a_meas, left=0.0, right=a_meas[-1])
-        area = np.ascontiguousarray(area)
-    tau = sp.spool_time_constant_s
-    if tau is None:
-        tau = getattr(valve, "spool_time_constant_s", 0.0)
-    return u, area, float(tau)
-
-
-@njit(cache=True)
-def spool_lag(u_cmd, u_state, dt, tau):
-    """A first-order spool (time constant tau) driven by a command held over dt: the step's mean
-    input (what the orifice sees on average) and the input at its end. tau = 0: no lag."""
-    if tau <= 0.0:
-        return u_cmd, u_cmd
-    e = math.exp(-dt / tau)
-    return u_cmd + (u_state - u_cmd) * tau / dt * (1.0 - e), u_cmd + (u_state - u_cmd) * e
+def sensor_sources(rig: Rig, plant: Plant, names) -> np.ndarray:
+    """For each sensor the truth column it reads (-1: a quantity this plant does not have, read as 0)."""
+    return np.array([plant.sensor_source(rig.sensors[nm].measures) for nm in names], dtype=np.int64)
 
 
 @dataclass
@@ -234,42 +167,43 @@ class Block:
 
 
 def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
-    rig, sc, ctrl, plant, pipe = setup.rig, setup.scenario, setup.controller, setup.plant, setup.pipeline
+    rig, sc, ctrl, plant, pipe, valves = (setup.rig, setup.scenario, setup.controller, setup.plant, setup.pipeline,
+                                          setup.valves)
     dt, n = setup.control_dt_s, setup.n_steps
     names = pipe.sensor_names
     table = scaling_table(rig, names)
-    truth_index = {"x": X, "p_a": P_A, "p_b": P_B}  # sensors of other quantities read 0 here
-    sources = [truth_index.get(rig.sensors[nm].measures, -1) for nm in names]
+    sources = sensor_sources(rig, plant, names)
     sensor_buf = np.zeros((3, len(names)))  # true values, volts, SI
     rng = np.random.default_rng(sc.seed)
-    sources = np.array(sources, dtype=np.int64)
-    lut_u, lut_a, spool_tau = plant_valve(rig)
     term_pos = {name: i for i, name in enumerate(ctrl.term_names)}
-    area_term = term_pos["a_v_m2"]
+    area_term = term_pos.get("a_v_m2", -1)
+    ideal = not sc.valve_saturation and area_term >= 0
     ctrl_topics = {topic: np.array([term_pos[f] for f in fields[1:]]) for topic, fields in setup.channels.items()
                    if topic.startswith("/controller/")}
     events = list(sc.events)
     ctrl.reset()
     pipe.reset()
+    valves.reset()
+    valves.prepare(plant.chamber_in)
     block_len = max(1, int(round(block_s / dt)))
     # one extra row: the measurement taken at the end of a block starts the next one
-    meas_rows = np.zeros((block_len + 1, len(MEAS_FIELDS)))
+    meas_rows = np.zeros((block_len + 1, len(pipe.fields)))
     term_rows = np.zeros((block_len, len(ctrl.term_names)))
-    truth_rows = np.zeros((block_len, len(TRUTH_FIELDS)))
+    truth_rows = np.zeros((block_len, len(plant.truth_fields)))
+    row = np.zeros(len(plant.truth_fields))
     base_mass = rig.load.moving_mass_kg
-    scratch = np.zeros((5, len(plant.s)))
-    s_vec, p_vec, n_sub = plant.s, plant.p, plant.substeps
-    ideal = not sc.valve_saturation
-    command = np.array([0.0, rig.valves[0].valve.null_voltage_v if hasattr(rig.valves[0].valve, "null_voltage_v")
-                        else 0.0, spool_tau])  # command, spool state (starts at the null), spool tau
+    s_vec, p_vec, n_sub, cin, scratch = plant.s, plant.p, plant.substeps, plant.chamber_in, plant.scratch
+    command = valves.safe.copy()
     noise_scale = 1.0 if sc.sensor_noise else 0.0
     normals = rng.standard_normal((block_len + 1, len(names))) * noise_scale
-    _measure(s_vec, sources, table, normals[block_len], sensor_buf[0], sensor_buf[1], sensor_buf[2], pipe.slots,
-             0.0, pipe.state, pipe.params, dt, meas_rows[0])
+    _measure(plant.truth_kernel, s_vec, p_vec, cin, sources, table, normals[block_len], sensor_buf[0], sensor_buf[1],
+             sensor_buf[2], pipe.slots, 0.0, pipe.state, pipe.params, dt, meas_rows[0], row)
+    step_args = (valves.params, valves.state, valves.lut_u, valves.lut_a, cin, s_vec, p_vec, scratch, truth_rows,
+                 term_rows, ctrl.terms, sources, table)
     k = 0
     while k < n:
         m = min(block_len, n - k)
-        normals = rng.standard_normal((m, len(names))) * noise_scale
+        normals = np.ascontiguousarray(rng.standard_normal((m, len(names))) * noise_scale)
         block_events = []
         compiled = getattr(ctrl, "compiled", None) if COMPILED_BLOCKS else None
         j = 0
@@ -285,15 +219,16 @@ def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
             if events:
                 stop = min(m, max(j + 1, int(math.ceil(events[0].t_s / dt - 1e-9)) - k))
             if compiled is not None:
-                ctrl.t_s = _run_steps(j, stop, k, ctrl.t_s, *compiled, command, area_term, ideal, dt, n_sub, s_vec,
-                                      p_vec, lut_u, lut_a, scratch, truth_rows, term_rows, sources, table, normals,
-                                      sensor_buf, pipe.slots, pipe.state, pipe.params, meas_rows)
+                kernel, cprm, cstate = compiled
+                ctrl.t_s = _run_steps(kernel, plant.advance_kernel, plant.truth_kernel, j, stop, k, ctrl.t_s, cprm,
+                                      cstate, command, area_term, ideal, len(command), dt, n_sub, *step_args, normals,
+                                      sensor_buf, pipe.slots, pipe.state, pipe.params, meas_rows, row)
             else:  # a controller without a compiled kernel: step by step from Python
                 for jj in range(j, stop):
-                    command[0] = np.asarray(ctrl.step(meas_rows[jj], dt), dtype=float).ravel()[0]
-                    _actuate_and_measure(jj, command, ctrl.terms, area_term, ideal, (k + jj) * dt, dt, n_sub, s_vec,
-                                         p_vec, lut_u, lut_a, scratch, truth_rows, term_rows, sources, table, normals,
-                                         sensor_buf, pipe.slots, pipe.state, pipe.params, meas_rows)
+                    command[:] = np.asarray(ctrl.step(meas_rows[jj], dt), dtype=float).ravel()
+                    _actuate_and_measure(plant.advance_kernel, plant.truth_kernel, jj, command, area_term, ideal,
+                                         len(command), (k + jj) * dt, dt, n_sub, *step_args, normals, sensor_buf,
+                                         pipe.slots, pipe.state, pipe.params, meas_rows, row)
             j = stop
         rows = {schemas.STATE_TOPIC: meas_rows[:m].copy(), schemas.TRUTH_TOPIC: truth_rows[:m].copy()}
         t_col = meas_rows[:m, :1]
@@ -338,7 +273,7 @@ def simulate(setup: SimulationSetup, on_block: Callable[[Block], None] | None = 
             fault = f"the plant left its physical range near t = {done:.3f} s (the model failed: {exc})"
             block = Block({}, [(done, schemas.ERROR, fault)], 0)
         else:
-            found = plant_range_fault(setup.rig, block.rows[schemas.TRUTH_TOPIC])
+            found = plant_range_fault(setup, block.rows[schemas.TRUTH_TOPIC])
             if found is not None:  # keep the block up to the first sample outside the range
                 i, fault = found
                 block = Block({t: r[:i + 1] for t, r in block.rows.items()},
@@ -355,27 +290,7 @@ def simulate(setup: SimulationSetup, on_block: Callable[[Block], None] | None = 
     return SimResult(setup, setup.channels, data, events, fault, samples)
 
 
-# how far past its end stops a piston may be pushed (the stops are springs) before the
-# simulated plant is outside what it models
-END_STOP_PENETRATION_M = 2e-3
-
-
-def plant_range_fault(rig: Rig, truth: np.ndarray) -> tuple[int, str] | None:
-    """The first true state outside the plant's physical range (beyond the stroke and its
-    stops, a chamber pressure not above zero, anything not finite), or None."""
-    x, p_a, p_b = truth[:, TRUTH_FIELDS.index("x_m")], truth[:, TRUTH_FIELDS.index("p_a_pa")], \
-        truth[:, TRUTH_FIELDS.index("p_b_pa")]
-    half = rig.cylinder.stroke_m / 2.0 + END_STOP_PENETRATION_M
-    bad = ~np.isfinite(truth).all(axis=1) | (np.abs(x) > half) | ~(p_a > 0.0) | ~(p_b > 0.0)
-    hits = np.flatnonzero(bad)
-    if hits.size == 0:
-        return None
-    i = int(hits[0])
-    t = truth[i, 0]
-    if not np.isfinite(truth[i]).all():
-        why = "a state of the plant is not finite"
-    elif abs(x[i]) > half:
-        why = f"x = {x[i] * 1e3:.1f} mm, beyond the stroke of +-{rig.cylinder.stroke_m / 2 * 1e3:g} mm and its end stops"
-    else:
-        why = f"a chamber pressure fell to {min(p_a[i], p_b[i]):.3g} Pa (absolute)"
-    return i, f"the plant left its physical range at t = {t:.3f} s: {why}"
+def plant_range_fault(setup: SimulationSetup, truth: np.ndarray) -> tuple[int, str] | None:
+    """The first true state outside the plant's physical range (beyond its stroke and stops, a
+    chamber pressure not above zero, anything not finite), or None."""
+    return setup.plant.range_check(truth) if setup.plant.range_check is not None else None

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..errors import RecipeError, UsageError
 from ..rig.recipe import _resolve, _values, list_names
-from ..rig.schema import B, C, Entry, I, N, Q, S, Section, non_negative, read_recipe, read_toml, within
+from ..rig.schema import B, C, Entry, I, N, Q, S, Section, non_negative, positive, read_recipe, read_toml, within
 
 _BASE = {
     "scenario": Section((
@@ -24,8 +24,30 @@ _BASE = {
         B("fixed_rod"), B("sensor_noise"), B("friction"), B("valve_saturation"),
         within("substep_rate", "frequency", 1.0, 1e6, "1 Hz ... 1 MHz"),
         Q("initial_position", "length", required=False),
+        # the plant's own air, separate from what a controller assumes (a model mismatch on purpose)
+        N("polytropic_index", required=False, check=lambda v: 1.0 <= v <= 1.4, check_text="a 1 ... 1.4"),
     )),
     "event": Section((non_negative("t", "time"), non_negative("payload_mass", "mass")), required=False, many="array"),
+    "initial": Section((  # a start other than at rest holding itself (all optional)
+        Q("x", "length", required=False), Q("y", "length", required=False), Q("z", "length", required=False),
+        Q("xdot", "velocity", required=False),
+        within("p_a", "pressure", 1e3, 1e8, "1 kPa ... 1000 bar", required=False),
+        within("p_b", "pressure", 1e3, 1e8, "1 kPa ... 1000 bar", required=False),
+    ), required=False),
+    "environment": Section((  # a wall the rod meets (ch. III), free space before it
+        Q("wall_position", "length"), within("wall_stiffness", "stiffness", 1e3, 1e6, "1e3 ... 1e6 N/m"),
+        non_negative("wall_damping", "damping"),
+    ), required=False),
+    "hand": Section((  # an operator's hand on a 2-DOF rig's end effector: a spring-damper to a scripted path
+        positive("stiffness", "stiffness"), non_negative("damping", "damping"),
+    ), required=False),
+    "hand_point": Section((non_negative("t", "time"), Q("x", "length"), Q("z", "length")), required=False,
+                          many="array"),
+    "command": Section((  # the open-loop controller's schedule, per valve ("*": every valve)
+        S("valve"), non_negative("t", "time"),
+        N("opening", required=False, check=lambda v: -1.0 <= v <= 1.0, check_text="a -1 ... 1"),
+        Q("volts", "voltage", required=False), B("ramp", required=False),
+    ), required=False, many="array"),
 }
 
 
@@ -56,6 +78,8 @@ class Scenario:
     path: str
     text: str  # the recipe as used, after overrides (attached to the log)
     entries: tuple[Entry, ...] = field(repr=False, default=())
+    plant_options: dict = field(default_factory=dict)  # initial state, environment, hand, plant air
+    commands: tuple[dict, ...] = ()  # [[command]] tables, in time order
 
 
 def _parse_value(text: str):
@@ -120,22 +144,64 @@ def _scenario(path: Path, doc) -> Scenario:
     spec = CONTROLLERS[controller]
     schema = dict(_BASE)
     schema["controller"] = spec.settings
+    if spec.reference_quantity is None:  # open loop: nothing to track
+        schema["reference"] = Section(schema["reference"].fields, required=False,
+                                      dimension_map=schema["reference"].dimension_map)
     entries, _ = read_recipe(path, schema, doc)
     sc, ref, plant = _values(entries, "scenario"), _values(entries, "reference"), _values(entries, "plant")
-    if ref["quantity"] != spec.reference_quantity:
+    if spec.reference_quantity is not None and ref["quantity"] != spec.reference_quantity:
         raise RecipeError(path, "reference.quantity", f"controller {controller} tracks a {spec.reference_quantity}")
-    if ref["kind"] != "constant" and ref["frequency"] <= 0:
+    if ref and ref["kind"] != "constant" and ref["frequency"] <= 0:
         raise RecipeError(path, "reference.frequency", f"a {ref['kind']} reference needs a positive frequency")
     n_events = sum(1 for e in entries if e.key.startswith("event[") and e.key.endswith("].t"))
     events = tuple(sorted((PayloadChange(v["t"], v["payload_mass"])
                            for v in (_values(entries, f"event[{i}]") for i in range(n_events))), key=lambda e: e.t_s))
+    commands = _commands(path, entries)
+    if spec.reference_quantity is None and not commands:
+        raise RecipeError(path, "[[command]]", f"missing: the {controller} controller plays the [[command]] tables")
     return Scenario(
         name=sc["name"], title=sc["title"], source=sc["source"], controller=controller, rig=sc["rig"],
         duration_s=sc["duration"], seed=sc["seed"], reference=ref, controller_settings=_values(entries, "controller"),
         fixed_rod=plant["fixed_rod"], sensor_noise=plant["sensor_noise"], friction=plant["friction"],
         valve_saturation=plant["valve_saturation"], substep_rate_hz=plant["substep_rate"],
         initial_position_m=plant.get("initial_position"), events=events, path=str(path),
-        text=tomlkit.dumps(doc), entries=tuple(entries))
+        text=tomlkit.dumps(doc), entries=tuple(entries), plant_options=_plant_options(path, entries, plant),
+        commands=commands)
+
+
+def _commands(path, entries) -> tuple[dict, ...]:
+    n = sum(1 for e in entries if e.key.startswith("command[") and e.key.endswith("].valve"))
+    out = []
+    for i in range(n):
+        c = _values(entries, f"command[{i}]")
+        if ("opening" in c) == ("volts" in c):
+            raise RecipeError(path, f"command[{i}]", "expected one of opening (-1 ... 1) or volts")
+        out.append({"valve": c["valve"], "t_s": c["t"], "opening": c.get("opening"), "volts": c.get("volts"),
+                    "ramp": bool(c.get("ramp", False))})
+    return tuple(sorted(out, key=lambda c: c["t_s"]))
+
+
+def _plant_options(path, entries, plant: dict) -> dict:
+    """What the scenario says of the plant beyond the rig: its air, start, wall and hand."""
+    opts: dict = {}
+    if plant.get("polytropic_index") is not None:
+        opts["polytropic_index"] = plant["polytropic_index"]
+    init = _values(entries, "initial")
+    for key, name in (("x", "x0_m"), ("y", "y0_m"), ("z", "z0_m"), ("xdot", "xdot0_m_s"), ("p_a", "p_a0_pa"),
+                      ("p_b", "p_b0_pa")):
+        if key in init:
+            opts[name] = init[key]
+    env = _values(entries, "environment")
+    if env:
+        opts["wall"] = (env["wall_position"], env["wall_stiffness"], env["wall_damping"])
+    hand = _values(entries, "hand")
+    n = sum(1 for e in entries if e.key.startswith("hand_point[") and e.key.endswith("].t"))
+    points = sorted((_values(entries, f"hand_point[{i}]") for i in range(n)), key=lambda v: v["t"])
+    if hand:
+        if not points:
+            raise RecipeError(path, "[[hand_point]]", "missing: the hand follows a path of [[hand_point]] tables")
+        opts["hand"] = (hand["stiffness"], hand["damping"], tuple((v["t"], v["x"], v["z"]) for v in points))
+    return opts
 
 
 def check_fits_rig(sc: Scenario, rig) -> None:
@@ -144,6 +210,8 @@ def check_fits_rig(sc: Scenario, rig) -> None:
     from ..errors import UsageError
 
     ref, lim = sc.reference, rig.limits
+    if not ref:  # open loop: only its start must be inside the travel
+        ref = {"quantity": "position", "kind": "constant", "offset": sc.initial_position_m or 0.0, "amplitude": 0.0}
     reach = abs(ref["amplitude"]) if ref["kind"] != "constant" else 0.0
     low, high = ref["offset"] - reach, ref["offset"] + reach
     if ref["quantity"] == "position":

@@ -1,4 +1,4 @@
-"""The simulated rig's sensors: true plant values -> volts, as the hardware gives them.
+"""Sensor scaling of a rig recipe: SI <-> volts, and what an ADC makes of a voltage.
 
 Each sensor maps its quantity to volts through the recipe's linear scaling, adds
 Gaussian noise of the recipe's rms, is clipped to the ADC input range and

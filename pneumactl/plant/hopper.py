@@ -1,0 +1,152 @@
+"""The pneumatic hopping robot of ch. IV (§4-6): a cylinder housing (mass M, position x, up)
+riding on the air springs of its two chambers above a piston, rod and foot (mass m, position
+y, y = 0 on the ground), with seal friction b between them.
+
+    M x'' =  P_a A_a - P_b A_b - P_atm A_r - M g - b (x' - y')            Eq. (60), ch. IV (Eq. 36 with b)
+    m y'' = -P_a A_a + P_b A_b + P_atm A_r + F_ground - m g - b (y' - x')  Eq. (61), ch. IV
+    F_ground = -k_ground y - b_ground y'   while y < 0                      Eq. (62), ch. IV
+    P_a' = n R T / V_a (m_a' - P_a V_a' / (R T)),  P_b' likewise             Eq. (41)-(42), ch. IV
+
+with n the plant's polytropic index (n = gamma: the adiabatic Eq. 41-42). The chamber volumes
+follow the relative position r = x - y (V_a = V_mida + A_a r, V_b = V_midb - A_b r, Eq. 10-11
+on r: in flight the housing moves against the foot, not against the ground), and the piston
+meets the end caps at r = +-stroke/2 (stiff one-sided springs). The ground can push, never
+pull: F_ground is cut at zero when the foot leaves it faster than it springs back.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import njit
+from .base import (ADVANCE_SIG, N_AIR, P_ATM, R_GAS, POLY, TEMP, TRUTH_SIG, V_MIN, Plant, air_block, chamber_flow,
+                   range_fault_from, rk4_stage, rk4_update, stop_force, supply_draw)
+from .cylinder import END_STOP_PENETRATION_M, plant_polytropic_index
+
+X, XDOT, Y, YDOT, P_A, P_B, M_SUPPLY = range(7)
+N_STATE = 7
+(M_HOUSING, M_FOOT, G, A_A, A_B, V_MID_A, V_MID_B, R_MIN, R_MAX, B_SEAL, K_GROUND, B_GROUND, STOP_K, STOP_B,
+ F_EXTERNAL, N_PARAM) = range(N_AIR, N_AIR + 16)
+
+TRUTH_FIELDS = ("t_s", "x_m", "y_m", "xdot_m_s", "ydot_m_s", "p_a_pa", "p_b_pa", "f_ground_n", "m_supply_kg")
+GROUND_PENETRATION_M = 5e-3  # deeper than this into the ground, the plant is outside what it models
+
+
+@njit(cache=True, fastmath=True)
+def ground_force(y, ydot, p):
+    """Eq. (62), ch. IV: a stiff spring-damper below y = 0 that can only push."""
+    if y >= 0.0:
+        return 0.0
+    return max(-p[K_GROUND] * y - p[B_GROUND] * ydot, 0.0)
+
+
+@njit(cache=True, fastmath=True)
+def _derivatives(s, p, cin, out):
+    r, rdot = s[X] - s[Y], s[XDOT] - s[YDOT]
+    pa, pb = s[P_A], s[P_B]
+    va = max(p[V_MID_A] + p[A_A] * r, p[V_MIN])  # Eq. (10), ch. IV on the relative position
+    vb = max(p[V_MID_B] - p[A_B] * r, p[V_MIN])  # Eq. (11), ch. IV
+    f_p = pa * p[A_A] - pb * p[A_B] - p[P_ATM] * (p[A_A] - p[A_B])  # the air springs' push on the housing
+    f_stop = stop_force(r, rdot, p[R_MIN], p[R_MAX], p[STOP_K], p[STOP_B])
+    f_seal = p[B_SEAL] * rdot
+    out[X] = s[XDOT]
+    out[Y] = s[YDOT]
+    out[XDOT] = (f_p - p[M_HOUSING] * p[G] - f_seal + f_stop + p[F_EXTERNAL]) / p[M_HOUSING]  # Eq. (60), ch. IV
+    out[YDOT] = (-f_p + ground_force(s[Y], s[YDOT], p) - p[M_FOOT] * p[G] + f_seal - f_stop) / p[M_FOOT]  # Eq. (61)
+    mdot_a = chamber_flow(cin, 0, pa, p)
+    mdot_b = chamber_flow(cin, 1, pb, p)
+    r_t = p[POLY] * p[R_GAS] * p[TEMP]
+    out[P_A] = r_t / va * mdot_a - p[POLY] * pa * p[A_A] * rdot / va  # Eq. (41), ch. IV (V_a' = A_a r')
+    out[P_B] = r_t / vb * mdot_b + p[POLY] * pb * p[A_B] * rdot / vb  # Eq. (42), ch. IV (V_b' = -A_b r')
+    out[M_SUPPLY] = supply_draw(mdot_a, cin, 0) + supply_draw(mdot_b, cin, 1)
+
+
+@njit(ADVANCE_SIG, cache=True, fastmath=True)
+def advance(t, s, p, cin, dt, n_sub, scratch):
+    """RK4 over dt in n_sub steps, valve openings held."""
+    h = dt / n_sub
+    k1, k2, k3, k4, tmp = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4]
+    for _ in range(n_sub):
+        _derivatives(s, p, cin, k1)
+        rk4_stage(s, k1, 0.5 * h, tmp)
+        _derivatives(tmp, p, cin, k2)
+        rk4_stage(s, k2, 0.5 * h, tmp)
+        _derivatives(tmp, p, cin, k3)
+        rk4_stage(s, k3, h, tmp)
+        _derivatives(tmp, p, cin, k4)
+        rk4_update(s, k1, k2, k3, k4, h)
+        s[P_A] = max(s[P_A], 1.0)
+        s[P_B] = max(s[P_B], 1.0)
+
+
+@njit(TRUTH_SIG, cache=True)
+def truth(t, s, p, cin, out):
+    out[0] = t
+    out[1], out[2], out[3], out[4] = s[X], s[Y], s[XDOT], s[YDOT]
+    out[5], out[6] = s[P_A], s[P_B]
+    out[7] = ground_force(s[Y], s[YDOT], p)
+    out[8] = s[M_SUPPLY]
+
+
+def equilibrium_pressures(rig, p_a0_pa=None, p_b0_pa=None) -> tuple[float, float]:
+    """P_a0, P_b0 that hold the housing still at x = 0 on its foot: Eq. (8), ch. IV,
+    P_a0 A_a - P_b0 A_b - P_atm A_r - M g = 0, from whichever is given (neither: P_b0 = P_atm)."""
+    c, atm = rig.cylinder, rig.air.p_atm_pa
+    mg = rig.load.total_mass_kg * rig.gravity_m_s2
+    if p_a0_pa is None:
+        p_b0_pa = atm if p_b0_pa is None else p_b0_pa
+        return (p_b0_pa * c.a_b_m2 + atm * c.a_r_m2 + mg) / c.a_a_m2, p_b0_pa  # Eq. (8), ch. IV
+    return p_a0_pa, (p_a0_pa * c.a_a_m2 - atm * c.a_r_m2 - mg) / c.a_b_m2  # Eq. (8), ch. IV
+
+
+def parameters(rig, polytropic_index: float, friction: bool = True) -> np.ndarray:
+    from ..errors import UsageError
+
+    if rig.ground is None or rig.load.foot_mass_kg is None:
+        raise UsageError(f"rig {rig.name}: the hopper plant needs [ground] and load.foot_mass")
+    c = rig.cylinder
+    p = np.zeros(N_PARAM)
+    p[:N_AIR] = air_block(rig, polytropic_index)
+    p[M_HOUSING], p[M_FOOT], p[G] = rig.load.total_mass_kg, rig.load.foot_mass_kg, rig.gravity_m_s2
+    p[A_A], p[A_B], p[V_MID_A], p[V_MID_B] = c.a_a_m2, c.a_b_m2, c.v_mid_a_m3, c.v_mid_b_m3
+    p[R_MIN], p[R_MAX] = c.x_min_m, c.x_max_m
+    p[B_SEAL] = rig.friction.viscous_n_s_m if friction and rig.friction.model != "none" else 0.0  # ch. IV §5: b
+    p[K_GROUND], p[B_GROUND] = rig.ground.stiffness_n_m, rig.ground.damping_n_s_m  # Eq. (62), ch. IV
+    p[STOP_K], p[STOP_B] = rig.end_stops.stiffness_n_m, rig.end_stops.damping_n_s_m
+    return p
+
+
+def build(rig, substeps: int, options: dict) -> Plant:
+    """At rest on its foot (housing at x = 0, foot pressed into the ground by the weight), or
+    raised to the scenario's initial x and y (a drop: y > 0 is the foot's height)."""
+    p = parameters(rig, plant_polytropic_index(rig, options), options.get("friction", True))
+    p_a0, p_b0 = equilibrium_pressures(rig, options.get("p_a0_pa"), options.get("p_b0_pa"))
+    settle = -(p[M_HOUSING] + p[M_FOOT]) * p[G] / p[K_GROUND]  # the ground spring under the whole weight
+    y0 = float(options["y0_m"]) if "y0_m" in options else settle
+    x0 = float(options["x0_m"]) if "x0_m" in options else max(y0, 0.0)  # raised: the housing over its foot
+    s = np.zeros(N_STATE)
+    s[X], s[XDOT], s[Y], s[P_A], s[P_B] = x0, float(options.get("xdot0_m_s", 0.0)), y0, p_a0, p_b0
+    half = rig.cylinder.stroke_m / 2.0 + END_STOP_PENETRATION_M
+    checks = [("p_a_pa", 0.0, math.inf, lambda v: f"a chamber pressure fell to {v:.3g} Pa (absolute)"),
+              ("p_b_pa", 0.0, math.inf, lambda v: f"a chamber pressure fell to {v:.3g} Pa (absolute)"),
+              ("y_m", -GROUND_PENETRATION_M, math.inf, lambda v: f"the foot is {-v * 1e3:.1f} mm into the ground")]
+    plant = Plant("hopper", s, p, advance, truth, TRUTH_FIELDS, ("a", "b"), int(substeps),
+                  params={"polytropic_index": p[POLY], "p_a0_pa": p_a0, "p_b0_pa": p_b0},
+                  mass_index=M_HOUSING, force_index=F_EXTERNAL)
+    base = range_fault_from(TRUTH_FIELDS, checks)
+    xi, yi = TRUTH_FIELDS.index("x_m"), TRUTH_FIELDS.index("y_m")
+
+    def check(rows):
+        found = base(rows)
+        r = rows[:, xi] - rows[:, yi]
+        beyond = np.flatnonzero(np.abs(r) > half)
+        if beyond.size and (found is None or beyond[0] < found[0]):
+            i = int(beyond[0])
+            return i, (f"the plant left its physical range at t = {rows[i, 0]:.3f} s: the piston is "
+                       f"{r[i] * 1e3:.1f} mm from mid-stroke, beyond the stroke and its end stops")
+        return found
+
+    plant.range_check = check
+    return plant
