@@ -92,9 +92,12 @@ def truth(t, s, p, cin, out):
 
 def equilibrium_pressures(rig, p_a0_pa=None, p_b0_pa=None) -> tuple[float, float]:
     """P_a0, P_b0 that hold the housing still at x = 0 on its foot: Eq. (8), ch. IV,
-    P_a0 A_a - P_b0 A_b - P_atm A_r - M g = 0, from whichever is given (neither: P_b0 = P_atm)."""
+    P_a0 A_a - P_b0 A_b - P_atm A_r - M g = 0, from whichever is given (neither: P_b0 = P_atm;
+    both: as given)."""
     c, atm = rig.cylinder, rig.air.p_atm_pa
     mg = rig.load.total_mass_kg * rig.gravity_m_s2
+    if p_a0_pa is not None and p_b0_pa is not None:  # both given: as charged (not in balance on the foot)
+        return p_a0_pa, p_b0_pa
     if p_a0_pa is None:
         p_b0_pa = atm if p_b0_pa is None else p_b0_pa
         return (p_b0_pa * c.a_b_m2 + atm * c.a_r_m2 + mg) / c.a_a_m2, p_b0_pa  # Eq. (8), ch. IV
@@ -126,8 +129,15 @@ def build(rig, substeps: int, options: dict) -> Plant:
     settle = -(p[M_HOUSING] + p[M_FOOT]) * p[G] / p[K_GROUND]  # the ground spring under the whole weight
     y0 = float(options["y0_m"]) if "y0_m" in options else settle
     x0 = float(options["x0_m"]) if "x0_m" in options else max(y0, 0.0)  # raised: the housing over its foot
+    # displaced from its equilibrium over the foot, the sealed chambers are compressed along
+    # P V^n = const from (P_a0, V_mida), (P_b0, V_midb): Eq. (6)-(7), ch. IV
+    r0 = x0 - max(y0, 0.0) if y0 > 0.0 else x0
+    c, n = rig.cylinder, p[POLY]
+    p_a = p_a0 * (c.v_mid_a_m3 / (c.v_mid_a_m3 + c.a_a_m2 * r0)) ** n  # Eq. (6), ch. IV
+    p_b = p_b0 * (c.v_mid_b_m3 / (c.v_mid_b_m3 - c.a_b_m2 * r0)) ** n  # Eq. (7), ch. IV
     s = np.zeros(N_STATE)
-    s[X], s[XDOT], s[Y], s[P_A], s[P_B] = x0, float(options.get("xdot0_m_s", 0.0)), y0, p_a0, p_b0
+    s[X], s[XDOT], s[Y], s[P_A], s[P_B] = x0, float(options.get("xdot0_m_s", 0.0)), y0, p_a, p_b
+    s[YDOT] = float(options.get("ydot0_m_s", 0.0))
     half = rig.cylinder.stroke_m / 2.0 + END_STOP_PENETRATION_M
     checks = [("p_a_pa", 0.0, math.inf, lambda v: f"a chamber pressure fell to {v:.3g} Pa (absolute)"),
               ("p_b_pa", 0.0, math.inf, lambda v: f"a chamber pressure fell to {v:.3g} Pa (absolute)"),

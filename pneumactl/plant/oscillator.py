@@ -10,7 +10,7 @@ energy of Eq. (73).
 
 from __future__ import annotations
 
-from .cylinder import build as build_cylinder
+from .cylinder import build as build_cylinder, plant_polytropic_index
 
 
 def rest_pressures(rig, p_a0_pa: float | None, p_b0_pa: float | None) -> tuple[float, float]:
@@ -27,5 +27,13 @@ def rest_pressures(rig, p_a0_pa: float | None, p_b0_pa: float | None) -> tuple[f
 
 
 def build(rig, substeps: int, options: dict):
+    """At mid-stroke in balance, or released at options["x0_m"] with the chambers sealed on the way
+    there: P V^n = const from (P_a0, V_mida), (P_b0, V_midb), Eq. (6)-(7), ch. IV."""
     p_a0, p_b0 = rest_pressures(rig, options.get("p_a0_pa"), options.get("p_b0_pa"))
-    return build_cylinder(rig, substeps, {**options, "p_a0_pa": p_a0, "p_b0_pa": p_b0}, name="oscillator")
+    c, x0 = rig.cylinder, float(options.get("x0_m", 0.0))
+    n = plant_polytropic_index(rig, options)
+    p_a = p_a0 * (c.v_mid_a_m3 / (c.v_mid_a_m3 + c.a_a_m2 * x0)) ** n  # Eq. (6), ch. IV
+    p_b = p_b0 * (c.v_mid_b_m3 / (c.v_mid_b_m3 - c.a_b_m2 * x0)) ** n  # Eq. (7), ch. IV
+    plant = build_cylinder(rig, substeps, {**options, "p_a0_pa": p_a, "p_b0_pa": p_b}, name="oscillator")
+    plant.params.update(p_a0_pa=p_a0, p_b0_pa=p_b0)
+    return plant

@@ -136,6 +136,7 @@ class ValveSet:
         self.lut_u = np.zeros((n, LUT_POINTS))
         self.lut_a = np.zeros((n, LUT_POINTS))
         self.safe = np.array([vb.safe_command for vb in rig.valves])
+        self.null = np.array([0.0 if vb.is_solenoid else vb.valve.null_voltage_v for vb in rig.valves])
         self.chamber_setup = np.zeros((len(chambers), 5))  # LAW, COEF, ISO_B, ISO_M per chamber
         sp = rig.simulated_plant
         for i, vb in enumerate(rig.valves):
@@ -172,11 +173,14 @@ class ValveSet:
                     self.chamber_setup[c, :4] = law
         self.reset()
 
-    def reset(self) -> None:
-        """Every valve at its safe command: a spool at the closed voltage, a solenoid in its safe state."""
+    def reset(self, closed: bool = False) -> None:
+        """Every valve at its safe command (a spool at the safe voltage, a solenoid in its safe
+        state: a rig before a run), or ``closed`` (spools at their null, solenoids sealed: a plant
+        at rest holding the pressures it starts with, as an offline scenario begins)."""
+        start = np.where(self.params[:, KIND] == KIND_SOLENOID, 0.0, self.null) if closed else self.safe
         self.state[:] = 0.0
-        self.state[:, V_POS] = self.safe
-        self.state[:, V_RATE] = np.where(self.params[:, KIND] == KIND_SOLENOID, self.safe, 0.0)
+        self.state[:, V_POS] = start
+        self.state[:, V_RATE] = np.where(self.params[:, KIND] == KIND_SOLENOID, start, 0.0)
 
     def prepare(self, cin: np.ndarray) -> None:
         """Write each chamber's flow law into the plant's chamber_in rows."""

@@ -183,7 +183,7 @@ def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
     events = list(sc.events)
     ctrl.reset()
     pipe.reset()
-    valves.reset()
+    valves.reset(closed=True)  # the plant starts at rest with its chambers closed
     valves.prepare(plant.chamber_in)
     block_len = max(1, int(round(block_s / dt)))
     # one extra row: the measurement taken at the end of a block starts the next one
@@ -193,7 +193,7 @@ def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
     row = np.zeros(len(plant.truth_fields))
     base_mass = rig.load.moving_mass_kg
     s_vec, p_vec, n_sub, cin, scratch = plant.s, plant.p, plant.substeps, plant.chamber_in, plant.scratch
-    command = valves.safe.copy()
+    command = valves.state[:, 0].copy()  # (replaced by the controller's first command)
     noise_scale = 1.0 if sc.sensor_noise else 0.0
     normals = rng.standard_normal((block_len + 1, len(names))) * noise_scale
     _measure(plant.truth_kernel, s_vec, p_vec, cin, sources, table, normals[block_len], sensor_buf[0], sensor_buf[1],

@@ -30,7 +30,7 @@ _BASE = {
     "event": Section((non_negative("t", "time"), non_negative("payload_mass", "mass")), required=False, many="array"),
     "initial": Section((  # a start other than at rest holding itself (all optional)
         Q("x", "length", required=False), Q("y", "length", required=False), Q("z", "length", required=False),
-        Q("xdot", "velocity", required=False),
+        Q("xdot", "velocity", required=False), Q("ydot", "velocity", required=False),
         within("p_a", "pressure", 1e3, 1e8, "1 kPa ... 1000 bar", required=False),
         within("p_b", "pressure", 1e3, 1e8, "1 kPa ... 1000 bar", required=False),
     ), required=False),
@@ -187,7 +187,7 @@ def _plant_options(path, entries, plant: dict) -> dict:
     if plant.get("polytropic_index") is not None:
         opts["polytropic_index"] = plant["polytropic_index"]
     init = _values(entries, "initial")
-    for key, name in (("x", "x0_m"), ("y", "y0_m"), ("z", "z0_m"), ("xdot", "xdot0_m_s"), ("p_a", "p_a0_pa"),
+    for key, name in (("x", "x0_m"), ("y", "y0_m"), ("z", "z0_m"), ("xdot", "xdot0_m_s"), ("ydot", "ydot0_m_s"), ("p_a", "p_a0_pa"),
                       ("p_b", "p_b0_pa")):
         if key in init:
             opts[name] = init[key]

@@ -1,0 +1,233 @@
+"""The plants of issue 8 checked against physics and the paper's relations, not against their
+own numbers: energy of lossless runs (Eq. 3 and 73, ch. IV), the small-amplitude period of
+Eq. (13), ch. IV, ballistic flight, a force held against a wall, a spool's time constant and a
+solenoid's mass balance."""
+
+import math
+
+import numpy as np
+import pytest
+
+from pneumactl.physics.energy import Oscillator, chamber_potential_energy, stiffness
+from pneumactl.plant.base import OPENING, POLY, build_plant
+from pneumactl.plant.valve_set import V_POS, ValveSet
+from pneumactl.rig.recipe import load_rig
+from pneumactl.sim.engine import build, simulate
+from pneumactl.sim.scenario import load_scenario
+
+
+def _sealed(rig, substeps, options):
+    plant = build_plant(rig, substeps, options)
+    ValveSet(rig, plant.chambers).prepare(plant.chamber_in)  # flow laws set, every opening 0
+    return plant
+
+
+def _integrate(plant, seconds, dt=1e-3):
+    rows = []
+    for k in range(int(round(seconds / dt)) + 1):
+        rows.append(plant.truth(k * dt).copy())
+        plant.advance(k * dt, dt)
+    return np.array(rows)
+
+
+def _columns(plant, rows, *names):
+    return [rows[:, plant.truth_fields.index(n)] for n in names]
+
+
+def hopper_energy(rig, plant, rows):
+    """Eq. (3), ch. IV on the relative position r = x - y (the chambers follow the piston), plus
+    what the foot adds: its kinetic energy, m g y and the ground spring of Eq. (62)."""
+    c, g, gamma, p_atm = rig.cylinder, rig.gravity_m_s2, plant.p[POLY], rig.air.p_atm_pa
+    big_m, m, k_g = rig.load.total_mass_kg, rig.load.foot_mass_kg, rig.ground.stiffness_n_m
+    x, y, xd, yd, pa, pb = _columns(plant, rows, "x_m", "y_m", "xdot_m_s", "ydot_m_s", "p_a_pa", "p_b_pa")
+    r = x - y
+    eq3 = (0.5 * big_m * xd**2 + chamber_potential_energy(pa, c.v_mid_a_m3 + c.a_a_m2 * r, p_atm, gamma)
+           + chamber_potential_energy(pb, c.v_mid_b_m3 - c.a_b_m2 * r, p_atm, gamma) + p_atm * c.a_r_m2 * r
+           + big_m * g * x)  # Eq. (3), ch. IV
+    return eq3 + 0.5 * m * yd**2 + m * g * y + np.where(y < 0.0, 0.5 * k_g * y**2, 0.0)
+
+
+def test_sealed_frictionless_hopper_on_its_foot_conserves_eq3_energy_and_oscillates_at_eq13():
+    rig = load_rig("bimba-hopper", ["ground.damping_n_s_m=0"])  # lossless: no ground damping ...
+    plant = _sealed(rig, 20, {"friction": False, "x0_m": 1e-3})  # ... no seal friction (b = 0), 1 mm off
+    rows = _integrate(plant, 10.0)
+    e = hopper_energy(rig, plant, rows)
+    assert np.max(np.abs(e - e[0])) <= 1e-6 * abs(e[0])
+    (x,) = _columns(plant, rows, "x_m")
+    assert np.ptp(x) == pytest.approx(2e-3, rel=0.05)  # it really oscillates about its equilibrium
+    centre = 0.5 * (x.max() + x.min())
+    s = np.sign(x - centre)
+    i = np.flatnonzero(np.diff(s) != 0)
+    crossings = rows[i, 0] - (x[i] - centre) / (x[i + 1] - x[i]) * 1e-3
+    period = 2.0 * np.median(np.diff(crossings))
+    c = rig.cylinder
+    osc = Oscillator(rig.load.total_mass_kg, c.a_a_m2, c.a_b_m2, c.v_mid_a_m3, c.v_mid_b_m3, plant.p[POLY],
+                     rig.air.p_atm_pa, rig.gravity_m_s2)
+    k_stiff = stiffness(plant.params["p_a0_pa"], osc)  # Eq. (13), ch. IV
+    assert period == pytest.approx(2 * math.pi * math.sqrt(rig.load.total_mass_kg / k_stiff), rel=0.02)
+
+
+def _drop(overrides=(), rig_overrides=()):
+    sc = load_scenario("hopper-drop", list(overrides))
+    setup = build(sc, load_rig("bimba-hopper", list(rig_overrides)))
+    res = simulate(setup)
+    assert res.fault is None
+    rows = res.data["/sim/truth"]
+    return setup, rows, hopper_energy(setup.rig, setup.plant, rows)
+
+
+def test_dropped_hopper_flies_ballistically_then_loses_energy_only_in_contact():
+    g = 9.81
+    setup, rows, e = _drop(["plant.friction=false"])
+    rig, plant = setup.rig, setup.plant
+    t, x, y = rows[:, 0], *_columns(plant, rows, "x_m", "y_m")
+    airborne = y > 0.0
+    touchdown = int(np.argmin(airborne))
+    assert t[touchdown] == pytest.approx(math.sqrt(2 * 0.030 / g), abs=1.5e-3)  # from 30 mm: t = sqrt(2 h / g)
+    flight = slice(0, touchdown)
+    assert np.ptp(e[flight]) <= 1e-9 * abs(e[0])  # nothing is lost in the air
+    assert np.all(np.diff(e) <= 1e-9 * abs(e[0]))  # and never gained
+    assert e[-1] < e[0] - 0.05  # the ground contact took energy (Eq. 62's damper)
+    # with seal friction the housing's rebound on its air spring loses energy too
+    _, rows_b, e_b = _drop()
+    assert e_b[-1] < e[-1] and np.all(np.diff(e_b) <= 1e-9 * abs(e_b[0]))
+
+
+def test_launched_hopper_reaches_the_apex_and_lands_when_gravity_says():
+    g, v0, h0 = 9.81, 0.5, 0.030
+    setup, rows, e = _drop(["plant.friction=false", f"initial.xdot_m_s={v0}", f"initial.ydot_m_s={v0}"])
+    plant = setup.plant
+    t = rows[:, 0]
+    x, y = _columns(plant, rows, "x_m", "y_m")
+    m_big, m = setup.rig.load.total_mass_kg, setup.rig.load.foot_mass_kg
+    z = (m_big * x + m * y) / (m_big + m)  # the centre of mass
+    apex = int(np.argmax(z))
+    assert t[apex] == pytest.approx(v0 / g, abs=1.5e-3)
+    assert z[apex] - z[0] == pytest.approx(v0**2 / (2 * g), rel=0.01)
+    touchdown = int(np.argmin(y > 0.0))
+    assert t[touchdown] == pytest.approx((v0 + math.sqrt(v0**2 + 2 * g * h0)) / g, abs=1.5e-3)
+
+
+def test_sealed_lossless_oscillator_keeps_eq73_energy_and_eq13_period():
+    rig = load_rig("bimba-oscillator", ["friction.coulomb_pos_n=0", "friction.coulomb_neg_n=0"])
+    plant = _sealed(rig, 5, {"friction": False, "x0_m": 2e-3, "p_a0_pa": 3e5, "polytropic_index": 1.4})
+    rows = _integrate(plant, 10.0)
+    c, gamma, p_atm = rig.cylinder, 1.4, rig.air.p_atm_pa
+    big_m = rig.load.total_mass_kg
+    x, xd, pa, pb = _columns(plant, rows, "x_m", "xdot_m_s", "p_a_pa", "p_b_pa")
+    e = (0.5 * big_m * xd**2 + chamber_potential_energy(pa, c.v_mid_a_m3 + c.a_a_m2 * x, p_atm, gamma)
+         + chamber_potential_energy(pb, c.v_mid_b_m3 - c.a_b_m2 * x, p_atm, gamma)
+         + p_atm * c.a_r_m2 * x)  # Eq. (73), ch. IV with x0 = 0
+    assert np.max(np.abs(e - e[0])) <= 1e-6 * abs(e[0])
+    s = np.sign(x)
+    i = np.flatnonzero(np.diff(s) != 0)
+    period = 2.0 * np.median(np.diff(rows[i, 0] - x[i] / (x[i + 1] - x[i]) * 1e-3))
+    osc = Oscillator(big_m, c.a_a_m2, c.a_b_m2, c.v_mid_a_m3, c.v_mid_b_m3, gamma, p_atm, 0.0)
+    k_stiff = stiffness(3e5, osc)  # Eq. (13), ch. IV with g = 0 (ch. IV A1)
+    assert period == pytest.approx(2 * math.pi * math.sqrt(big_m / k_stiff), rel=0.02)
+
+
+def test_a_force_held_against_a_wall_penetrates_f_over_k():
+    force, k_wall, x_wall = 40.0, 2e5, 0.02
+    rig = load_rig("festo-slt20")
+    plant = build_plant(rig, 10, {"friction": False, "x0_m": x_wall, "wall": (x_wall, k_wall, 300.0),
+                                  "p_a0_pa": rig.air.p_atm_pa, "p_b0_pa": rig.air.p_atm_pa})
+    ValveSet(rig, plant.chambers).prepare(plant.chamber_in)
+    plant.chamber_in[:, OPENING] = -1e-6  # both chambers open to the exhaust: no actuator force
+    plant.set_external_force(force)  # F pushes the rod into the wall
+    rows = _integrate(plant, 1.0)
+    x, f_ext = _columns(plant, rows, "x_m", "f_ext_n")
+    assert x[-1] - x_wall == pytest.approx(force / k_wall, rel=0.01)
+    assert f_ext[-1] == pytest.approx(force, rel=0.01)  # the load cell's truth: the wall's push on the rod
+
+
+def test_the_load_cell_reads_the_plants_contact_force_within_its_noise():
+    res = simulate(build(load_scenario("wall-push")))
+    rig = res.setup.rig
+    truth = res.column("/sim/truth", "f_ext_n")
+    measured = res.column("/rig/state", "f_ext_n")
+    cell = next(s for s in rig.sensors.values() if s.measures == "f_ext")
+    noise_n = cell.noise_rms_v * abs(cell.si_per_volt)
+    lsb_n = cell.lsb_v * abs(cell.si_per_volt)
+    assert truth.max() > 20 * noise_n  # the push really reached the wall
+    # the reading of step j is taken at the end of step j - 1, where truth row j is taken
+    err = measured[1:] - truth[1:]
+    assert np.sqrt(np.mean(err**2)) <= 1.2 * math.hypot(noise_n, lsb_n / math.sqrt(12))
+    assert abs(np.mean(err)) <= 5 * noise_n / math.sqrt(len(err)) + lsb_n
+
+
+def _linear_valve_set(rig):
+    vs = ValveSet(rig, ("a", "b"))
+    vs.lut_a[0] = (vs.lut_u[0] - 5.0) * 1e-6  # a linear area map: the area is as first order as the spool
+    return vs
+
+
+def test_a_proportional_valves_area_steps_to_63_percent_at_its_spool_time_constant():
+    rig = load_rig("festo-slt16", ["simulated_plant.spool_time_constant_ms=4"])
+    vs = _linear_valve_set(rig)
+    vs.reset(closed=True)
+    cin = np.zeros((2, 5))
+    dt, tau = 1e-5, 4e-3
+    area = []
+    for _ in range(2000):  # 20 ms = 5 tau
+        vs.actuate(np.array([7.0]), dt, cin)
+        area.append(np.interp(vs.state[0, V_POS], vs.lut_u[0], vs.lut_a[0]))
+    area = np.array(area) / (2.0 * 1e-6)
+    t = (np.arange(len(area)) + 1) * dt
+    assert np.interp(1 - math.exp(-1), area, t) == pytest.approx(tau, rel=0.05)
+    assert area[-1] == pytest.approx(1.0, abs=0.01)
+
+
+def test_a_second_order_spool_overshoots_as_its_damping_says():
+    rig = load_rig("festo-slt16", ["simulated_plant.valve_characteristic=\"catalogue\""])
+    from dataclasses import replace
+
+    vb = rig.valves[0]
+    valve = replace(vb.valve, spool_bandwidth_hz=100.0, spool_damping=0.5)
+    rig = replace(rig, valves=(replace(vb, valve=valve),), simulated_plant=replace(rig.simulated_plant,
+                                                                                  spool_time_constant_s=None))
+    vs = _linear_valve_set(rig)
+    vs.reset(closed=True)
+    cin = np.zeros((2, 5))
+    spool = []
+    for _ in range(3000):
+        vs.actuate(np.array([6.0]), 1e-5, cin)
+        spool.append(vs.state[0, V_POS])
+    overshoot = (max(spool) - 6.0) / 1.0
+    zeta = 0.5
+    assert overshoot == pytest.approx(math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2)), rel=0.05)
+
+
+def test_a_solenoid_charging_a_sealed_chamber_moves_the_mass_that_pv_over_rt_says():
+    rig = load_rig("bimba-hopper")
+    plant = build_plant(rig, 20, {"polytropic_index": 1.0})  # isothermal: m = P V / (R T) exactly
+    vs = ValveSet(rig, plant.chambers)
+    vs.reset(closed=True)
+    vs.prepare(plant.chamber_in)
+    c, air = rig.cylinder, rig.air
+    (x, y, pa, m0) = [float(v[0]) for v in _columns(plant, plant.truth(0.0)[None, :], "x_m", "y_m", "p_a_pa",
+                                                 "m_supply_kg")]
+
+    def chamber_mass():
+        row = plant.truth(0.0)
+        r = row[plant.truth_index("x_m")] - row[plant.truth_index("y_m")]
+        return row[plant.truth_index("p_a_pa")] * (c.v_mid_a_m3 + c.a_a_m2 * r) / (air.gas_constant_j_kg_k *
+                                                                                     air.temperature_k)
+
+    before = chamber_mass()
+    for k in range(40):  # valve a charges for 40 ms (after its switching delay), b stays sealed
+        vs.actuate(np.array([1.0, 0.0]), 1e-3, plant.chamber_in)
+        plant.advance(k * 1e-3, 1e-3)
+    drawn = plant.truth(0.0)[plant.truth_index("m_supply_kg")] - m0
+    assert drawn > 0
+    assert chamber_mass() - before == pytest.approx(drawn, rel=0.01)
+    assert plant.truth(0.0)[plant.truth_index("x_m")] > x  # the charge lifted the housing
+
+
+@pytest.mark.parametrize("rig", ["festo-slt16", "festo-slt20", "bimba-hopper", "bimba-hopper-proportional",
+                                 "bimba-oscillator"])
+def test_valve_steps_runs_open_loop_on_every_rig(rig):
+    res = simulate(build(load_scenario("valve-steps"), rig))
+    assert res.fault is None and res.samples == 1200
+    fields = res.channels["/controller/command"]
+    assert fields[1:] == tuple(vb.command_field for vb in res.setup.rig.valves)
