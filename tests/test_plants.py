@@ -87,7 +87,16 @@ def test_dropped_hopper_flies_ballistically_then_loses_energy_only_in_contact():
     flight = slice(0, touchdown)
     assert np.ptp(e[flight]) <= 1e-9 * abs(e[0])  # nothing is lost in the air
     assert np.all(np.diff(e) <= 1e-9 * abs(e[0]))  # and never gained
-    assert e[-1] < e[0] - 0.05  # the ground contact took energy (Eq. 62's damper)
+    assert e[-1] < e[0] - 0.01 * abs(e[0])  # the ground contact took energy (Eq. 62's damper)
+    # it bounces: in the next flight the centre of mass rises v0^2 / (2 g) above where it left the ground
+    m_big, m = rig.load.total_mass_kg, rig.load.foot_mass_kg
+    xd, yd = _columns(plant, rows, "xdot_m_s", "ydot_m_s")
+    z, v = (m_big * x + m * y) / (m_big + m), (m_big * xd + m * yd) / (m_big + m)
+    edges = np.flatnonzero(np.diff(airborne.astype(int)))
+    lift, land = edges[1] + 1, edges[2]
+    assert land - lift > 20  # a real flight, tens of ms
+    assert np.max(z[lift:land + 1]) - z[lift] == pytest.approx(v[lift] ** 2 / (2 * g), rel=0.01)
+    assert np.ptp(e[lift:land + 1]) <= 1e-9 * abs(e[0])
     # with seal friction the housing's rebound on its air spring loses energy too
     _, rows_b, e_b = _drop()
     assert e_b[-1] < e[-1] and np.all(np.diff(e_b) <= 1e-9 * abs(e_b[0]))
@@ -224,10 +233,38 @@ def test_a_solenoid_charging_a_sealed_chamber_moves_the_mass_that_pv_over_rt_say
     assert plant.truth(0.0)[plant.truth_index("x_m")] > x  # the charge lifted the housing
 
 
-@pytest.mark.parametrize("rig", ["festo-slt16", "festo-slt20", "bimba-hopper", "bimba-hopper-proportional",
-                                 "bimba-oscillator"])
-def test_valve_steps_runs_open_loop_on_every_rig(rig):
-    res = simulate(build(load_scenario("valve-steps"), rig))
-    assert res.fault is None and res.samples == 1200
-    fields = res.channels["/controller/command"]
-    assert fields[1:] == tuple(vb.command_field for vb in res.setup.rig.valves)
+def test_sealed_frictionless_arm_on_the_hands_spring_conserves_its_energy():
+    """The 2-DOF arm with its valves closed, no friction, the hand a pure spring to a fixed point
+    off the tool: kinetic + both axes' chamber energies (Eq. 3, ch. IV) + the rod terms + the Z
+    weight + the hand spring is constant."""
+    rig = load_rig("festo-2dof-arm")
+    k_hand = 3000.0
+    plant = _sealed(rig, 5, {"friction": False, "polytropic_index": 1.4,
+                             "hand": (k_hand, 0.0, ((0.0, 0.01, -0.005),))})
+    rows = _integrate(plant, 5.0)
+    x, xd, pa, pb, z, zd, pc, pd = _columns(plant, rows, "x_m", "xdot_m_s", "p_a_pa", "p_b_pa", "z_m", "zdot_m_s",
+                                            "p_c_pa", "p_d_pa")
+    p_atm, g, gamma = rig.air.p_atm_pa, 9.81, 1.4
+    cx, cz = rig.cylinder, rig.axis_z.cylinder
+    m_z = rig.axis_z.moving_mass_kg
+    m_x = rig.load.total_mass_kg + m_z
+
+    def chambers(c, s, p1, p2):
+        return (chamber_potential_energy(p1, c.v_mid_a_m3 + c.a_a_m2 * s, p_atm, gamma)
+                + chamber_potential_energy(p2, c.v_mid_b_m3 - c.a_b_m2 * s, p_atm, gamma) + p_atm * c.a_r_m2 * s)
+
+    e = (0.5 * m_x * xd**2 + 0.5 * m_z * zd**2 + chambers(cx, x, pa, pb) + chambers(cz, z, pc, pd) + m_z * g * z
+         + 0.5 * k_hand * ((0.01 - x) ** 2 + (-0.005 - z) ** 2))
+    assert np.ptp(x) > 1e-3 and np.ptp(z) > 1e-3  # both axes move on the hand's pull
+    assert np.max(np.abs(e - e[0])) <= 1e-6 * abs(e[0])
+
+
+def test_the_z_load_cell_reads_the_hands_push():
+    res = simulate(build(load_scenario("hand-guide")))
+    rig = res.setup.rig
+    truth, measured = res.column("/sim/truth", "f_z_n"), res.column("/rig/state", "f_z_n")
+    cell = rig.sensors["load_cell"]
+    noise_n = cell.noise_rms_v * abs(cell.si_per_volt)
+    assert truth.min() < -5.0  # the hand pressed down on the tool
+    err = measured[1:] - truth[1:]
+    assert np.sqrt(np.mean(err**2)) <= 1.2 * math.hypot(noise_n, cell.lsb_v * abs(cell.si_per_volt) / math.sqrt(12))

@@ -39,7 +39,7 @@ from ..sim.scenario import load_scenario
 def one_run(seconds: float, d: Path, faults=(), name="run.mcap"):
     rig = load_rig("festo-slt16")
     sc = load_scenario("step-60mm")
-    ctrl = controller_spec("mrac").build(rig, sc.controller_settings, sc.reference)
+    ctrl = controller_spec("mrac").build(rig, sc.controller_settings, sc.reference, sc)
     drv = SimDriver(rig, x0_m=ctrl.reference_at(0.0), seed=1, faults=list(faults))
     out = run_live(rig, sc, ctrl, drv, d / name, seconds, StopRequest())
     return out, drv

@@ -16,7 +16,7 @@ from .sim import DEFAULT_SCENARIO
 MAX_RUN_S = 86400.0
 
 
-def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc.")],
+def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop.")],
         rig: Annotated[Optional[str], typer.Option(help="Rig name or recipe path (default: the scenario's rig).")] = None,
         driver: Annotated[str, typer.Option(help="sim (the embedded simulated rig), recipe (the recipe's [daq] drivers), nidaqmx, uldaq or labjack.")] = "sim",
         scenario: Annotated[Optional[str], typer.Option(help="Scenario: reference and gains (pneumactl scenarios list).")] = None,
@@ -36,6 +36,7 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     from ..rig.recipe import load_rig
     from ..run.loop import StopRequest, install_signal_handlers, restore_signal_handlers, run_live
     from ..log.paths import claim_log_path, release_if_empty
+    from ..sim.engine import plant_options
     from ..sim.scenario import check_fits_rig, load_scenario
 
     spec = controller_spec(controller)
@@ -44,9 +45,11 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
         raise UsageError(f"scenario {sc.name} is for controller {sc.controller}, not {controller}")
     r = load_rig(rig or sc.rig)
     check_fits_rig(sc, r)
-    ctrl = spec.build(r, sc.controller_settings, sc.reference)
-    x0 = ctrl.reference_at(0.0) if hasattr(ctrl, "reference_at") else 0.0
-    drv = make_driver(driver, r, x0_m=x0, seed=sc.seed)
+    ctrl = spec.build(r, sc.controller_settings, sc.reference, sc)
+    x0 = sc.initial_position_m
+    if x0 is None:
+        x0 = ctrl.reference_at(0.0) if hasattr(ctrl, "reference_at") else 0.0
+    drv = make_driver(driver, r, x0_m=x0, seed=sc.seed, plant_options=plant_options(sc, x0))
     length = sc.duration_s if duration is None else duration
     if not 0 < length <= MAX_RUN_S:
         raise UsageError(f"--duration must be a positive number of seconds up to {MAX_RUN_S:g} (24 h), not {length:g}")

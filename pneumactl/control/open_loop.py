@@ -6,7 +6,7 @@ tables each say a valve ("*": every valve), a time, and either ``volts`` or an `
 from -1 to 1: for a proportional valve the fraction of the way from its null to its far end
 (+: towards max_voltage), for a solenoid its sign (-1 exhaust, 0 seal, +1 charge). A command
 holds until the next (a step), or the next is reached along a straight line (``ramp = true``).
-Every valve starts at its safe command.
+Every valve starts closed: a spool at its null voltage, a solenoid sealed.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ class OpenLoop:
         self.schedule = {}
         for vb in rig.valves:
             mine = [c for c in commands if c["valve"] in ("*", vb.name)]
-            times, values, ramps = [0.0], [vb.safe_command], [0.0]
+            times, values, ramps = [0.0], [0.0 if vb.is_solenoid else vb.valve.null_voltage_v], [0.0]
             for c in mine:
                 if c["t_s"] <= times[-1] and len(times) > 1 and c["t_s"] < times[-1] + 1e-12:
                     raise UsageError(f"[[command]]: two commands for valve {vb.name} at {c['t_s']:g} s")

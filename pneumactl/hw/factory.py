@@ -25,14 +25,16 @@ def vendor_driver(name: str, rig, sensors: tuple[str, ...], valves: tuple[str, .
     raise UsageError(f"unknown driver {name!r} (choose from {', '.join(CHOICES)})")
 
 
-def make_driver(choice: str, rig, *, x0_m: float = 0.0, seed: int = 0, at_rest: bool = False):
-    """``at_rest``: the sim driver may serve a rig it has no plant for, standing still (preflight only)."""
+def make_driver(choice: str, rig, *, x0_m: float = 0.0, seed: int = 0, at_rest: bool = False,
+                plant_options: dict | None = None):
+    """``plant_options``: how the sim driver's plant starts (a scenario's [initial], [environment],
+    [hand]); a hardware rig starts where it is."""
     if choice not in CHOICES:
         raise UsageError(f"unknown driver {choice!r} (choose from {', '.join(CHOICES)})")
     if choice == "sim":
         from .sim import SimDriver
 
-        return SimDriver(rig, x0_m=x0_m, seed=seed, at_rest=at_rest)
+        return SimDriver(rig, x0_m=x0_m, seed=seed, at_rest=at_rest, plant_options=plant_options)
     sensors = tuple(rig.sensors)
     valves = tuple(vb.name for vb in rig.valves)
     if choice in VENDORS:

@@ -76,15 +76,17 @@ class SimDriver:
         self._true = np.zeros(len(self.inputs))
         self._volts = np.zeros(len(self.inputs))
         self.plant = build_plant(self.rig, 1, self.options)
-        self.valves.reset()
+        # the rig at the scenario's start, its valves closed (as an offline run starts); safe()
+        # puts each in its recipe's safe state
+        self.valves.reset(closed=True)
         self.valves.prepare(self.plant.chamber_in)
-        self.command = self.valves.safe.copy()
+        self.command = self.valves.state[:, 0].copy()
         # compile/load the kernels now, not in the first control cycle
         saved = self.plant.s.copy()
         self.valves.actuate(self.command, SUBSTEP_S, self.plant.chamber_in)
         self.plant.advance(0.0, SUBSTEP_S, 1)
         self.plant.s[:] = saved
-        self.valves.reset()
+        self.valves.reset(closed=True)
         self.plant.truth(0.0)
         true_to_volts(self._true, self.table, np.zeros(len(self.inputs)), self._volts)
         self.opened = True

@@ -62,19 +62,8 @@ def _derivatives(s, p, cin, out):
         f_a = pa * p[A_A] - pb * p[A_B] - p[P_ATM] * (p[A_A] - p[A_B])  # Eq. (3), ch. II
         f_other = f_a + p[MASS] * p[G_X] + p[F_EXTERNAL] + wall_force(x, v, p)
         f_other += stop_force(x, v, p[X_MIN], p[X_MAX], p[STOP_K], p[STOP_B])
-        if abs(v) < p[V_STICK]:
-            # Karnopp: stuck unless the applied force beats break-away (Eq. 1/2 at v -> 0+)
-            break_pos, break_neg = _breakaway(p)
-            if f_other > break_pos:
-                acc = (f_other - break_pos) / p[MASS]
-            elif f_other < -break_neg:
-                acc = (f_other + break_neg) / p[MASS]
-            else:
-                acc = -v / p[TAU_STICK]  # hold: bleed the residual velocity off (independent of the step)
-        else:
-            friction = kernels.sliding_friction(v, int(p[FRICTION_MODEL]), p[F_V], p[F_CPOS], p[F_CNEG],
-                                                p[F_STRIBECK], p[V_STRIBECK])
-            acc = (f_other - friction) / p[MASS]  # Eq. (17), ch. II with gravity and stops
+        acc = slide_acceleration(v, f_other, p[MASS], p[FRICTION_MODEL], p[F_V], p[F_CPOS], p[F_CNEG], p[F_STRIBECK],
+                                 p[V_STRIBECK], p[V_STICK], p[TAU_STICK])
     out[X] = v
     out[XDOT] = acc
     r_t = p[POLY] * p[R_GAS] * p[TEMP]
@@ -84,12 +73,28 @@ def _derivatives(s, p, cin, out):
 
 
 @njit(cache=True, fastmath=True)
-def _breakaway(p):
-    if p[FRICTION_MODEL] == 1.0:
-        return p[F_CPOS] + p[F_STRIBECK], p[F_CPOS] + p[F_STRIBECK]
-    if p[FRICTION_MODEL] == 2.0:  # breakaway: Coulomb plus the Stribeck excess, per direction
-        return p[F_CPOS] + p[F_STRIBECK], p[F_CNEG] + p[F_STRIBECK]
-    return p[F_CPOS], p[F_CNEG]
+def breakaway(model, f_cpos, f_cneg, f_stribeck):
+    """The force that starts a stuck slide, per direction (Eq. 1/2, ch. II at v -> 0+)."""
+    if model == 1.0:
+        return f_cpos + f_stribeck, f_cpos + f_stribeck
+    if model == 2.0:  # breakaway: Coulomb plus the Stribeck excess, per direction
+        return f_cpos + f_stribeck, f_cneg + f_stribeck
+    return f_cpos, f_cneg
+
+
+@njit(cache=True, fastmath=True)
+def slide_acceleration(v, f_other, mass, model, f_v, f_cpos, f_cneg, f_stribeck, v_stribeck, v_stick, tau_stick):
+    """A slide's acceleration under the force f_other [N] and its friction: Karnopp's stick band
+    (stuck unless f_other beats break-away), Eq. (1)/(2), ch. II outside it."""
+    if abs(v) < v_stick:
+        break_pos, break_neg = breakaway(model, f_cpos, f_cneg, f_stribeck)
+        if f_other > break_pos:
+            return (f_other - break_pos) / mass
+        if f_other < -break_neg:
+            return (f_other + break_neg) / mass
+        return -v / tau_stick  # hold: bleed the residual velocity off (independent of the step)
+    friction = kernels.sliding_friction(v, int(model), f_v, f_cpos, f_cneg, f_stribeck, v_stribeck)
+    return (f_other - friction) / mass  # Eq. (17), ch. II with gravity and stops
 
 
 @njit(ADVANCE_SIG, cache=True, fastmath=True)
@@ -124,7 +129,7 @@ def friction_force(s, p):
     f_a = s[P_A] * p[A_A] - s[P_B] * p[A_B] - p[P_ATM] * (p[A_A] - p[A_B])
     f_other = f_a + p[MASS] * p[G_X] + p[F_EXTERNAL]
     if abs(v) < p[V_STICK]:
-        lim_pos, lim_neg = _breakaway(p)
+        lim_pos, lim_neg = breakaway(p[FRICTION_MODEL], p[F_CPOS], p[F_CNEG], p[F_STRIBECK])
         return min(max(f_other, -lim_neg), lim_pos)
     return kernels.sliding_friction(v, int(p[FRICTION_MODEL]), p[F_V], p[F_CPOS], p[F_CNEG], p[F_STRIBECK],
                                     p[V_STRIBECK])

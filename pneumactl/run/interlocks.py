@@ -1,7 +1,8 @@
 """Interlocks of a live run, from the recipe's [limits] and sensor ranges.
 
-Checked every cycle on what the rig measured (never on plant truth): position,
-pressure and force limits; sensor dropout (not a number, volts outside the
+Checked every cycle on what the rig measured (never on plant truth): the travel of
+every position the rig measures (slide or housing, the hopper's foot, a second axis), each
+chamber's pressure, the actuator and contact forces; sensor dropout (not a number, volts outside the
 sensor's output range, a reading that stops changing); too many consecutive late
 cycles.  The first that trips ends the run: the loop puts the outputs safe in the
 same cycle.
@@ -12,20 +13,20 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import njit
-from ..control.measurement import F_A, P_A, P_B, X_M
+from ..control.measurement import F_A, F_EXT, P_A, P_B, X_M, Y_M, extra_measurement_fields, MEAS_FIELDS
 
 RANGE_MARGIN_V = 0.25  # volts beyond a sensor's output span that mean a fault, not a reading
 
 
-# what _check_cycle found; the index says which sensor
-OK, LATE, NOT_A_NUMBER, OUT_OF_RANGE, STUCK, POSITION, PRESSURE, FORCE, POSITION_NAN = range(9)
+# what _check_cycle found; the index says which sensor or which limit
+OK, LATE, NOT_A_NUMBER, OUT_OF_RANGE, STUCK, LIMIT, POSITION_NAN = range(7)
 
 
 @njit(cache=True)
-def _check_cycle(volts, v_lo, v_hi, previous, same, max_stuck, x, x_min, x_max, has_position,
-                 p_a, p_b, p_max, has_pressure, f_a, f_max):
+def _check_cycle(volts, v_lo, v_hi, previous, same, max_stuck, meas, slots, lo, hi, x):
     """One cycle's sensor and limit checks, in the order a trip is reported: compiled, since
-    the same checks as numpy array operations took 20-75 us of a 1 ms cycle."""
+    the same checks as numpy array operations took 20-75 us of a 1 ms cycle. Limit k holds
+    meas[slots[k]] within lo[k] ... hi[k]."""
     n = volts.shape[0]
     for i in range(n):
         if not np.isfinite(volts[i]):
@@ -41,16 +42,40 @@ def _check_cycle(volts, v_lo, v_hi, previous, same, max_stuck, x, x_min, x_max, 
             stuck = i
     if stuck >= 0:
         return STUCK, stuck
-    if has_position and not (x_min <= x <= x_max):
-        return POSITION, 0
-    if has_pressure:
-        if max(p_a, p_b) > p_max:
-            return PRESSURE, 0
-        if abs(f_a) > f_max:
-            return FORCE, 0
+    for k in range(slots.shape[0]):
+        v = meas[slots[k]]
+        if not (lo[k] <= v <= hi[k]):
+            return LIMIT, k
     if not np.isfinite(x):
         return POSITION_NAN, 0
     return OK, 0
+
+
+def _limits(rig, measures: set[str]) -> list[tuple[int, float, float, str]]:
+    """(measurement slot, low, high, kind) of every limit the rig's sensors can watch: the housing
+    or slide travel, the hopper's foot, a second axis, each chamber's pressure, the actuator force
+    and the contact force of a load cell."""
+    lim = rig.limits
+    fields = MEAS_FIELDS + extra_measurement_fields(rig)
+    out = []
+    if "x" in measures:
+        out.append((X_M, lim.x_min_m, lim.x_max_m, "position"))
+    if "y" in measures and (lim.y_min_m is not None or lim.y_max_m is not None):
+        out.append((Y_M, -np.inf if lim.y_min_m is None else lim.y_min_m,
+                    np.inf if lim.y_max_m is None else lim.y_max_m, "foot position"))
+    if "z" in measures and lim.z_min_m is not None and lim.z_max_m is not None:
+        out.append((fields.index("z_m"), lim.z_min_m, lim.z_max_m, "z position"))
+    for chamber in ("a", "b", "c", "d"):
+        if f"p_{chamber}" in measures:
+            out.append((fields.index(f"p_{chamber}_pa"), -np.inf, lim.p_max_pa, f"pressure {chamber}"))
+    f_max = np.inf if lim.f_max_n is None else float(lim.f_max_n)
+    if {"p_a", "p_b"} <= measures:
+        out.append((F_A, -f_max, f_max, "actuator force"))
+    if "f_ext" in measures:
+        out.append((F_EXT, -f_max, f_max, "contact force"))
+    if "f_z" in measures:
+        out.append((fields.index("f_z_n"), -f_max, f_max, "z contact force"))
+    return out
 
 
 class Interlocks:
@@ -63,11 +88,12 @@ class Interlocks:
         lo = [min(rig.sensors[n].volts_low_v, rig.sensors[n].volts_high_v) - RANGE_MARGIN_V for n in sensor_names]
         hi = [max(rig.sensors[n].volts_low_v, rig.sensors[n].volts_high_v) + RANGE_MARGIN_V for n in sensor_names]
         self.v_lo, self.v_hi = np.array(lo), np.array(hi)
-        self.has_position = any(rig.sensors[n].measures == "x" for n in sensor_names)
-        self.has_pressure = any(rig.sensors[n].measures in ("p_a", "p_b") for n in sensor_names)
+        self.limits = _limits(rig, {rig.sensors[n].measures for n in sensor_names})
+        self.slots = np.array([k[0] for k in self.limits], dtype=np.int64)
+        self.lo = np.array([k[1] for k in self.limits], dtype=float)
+        self.hi = np.array([k[2] for k in self.limits], dtype=float)
         self.previous = np.full(len(sensor_names), np.nan)
         self.same = np.zeros(len(sensor_names), dtype=np.int64)
-        self._f_max = np.inf if self.f_max is None else float(self.f_max)
         self.late_run = 0
         self.late_total = 0
 
@@ -77,9 +103,8 @@ class Interlocks:
         self.late_run = self.late_run + 1 + missed if (late or missed) else 0
         if self.late_run > self.max_late:
             return f"{self.late_run} consecutive late control cycles (limit {self.max_late})"
-        code, i = _check_cycle(volts, self.v_lo, self.v_hi, self.previous, self.same, self.max_stuck,
-                               meas[X_M], self.x_min, self.x_max, self.has_position, meas[P_A], meas[P_B],
-                               self.p_max, self.has_pressure, meas[F_A], self._f_max)
+        code, i = _check_cycle(volts, self.v_lo, self.v_hi, self.previous, self.same, self.max_stuck, meas,
+                               self.slots, self.lo, self.hi, meas[X_M])
         if code == OK:
             return None
         return self._reason(code, i, volts, meas)
@@ -92,12 +117,12 @@ class Interlocks:
                     f"({self.v_lo[i] + RANGE_MARGIN_V:g}..{self.v_hi[i] - RANGE_MARGIN_V:g} V)")
         if code == STUCK:
             return f"sensor {self.names[i]} dropout: the same reading {self.max_stuck} cycles in a row"
-        if code == POSITION:
-            return (f"position {meas[X_M] * 1e3:.2f} mm outside the limits "
-                    f"{self.x_min * 1e3:g}..{self.x_max * 1e3:g} mm")
-        if code == PRESSURE:
-            p = max(meas[P_A], meas[P_B])
-            return f"pressure {p / 1e5:.3f} bar(abs) above the limit {self.p_max / 1e5:g} bar"
-        if code == FORCE:
-            return f"actuator force {meas[F_A]:.1f} N beyond the limit +-{self.f_max:g} N"
+        if code == LIMIT:
+            slot, lo, hi, kind = self.limits[i]
+            v = meas[slot]
+            if kind.endswith("position"):
+                return f"{kind} {v * 1e3:.2f} mm outside the limits {lo * 1e3:g}..{hi * 1e3:g} mm"
+            if kind.startswith("pressure"):
+                return f"{kind} {v / 1e5:.3f} bar(abs) above the limit {hi / 1e5:g} bar"
+            return f"{kind} {v:.1f} N beyond the limit +-{hi:g} N"
         return "position is not a number"

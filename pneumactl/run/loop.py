@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..control.measurement import MEAS_FIELDS, MeasurementPipeline, X_M, P_A, P_B
+from ..control.measurement import MeasurementPipeline, X_M, P_A, P_B
 from ..log import schemas
 from ..log.process_writer import ProcessLogWriter
 from ..rig.scaling import scaling_table, volts_to_si
@@ -182,7 +182,7 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
     writer = ProcessLogWriter(log_path, meta, {"rig.toml": ("application/toml", Path(rig.path).read_bytes()),
                                                "scenario.toml": ("application/toml", scenario.text.encode())},
                               start_time_ns=start_ns)
-    channels = {schemas.STATE_TOPIC: MEAS_FIELDS,
+    channels = {schemas.STATE_TOPIC: pipe.fields,
                 **{topic: ("t_s", *f) for topic, f in controller.log_channels.items()},
                 schemas.TIMING_TOPIC: TIMING_FIELDS}
     for topic, fields in channels.items():

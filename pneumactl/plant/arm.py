@@ -1,0 +1,182 @@
+"""The 2-DOF pneumatic manipulator of ch. II A3 (Fig. 2-15): a horizontal X slide carrying a
+vertical Z slide, each a double-acting cylinder on its own valve, a load cell between the Z
+rod and the tool, and an operator's hand on the tool -- the teach-mode input.
+
+Each axis is the cylinder of `plant.cylinder` (Eq. 3, 5 and 17, ch. II with the plant's
+polytropic index and Karnopp friction): X (chambers a, b) moves the mass of both slides, Z
+(chambers c, d, +z up against gravity) its own. The hand is a spring-damper from a point the
+scenario moves along a path ([[hand_point]] tables, straight lines between them) to the tool:
+
+    F_hand = k_h (p_hand(t) - p_tool) + b_h (p_hand'(t) - p_tool')     (x and z components)
+
+X takes F_hand,x; the load cell measures F_hand,z, the force the operator pushes the tool with
+along Z (`f_z_n`, + up), which the Z axis carries.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import njit
+from .base import (ADVANCE_SIG, N_AIR, P_ATM, POLY, R_GAS, TEMP, TRUTH_SIG, V_MIN, Plant, air_block, chamber_flow,
+                   range_fault_from, rk4_stage, rk4_update, stop_force, supply_draw)
+from .cylinder import (END_STOP_PENETRATION_M, STICK_VELOCITY_M_S, TINY_VELOCITY_M_S, holding_pressures,
+                       plant_polytropic_index, slide_acceleration)
+
+X, XDOT, P_A, P_B, Z, ZDOT, P_C, P_D, M_SUPPLY = range(9)
+N_STATE = 9
+# per-axis parameter block (X first, then Z), after the air block
+(MASS, G_AXIS, A_A, A_B, V_MID_A, V_MID_B, LO, HI, MODEL, F_V, F_CPOS, F_CNEG, F_STRIBECK, V_STRIBECK, V_STICK,
+ STOP_K, STOP_B, N_AXIS) = range(18)
+AX_X, AX_Z = N_AIR, N_AIR + N_AXIS
+(HAND_K, HAND_B, F_EXTERNAL, N_POINTS, PATH) = range(AX_Z + N_AXIS, AX_Z + N_AXIS + 5)
+TAU_STICK_S = 1e-3
+
+TRUTH_FIELDS = ("t_s", "x_m", "xdot_m_s", "p_a_pa", "p_b_pa", "z_m", "zdot_m_s", "p_c_pa", "p_d_pa", "f_hand_x_n",
+                "f_z_n", "m_supply_kg")
+
+
+@njit(cache=True, fastmath=True)
+def hand_point(p, t):
+    """Where the hand is at t and how fast it moves: straight lines between the path's points."""
+    n = int(p[N_POINTS])
+    if n == 0:
+        return 0.0, 0.0, 0.0, 0.0
+    times = p[PATH:PATH + n]
+    xs, zs = p[PATH + n:PATH + 2 * n], p[PATH + 2 * n:PATH + 3 * n]
+    if t <= times[0] or n == 1:
+        return xs[0], zs[0], 0.0, 0.0
+    if t >= times[n - 1]:
+        return xs[n - 1], zs[n - 1], 0.0, 0.0
+    i = np.searchsorted(times, t, side="right") - 1
+    span = times[i + 1] - times[i]
+    vx, vz = (xs[i + 1] - xs[i]) / span, (zs[i + 1] - zs[i]) / span
+    return xs[i] + vx * (t - times[i]), zs[i] + vz * (t - times[i]), vx, vz
+
+
+@njit(cache=True, fastmath=True)
+def hand_force(t, s, p):
+    if p[HAND_K] <= 0.0:
+        return 0.0, 0.0
+    hx, hz, hvx, hvz = hand_point(p, t)
+    return (p[HAND_K] * (hx - s[X]) + p[HAND_B] * (hvx - s[XDOT]),
+            p[HAND_K] * (hz - s[Z]) + p[HAND_B] * (hvz - s[ZDOT]))
+
+
+@njit(cache=True, fastmath=True)
+def _axis(s, p, o, ix, iv, ipa, ipb, mdot_a, mdot_b, f_ext, out):
+    """One axis: Eq. (3), (5), (17), ch. II with its stops, friction and an external force."""
+    x, v, pa, pb = s[ix], s[iv], s[ipa], s[ipb]
+    va = max(p[o + V_MID_A] + p[o + A_A] * x, p[V_MIN])
+    vb = max(p[o + V_MID_B] - p[o + A_B] * x, p[V_MIN])
+    f_a = pa * p[o + A_A] - pb * p[o + A_B] - p[P_ATM] * (p[o + A_A] - p[o + A_B])  # Eq. (3), ch. II
+    f = f_a + p[o + MASS] * p[o + G_AXIS] + f_ext + stop_force(x, v, p[o + LO], p[o + HI], p[o + STOP_K],
+                                                               p[o + STOP_B])
+    out[ix] = v
+    out[iv] = slide_acceleration(v, f, p[o + MASS], p[o + MODEL], p[o + F_V], p[o + F_CPOS], p[o + F_CNEG],
+                                 p[o + F_STRIBECK], p[o + V_STRIBECK], p[o + V_STICK], TAU_STICK_S)
+    r_t = p[POLY] * p[R_GAS] * p[TEMP]
+    out[ipa] = r_t / va * mdot_a - p[POLY] * pa * p[o + A_A] * v / va  # Eq. (5), ch. II
+    out[ipb] = r_t / vb * mdot_b + p[POLY] * pb * p[o + A_B] * v / vb
+
+
+@njit(cache=True, fastmath=True)
+def _derivatives(t, s, p, cin, out):
+    fx, fz = hand_force(t, s, p)
+    m_a, m_b = chamber_flow(cin, 0, s[P_A], p), chamber_flow(cin, 1, s[P_B], p)
+    m_c, m_d = chamber_flow(cin, 2, s[P_C], p), chamber_flow(cin, 3, s[P_D], p)
+    _axis(s, p, AX_X, X, XDOT, P_A, P_B, m_a, m_b, fx + p[F_EXTERNAL], out)
+    _axis(s, p, AX_Z, Z, ZDOT, P_C, P_D, m_c, m_d, fz, out)
+    out[M_SUPPLY] = (supply_draw(m_a, cin, 0) + supply_draw(m_b, cin, 1) + supply_draw(m_c, cin, 2)
+                     + supply_draw(m_d, cin, 3))
+
+
+@njit(ADVANCE_SIG, cache=True, fastmath=True)
+def advance(t, s, p, cin, dt, n_sub, scratch):
+    """RK4 over dt in n_sub steps, valve openings held, the hand moving along its path."""
+    h = dt / n_sub
+    k1, k2, k3, k4, tmp = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4]
+    for i in range(n_sub):
+        t0 = t + i * h
+        _derivatives(t0, s, p, cin, k1)
+        rk4_stage(s, k1, 0.5 * h, tmp)
+        _derivatives(t0 + 0.5 * h, tmp, p, cin, k2)
+        rk4_stage(s, k2, 0.5 * h, tmp)
+        _derivatives(t0 + 0.5 * h, tmp, p, cin, k3)
+        rk4_stage(s, k3, h, tmp)
+        _derivatives(t0 + h, tmp, p, cin, k4)
+        rk4_update(s, k1, k2, k3, k4, h)
+        for j in (P_A, P_B, P_C, P_D):
+            s[j] = max(s[j], 1.0)
+        for j in (XDOT, ZDOT):
+            if abs(s[j]) < TINY_VELOCITY_M_S:
+                s[j] = 0.0
+
+
+@njit(TRUTH_SIG, cache=True)
+def truth(t, s, p, cin, out):
+    out[0] = t
+    out[1], out[2], out[3], out[4] = s[X], s[XDOT], s[P_A], s[P_B]
+    out[5], out[6], out[7], out[8] = s[Z], s[ZDOT], s[P_C], s[P_D]
+    out[9], out[10] = hand_force(t, s, p)
+    out[11] = s[M_SUPPLY]
+
+
+def _axis_block(p, o, *, mass, g, cyl, friction, stops, use_friction):
+    p[o + MASS], p[o + G_AXIS] = mass, g
+    p[o + A_A], p[o + A_B], p[o + V_MID_A], p[o + V_MID_B] = cyl.a_a_m2, cyl.a_b_m2, cyl.v_mid_a_m3, cyl.v_mid_b_m3
+    p[o + LO], p[o + HI] = cyl.x_min_m, cyl.x_max_m
+    model, f_v, f_cpos, f_cneg, f_s, v_s = friction
+    p[o + MODEL], p[o + V_STRIBECK] = model, v_s
+    if use_friction:
+        p[o + F_V], p[o + F_CPOS], p[o + F_CNEG], p[o + F_STRIBECK] = f_v, f_cpos, f_cneg, f_s
+        p[o + V_STICK] = STICK_VELOCITY_M_S
+    p[o + STOP_K], p[o + STOP_B] = stops.stiffness_n_m, stops.damping_n_s_m
+
+
+def build(rig, substeps: int, options: dict) -> Plant:
+    """Both slides at rest holding themselves (Z against gravity), at options x0_m / z0_m; the
+    hand (options["hand"] = (k, b, ((t, x, z), ...))) pulls from the first point of its path."""
+    from ..errors import UsageError
+
+    if rig.axis_z is None:
+        raise UsageError(f"rig {rig.name}: the arm plant needs an [axis_z] section")
+    z_axis = rig.axis_z
+    use = options.get("friction", True) and rig.friction.model != "none"
+    n_hand = len(options["hand"][2]) if options.get("hand") else 0
+    p = np.zeros(PATH + 3 * n_hand)
+    p[:N_AIR] = air_block(rig, plant_polytropic_index(rig, options))
+    fr = rig.friction
+    model = {"stribeck": 1.0, "stribeck-asymmetric": 2.0}.get(fr.model, 0.0)
+    v_s = fr.stribeck_velocity_m_s if math.isfinite(fr.stribeck_velocity_m_s) else 1.0
+    x_mass = rig.load.total_mass_kg + z_axis.moving_mass_kg  # X carries the Z slide
+    _axis_block(p, AX_X, mass=x_mass, g=0.0, cyl=rig.cylinder, stops=rig.end_stops, use_friction=use,
+                friction=(model, fr.viscous_n_s_m, fr.coulomb_n if model == 1 else fr.coulomb_pos_n,
+                          fr.coulomb_n if model == 1 else fr.coulomb_neg_n, fr.stribeck_n, v_s))
+    g_z = -rig.gravity_m_s2 if rig.gravity_m_s2 else -9.81  # Z is vertical, +z up, whatever X is
+    _axis_block(p, AX_Z, mass=z_axis.moving_mass_kg, g=g_z, cyl=z_axis.cylinder, stops=rig.end_stops,
+                use_friction=use, friction=(0.0, z_axis.viscous_n_s_m, z_axis.coulomb_n, z_axis.coulomb_n, 0.0, 1.0))
+    if n_hand:
+        k_h, b_h, points = options["hand"]
+        p[HAND_K], p[HAND_B], p[N_POINTS] = k_h, b_h, n_hand
+        pts = np.array(points, dtype=float)
+        p[PATH:PATH + n_hand], p[PATH + n_hand:PATH + 2 * n_hand], p[PATH + 2 * n_hand:] = pts[:, 0], pts[:, 1], pts[:, 2]
+    x0, z0 = float(options.get("x0_m", 0.0)), float(options.get("z0_m", 0.0))
+    s = np.zeros(N_STATE)
+    s[X], s[Z] = x0, z0
+    s[P_A], s[P_B] = holding_pressures(rig, x_mass, 0.0, x0)
+    zc = z_axis.cylinder
+    p_d = 0.5 * (rig.air.p_supply_pa + rig.air.p_atm_pa)
+    s[P_D] = p_d  # Z holds its own weight: P_c A_c = P_d A_d + P_atm A_r + m g (Eq. 3, ch. II)
+    s[P_C] = (p_d * zc.a_b_m2 + rig.air.p_atm_pa * zc.a_r_m2 + z_axis.moving_mass_kg * (-g_z)) / zc.a_a_m2
+    half_x = rig.cylinder.stroke_m / 2 + END_STOP_PENETRATION_M
+    half_z = zc.stroke_m / 2 + END_STOP_PENETRATION_M
+    pressure = lambda v: f"a chamber pressure fell to {v:.3g} Pa (absolute)"  # noqa: E731
+    checks = [("x_m", -half_x, half_x, lambda v: f"x = {v * 1e3:.1f} mm, beyond the X stroke and its end stops"),
+              ("z_m", -half_z, half_z, lambda v: f"z = {v * 1e3:.1f} mm, beyond the Z stroke and its end stops")]
+    checks += [(f, 0.0, math.inf, pressure) for f in ("p_a_pa", "p_b_pa", "p_c_pa", "p_d_pa")]
+    return Plant("arm", s, p, advance, truth, TRUTH_FIELDS, ("a", "b", "c", "d"), int(substeps),
+                 params={"polytropic_index": p[POLY], "x_mass_kg": x_mass, "z_mass_kg": z_axis.moving_mass_kg},
+                 force_index=F_EXTERNAL, range_check=range_fault_from(TRUTH_FIELDS, checks))
