@@ -93,8 +93,9 @@ def test_dropped_hopper_flies_ballistically_then_loses_energy_only_in_contact():
     xd, yd = _columns(plant, rows, "xdot_m_s", "ydot_m_s")
     z, v = (m_big * x + m * y) / (m_big + m), (m_big * xd + m * yd) / (m_big + m)
     edges = np.flatnonzero(np.diff(airborne.astype(int)))
-    lift, land = edges[1] + 1, edges[2]
-    assert land - lift > 20  # a real flight, tens of ms
+    flights = [(a + 1, b) for a, b in zip(edges[1::2], edges[2::2])]  # (the foot also chatters on the ground)
+    lift, land = max(flights, key=lambda f: f[1] - f[0])
+    assert land - lift > 50  # a real flight, tens of ms
     assert np.max(z[lift:land + 1]) - z[lift] == pytest.approx(v[lift] ** 2 / (2 * g), rel=0.01)
     assert np.ptp(e[lift:land + 1]) <= 1e-9 * abs(e[0])
     # with seal friction the housing's rebound on its air spring loses energy too

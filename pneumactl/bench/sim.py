@@ -3,6 +3,8 @@
     python -m pneumactl.bench.sim [--repeats 7]
 
 Prints medians and ratios:
+* one row per plant model (its shipped scenario, 10 s), interleaved with the others, as a
+  multiple of real time and as a ratio to the single cylinder measured in the same rounds;
 * the step-60mm scenario (10 s) at the converged sub-step, as a multiple of real time,
   excluding process start-up;
 * the same plant (the same derivative function) integrated by scipy's solve_ivp between
@@ -44,6 +46,36 @@ def bench_engine(repeats: int) -> tuple[float, float]:
     it = iter(setups)
     wall = _median_time(lambda: simulate(next(it)), repeats)
     return wall, sc.duration_s
+
+
+# one scenario per plant model, 10 s each (controller, scenario, rig)
+PLANT_RUNS = {
+    "cylinder": ("step-60mm", None),
+    "wall": ("wall-push", None),
+    "hopper": ("hopper-drop", None),
+    "oscillator": ("oscillator-free", None),
+    "arm": ("hand-guide", None),
+}
+
+
+def bench_plants(repeats: int, seconds: float = 10.0) -> dict[str, tuple[float, float, int]]:
+    """Each plant's scenario run for ``seconds``, the runs interleaved (one of each plant per
+    round) so a noisy machine slows them alike: plant -> (median wall time [s], simulated s,
+    sub-step rate [Hz])."""
+    from ..sim.engine import build, simulate
+    from ..sim.scenario import load_scenario
+
+    scenarios = {name: load_scenario(sc, [f"scenario.duration_s={seconds}"]) for name, (sc, _) in PLANT_RUNS.items()}
+    for name, sc in scenarios.items():
+        simulate(build(sc))  # compile / load the kernels
+    times: dict[str, list[float]] = {name: [] for name in scenarios}
+    for _ in range(repeats):
+        for name, sc in scenarios.items():
+            setup = build(sc)
+            t0 = time.perf_counter()
+            simulate(setup)
+            times[name].append(time.perf_counter() - t0)
+    return {name: (statistics.median(times[name]), seconds, int(sc.substep_rate_hz)) for name, sc in scenarios.items()}
 
 
 def physics_core_rhs(setup):
@@ -106,8 +138,11 @@ def bench_solve_ivp(sim_seconds: float, compiled_rhs: bool) -> float:
     derivative."""
     from scipy.integrate import solve_ivp
 
+    from types import SimpleNamespace
+
     from ..plant.base import OPENING
     from ..plant.cylinder import _derivatives
+    from ..plant.valve_set import actuate
     from ..sim import engine
     from ..sim.scenario import load_scenario
 
@@ -127,26 +162,28 @@ def bench_solve_ivp(sim_seconds: float, compiled_rhs: bool) -> float:
         s[:] = sol.y[:, -1]
 
     # run the engine's loop with the plant step swapped for solve_ivp (pure Python wrapper)
-    original_actuate = engine._actuate_and_measure
+    original = engine.step_functions
+    compiled = original(setup.plant)
 
-    def actuate_py(advance, truth_fn, j, command, area_term, ideal, n_valves, t, dt, n_sub, vprm, vstate, lut_u,
-                   lut_a, cin, s, p_, scratch, truth_rows, term_rows, terms, sources, table, normals, sensor_buf,
-                   slots, pipe_state, pipe_prm, meas_rows, row):
+    def actuate_py(j, command, area_term, ideal, t, dt, n_sub, vprm, vstate, lut_u, lut_a, cin, s, p_, scratch,
+                   truth_rows, term_rows, terms, sources, table, normals, sensor_buf, slots, pipe_state, pipe_prm,
+                   meas_rows, row):
         term_rows[j, :] = terms
-        engine.actuate(command, vprm, vstate, lut_u, lut_a, dt, np.nan, cin)
-        truth_fn(t, s, p_, cin, truth_rows[j])
+        actuate(command, vprm, vstate, lut_u, lut_a, dt, np.nan, cin)
+        setup.plant.truth_kernel(t, s, p_, cin, truth_rows[j])
         advance_ivp(s, p_, cin, dt)
-        engine._measure(truth_fn, s, p_, cin, sources, table, normals[j], sensor_buf[0], sensor_buf[1], sensor_buf[2],
-                        slots, t + dt, pipe_state, pipe_prm, dt, meas_rows[j + 1], row)
+        compiled.measure(s, p_, cin, sources, table, normals[j], sensor_buf[0], sensor_buf[1], sensor_buf[2], slots,
+                         t + dt, pipe_state, pipe_prm, dt, meas_rows[j + 1], row)
 
-    engine._actuate_and_measure = actuate_py
+    engine.step_functions = lambda plant, law=None: SimpleNamespace(measure=compiled.measure,
+                                                                    actuate_and_measure=actuate_py)
     engine.COMPILED_BLOCKS = False
     try:
         t0 = time.perf_counter()
         engine.simulate(setup)
         wall = time.perf_counter() - t0
     finally:
-        engine._actuate_and_measure = original_actuate
+        engine.step_functions = original
         engine.COMPILED_BLOCKS = True
     return wall / sim_seconds
 
@@ -191,7 +228,16 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--ivp-seconds", type=float, default=1.0, help="simulated seconds for the solve_ivp run")
+    ap.add_argument("--plants-only", action="store_true", help="only the per-plant rows")
     a = ap.parse_args(argv)
+    plants = bench_plants(a.repeats)
+    base = plants["cylinder"][1] / plants["cylinder"][0]
+    print("plant        scenario          sub-steps   median wall   x real time   vs cylinder (target >= 200x)")
+    for name, (w, s_sim, rate) in plants.items():
+        print(f"{name:<12} {PLANT_RUNS[name][0]:<17} {rate / 1e3:>5g} kHz   {w * 1e3:>8.1f} ms   {s_sim / w:>9.0f}x   "
+              f"{s_sim / w / base:>8.2f}")
+    if a.plants_only:
+        return
     wall, sim_s = bench_engine(a.repeats)
     rt = sim_s / wall
     ivp_per_s = bench_solve_ivp(a.ivp_seconds, compiled_rhs=False)

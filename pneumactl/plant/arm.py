@@ -57,40 +57,39 @@ def hand_point(p, t):
 
 
 @njit(cache=True, fastmath=True)
-def hand_force(t, s, p):
+def hand_force(t, x, z, xdot, zdot, p):
     if p[HAND_K] <= 0.0:
         return 0.0, 0.0
     hx, hz, hvx, hvz = hand_point(p, t)
-    return (p[HAND_K] * (hx - s[X]) + p[HAND_B] * (hvx - s[XDOT]),
-            p[HAND_K] * (hz - s[Z]) + p[HAND_B] * (hvz - s[ZDOT]))
+    return p[HAND_K] * (hx - x) + p[HAND_B] * (hvx - xdot), p[HAND_K] * (hz - z) + p[HAND_B] * (hvz - zdot)
 
 
-@njit(cache=True, fastmath=True)
-def _axis(s, p, o, ix, iv, ipa, ipb, mdot_a, mdot_b, f_ext, out):
-    """One axis: Eq. (3), (5), (17), ch. II with its stops, friction and an external force."""
-    x, v, pa, pb = s[ix], s[iv], s[ipa], s[ipb]
-    va = max(p[o + V_MID_A] + p[o + A_A] * x, p[V_MIN])
-    vb = max(p[o + V_MID_B] - p[o + A_B] * x, p[V_MIN])
-    f_a = pa * p[o + A_A] - pb * p[o + A_B] - p[P_ATM] * (p[o + A_A] - p[o + A_B])  # Eq. (3), ch. II
-    f = f_a + p[o + MASS] * p[o + G_AXIS] + f_ext + stop_force(x, v, p[o + LO], p[o + HI], p[o + STOP_K],
-                                                               p[o + STOP_B])
-    out[ix] = v
-    out[iv] = slide_acceleration(v, f, p[o + MASS], p[o + MODEL], p[o + F_V], p[o + F_CPOS], p[o + F_CNEG],
-                                 p[o + F_STRIBECK], p[o + V_STRIBECK], p[o + V_STICK], TAU_STICK_S)
-    r_t = p[POLY] * p[R_GAS] * p[TEMP]
-    out[ipa] = r_t / va * mdot_a - p[POLY] * pa * p[o + A_A] * v / va  # Eq. (5), ch. II
-    out[ipb] = r_t / vb * mdot_b + p[POLY] * pb * p[o + A_B] * v / vb
+# (parameter block, position, velocity, chamber a, chamber b) of each axis, X then Z
+AXES = ((AX_X, X, XDOT, P_A, P_B), (AX_Z, Z, ZDOT, P_C, P_D))
 
 
 @njit(cache=True, fastmath=True)
 def _derivatives(t, s, p, cin, out):
-    fx, fz = hand_force(t, s, p)
-    m_a, m_b = chamber_flow(cin, 0, s[P_A], p), chamber_flow(cin, 1, s[P_B], p)
-    m_c, m_d = chamber_flow(cin, 2, s[P_C], p), chamber_flow(cin, 3, s[P_D], p)
-    _axis(s, p, AX_X, X, XDOT, P_A, P_B, m_a, m_b, fx + p[F_EXTERNAL], out)
-    _axis(s, p, AX_Z, Z, ZDOT, P_C, P_D, m_c, m_d, fz, out)
-    out[M_SUPPLY] = (supply_draw(m_a, cin, 0) + supply_draw(m_b, cin, 1) + supply_draw(m_c, cin, 2)
-                     + supply_draw(m_d, cin, 3))
+    """Each axis: Eq. (3), (5), (17), ch. II with its stops, friction and the hand's force."""
+    fx, fz = hand_force(t, s[X], s[Z], s[XDOT], s[ZDOT], p)
+    supply = 0.0
+    r_t = p[POLY] * p[R_GAS] * p[TEMP]
+    for k, (o, ix, iv, ipa, ipb) in enumerate(AXES):
+        x, v, pa, pb = s[ix], s[iv], s[ipa], s[ipb]
+        mdot_a, mdot_b = chamber_flow(cin, 2 * k, pa, p), chamber_flow(cin, 2 * k + 1, pb, p)
+        va = max(p[o + V_MID_A] + p[o + A_A] * x, p[V_MIN])
+        vb = max(p[o + V_MID_B] - p[o + A_B] * x, p[V_MIN])
+        f_a = pa * p[o + A_A] - pb * p[o + A_B] - p[P_ATM] * (p[o + A_A] - p[o + A_B])  # Eq. (3), ch. II
+        f_ext = fx + p[F_EXTERNAL] if k == 0 else fz
+        f = f_a + p[o + MASS] * p[o + G_AXIS] + f_ext + stop_force(x, v, p[o + LO], p[o + HI], p[o + STOP_K],
+                                                                   p[o + STOP_B])
+        out[ix] = v
+        out[iv] = slide_acceleration(v, f, p[o + MASS], p[o + MODEL], p[o + F_V], p[o + F_CPOS], p[o + F_CNEG],
+                                     p[o + F_STRIBECK], p[o + V_STRIBECK], p[o + V_STICK], TAU_STICK_S)
+        out[ipa] = r_t / va * mdot_a - p[POLY] * pa * p[o + A_A] * v / va  # Eq. (5), ch. II
+        out[ipb] = r_t / vb * mdot_b + p[POLY] * pb * p[o + A_B] * v / vb
+        supply += supply_draw(mdot_a, cin[2 * k, 0]) + supply_draw(mdot_b, cin[2 * k + 1, 0])
+    out[M_SUPPLY] = supply
 
 
 @njit(ADVANCE_SIG, cache=True, fastmath=True)
@@ -120,7 +119,7 @@ def truth(t, s, p, cin, out):
     out[0] = t
     out[1], out[2], out[3], out[4] = s[X], s[XDOT], s[P_A], s[P_B]
     out[5], out[6], out[7], out[8] = s[Z], s[ZDOT], s[P_C], s[P_D]
-    out[9], out[10] = hand_force(t, s, p)
+    out[9], out[10] = hand_force(t, s[X], s[Z], s[XDOT], s[ZDOT], p)
     out[11] = s[M_SUPPLY]
 
 

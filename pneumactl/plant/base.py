@@ -29,7 +29,8 @@ F8, I8 = types.float64, types.int64
 VEC, MAT = types.float64[::1], types.float64[:, ::1]
 # advance(t, s, p, chamber_in, dt, n_sub, scratch): integrate s over dt, inputs held
 ADVANCE_SIG = types.void(F8, VEC, VEC, MAT, F8, I8, MAT)
-# truth(t, s, p, chamber_in, out): the /sim/truth row of state s (out[0] = t_s)
+# truth(t, s, p, chamber_in, out): the /sim/truth row of state s (out[0] = t_s); a function of t, s and p
+# alone (the engine records the row a measurement was taken from as the next step's truth)
 TRUTH_SIG = types.void(F8, VEC, VEC, MAT, VEC)
 ADVANCE_FN, TRUTH_FN = types.FunctionType(ADVANCE_SIG), types.FunctionType(TRUTH_SIG)
 
@@ -68,24 +69,28 @@ def _iso6358(p_up, p_down, c, b, m, temperature):
 
 
 @njit(cache=True, fastmath=True)
+def _solenoid_flow(opening, p_chamber, c_iso, b_iso, m_iso, p_supply, p_atm, temperature):
+    """A solenoid: ISO 6358 through the charge (+) or exhaust (-) path, a fraction of a step open."""
+    if opening > 0.0:
+        if p_chamber <= p_supply:
+            return opening * _iso6358(p_supply, p_chamber, c_iso, b_iso, m_iso, temperature)
+        return -opening * _iso6358(p_chamber, p_supply, c_iso, b_iso, m_iso, temperature)
+    if p_chamber >= p_atm:
+        return opening * _iso6358(p_chamber, p_atm, c_iso, b_iso, m_iso, temperature)
+    return -opening * _iso6358(p_atm, p_chamber, c_iso, b_iso, m_iso, temperature)
+
+
+@njit(cache=True, fastmath=True)
 def chamber_flow(cin, c, p_chamber, p):
-    """Mass flow [kg/s] into chamber c at pressure p_chamber through its valve."""
+    """Mass flow [kg/s] into chamber c at pressure p_chamber through its valve. (Small on purpose,
+    so it inlines: the laws behind it take scalars, since every array a call passes costs.)"""
     opening = cin[c, OPENING]
     if opening == 0.0:  # closed (a sealed chamber, a spool at its null)
         return 0.0
     if cin[c, LAW] == LAW_ORIFICE:  # Eq. (6)-(8), ch. II with a real valve's reverse flow
         return kernels.plant_mass_flow(opening, p_chamber, p[P_S], p[P_ATM], cin[c, COEF], p[TEMP], p[K_HEAT],
                                        p[C1], p[C2], p[CR])
-    # a solenoid: ISO 6358 through the charge (+) or exhaust (-) path, a fraction of a step open
-    if opening > 0.0:
-        if p_chamber <= p[P_S]:
-            return opening * _iso6358(p[P_S], p_chamber, cin[c, COEF], cin[c, ISO_B], cin[c, ISO_M], p[TEMP])
-        return -opening * _iso6358(p_chamber, p[P_S], cin[c, COEF], cin[c, ISO_B], cin[c, ISO_M], p[TEMP])
-    if opening < 0.0:
-        if p_chamber >= p[P_ATM]:
-            return opening * _iso6358(p_chamber, p[P_ATM], cin[c, COEF], cin[c, ISO_B], cin[c, ISO_M], p[TEMP])
-        return -opening * _iso6358(p[P_ATM], p_chamber, cin[c, COEF], cin[c, ISO_B], cin[c, ISO_M], p[TEMP])
-    return 0.0
+    return _solenoid_flow(opening, p_chamber, cin[c, COEF], cin[c, ISO_B], cin[c, ISO_M], p[P_S], p[P_ATM], p[TEMP])
 
 
 @njit(cache=True, fastmath=True)
@@ -95,9 +100,9 @@ def pressure_rate(mdot, p_chamber, volume, volume_rate, p):
 
 
 @njit(cache=True, fastmath=True)
-def supply_draw(mdot, cin, c):
+def supply_draw(mdot, opening):
     """The part of a chamber's flow that came from the supply (for m_supply_kg)."""
-    return max(mdot, 0.0) if cin[c, OPENING] > 0.0 else 0.0
+    return max(mdot, 0.0) if opening > 0.0 else 0.0
 
 
 @njit(cache=True, fastmath=True)

@@ -40,12 +40,12 @@ TINY_VELOCITY_M_S = 1e-250
 
 
 @njit(cache=True, fastmath=True)
-def wall_force(x, v, p):
-    """The force the environment puts on the rod [N]: free space before the wall at WALL_X, a
+def wall_force(x, v, x_wall, k_wall, b_wall):
+    """The force the environment puts on the rod [N]: free space before the wall at x_wall, a
     spring-damper beyond it that can only push back (ch. III: F_e = k_e (x - x_e))."""
-    if p[WALL_K] <= 0.0 or x <= p[WALL_X]:
+    if k_wall <= 0.0 or x <= x_wall:
         return 0.0
-    return min(-p[WALL_K] * (x - p[WALL_X]) - p[WALL_B] * v, 0.0)
+    return min(-k_wall * (x - x_wall) - b_wall * v, 0.0)
 
 
 @njit(cache=True, fastmath=True)
@@ -60,7 +60,7 @@ def _derivatives(s, p, cin, out):
         v = 0.0
     else:
         f_a = pa * p[A_A] - pb * p[A_B] - p[P_ATM] * (p[A_A] - p[A_B])  # Eq. (3), ch. II
-        f_other = f_a + p[MASS] * p[G_X] + p[F_EXTERNAL] + wall_force(x, v, p)
+        f_other = f_a + p[MASS] * p[G_X] + p[F_EXTERNAL] + wall_force(x, v, p[WALL_X], p[WALL_K], p[WALL_B])
         f_other += stop_force(x, v, p[X_MIN], p[X_MAX], p[STOP_K], p[STOP_B])
         acc = slide_acceleration(v, f_other, p[MASS], p[FRICTION_MODEL], p[F_V], p[F_CPOS], p[F_CNEG], p[F_STRIBECK],
                                  p[V_STRIBECK], p[V_STICK], p[TAU_STICK])
@@ -69,7 +69,7 @@ def _derivatives(s, p, cin, out):
     r_t = p[POLY] * p[R_GAS] * p[TEMP]
     out[P_A] = r_t / va * mdot_a - p[POLY] * pa * p[A_A] * v / va  # Eq. (5), ch. II
     out[P_B] = r_t / vb * mdot_b + p[POLY] * pb * p[A_B] * v / vb  # Eq. (5), ch. II (dV_b/dt = -A_b xdot)
-    out[M_SUPPLY] = supply_draw(mdot_a, cin, 0) + supply_draw(mdot_b, cin, 1)
+    out[M_SUPPLY] = supply_draw(mdot_a, cin[0, 0]) + supply_draw(mdot_b, cin[1, 0])
 
 
 @njit(cache=True, fastmath=True)

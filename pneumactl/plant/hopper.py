@@ -35,11 +35,11 @@ GROUND_PENETRATION_M = 5e-3  # deeper than this into the ground, the plant is ou
 
 
 @njit(cache=True, fastmath=True)
-def ground_force(y, ydot, p):
+def ground_force(y, ydot, k_ground, b_ground):
     """Eq. (62), ch. IV: a stiff spring-damper below y = 0 that can only push."""
     if y >= 0.0:
         return 0.0
-    return max(-p[K_GROUND] * y - p[B_GROUND] * ydot, 0.0)
+    return max(-k_ground * y - b_ground * ydot, 0.0)
 
 
 @njit(cache=True, fastmath=True)
@@ -54,13 +54,13 @@ def _derivatives(s, p, cin, out):
     out[X] = s[XDOT]
     out[Y] = s[YDOT]
     out[XDOT] = (f_p - p[M_HOUSING] * p[G] - f_seal + f_stop + p[F_EXTERNAL]) / p[M_HOUSING]  # Eq. (60), ch. IV
-    out[YDOT] = (-f_p + ground_force(s[Y], s[YDOT], p) - p[M_FOOT] * p[G] + f_seal - f_stop) / p[M_FOOT]  # Eq. (61)
+    out[YDOT] = (-f_p + ground_force(s[Y], s[YDOT], p[K_GROUND], p[B_GROUND]) - p[M_FOOT] * p[G] + f_seal - f_stop) / p[M_FOOT]  # Eq. (61)
     mdot_a = chamber_flow(cin, 0, pa, p)
     mdot_b = chamber_flow(cin, 1, pb, p)
     r_t = p[POLY] * p[R_GAS] * p[TEMP]
     out[P_A] = r_t / va * mdot_a - p[POLY] * pa * p[A_A] * rdot / va  # Eq. (41), ch. IV (V_a' = A_a r')
     out[P_B] = r_t / vb * mdot_b + p[POLY] * pb * p[A_B] * rdot / vb  # Eq. (42), ch. IV (V_b' = -A_b r')
-    out[M_SUPPLY] = supply_draw(mdot_a, cin, 0) + supply_draw(mdot_b, cin, 1)
+    out[M_SUPPLY] = supply_draw(mdot_a, cin[0, 0]) + supply_draw(mdot_b, cin[1, 0])
 
 
 @njit(ADVANCE_SIG, cache=True, fastmath=True)
@@ -86,7 +86,7 @@ def truth(t, s, p, cin, out):
     out[0] = t
     out[1], out[2], out[3], out[4] = s[X], s[Y], s[XDOT], s[YDOT]
     out[5], out[6] = s[P_A], s[P_B]
-    out[7] = ground_force(s[Y], s[YDOT], p)
+    out[7] = ground_force(s[Y], s[YDOT], p[K_GROUND], p[B_GROUND])
     out[8] = s[M_SUPPLY]
 
 

@@ -13,7 +13,7 @@ from .._jit import njit
 from .base import TRUTH_SIG
 from .cylinder import TRUTH_FIELDS as CYLINDER_TRUTH, build as build_cylinder, NO_WALL_M, wall_force
 from .cylinder import truth as cylinder_truth
-from .cylinder import X, XDOT
+from .cylinder import WALL_B, WALL_K, WALL_X, X, XDOT
 
 TRUTH_FIELDS = CYLINDER_TRUTH + ("f_ext_n",)
 
@@ -21,7 +21,7 @@ TRUTH_FIELDS = CYLINDER_TRUTH + ("f_ext_n",)
 @njit(TRUTH_SIG, cache=True)
 def truth(t, s, p, cin, out):
     cylinder_truth(t, s, p, cin, out)
-    out[8] = -wall_force(s[X], s[XDOT], p)  # the load cell: the wall's push on the rod, compression positive
+    out[8] = -wall_force(s[X], s[XDOT], p[WALL_X], p[WALL_K], p[WALL_B])  # the load cell: the wall's push on the rod, compression positive
 
 
 def build(rig, substeps: int, options: dict):

@@ -6,9 +6,9 @@ goes through the same path a live rig does: plant truth -> sensor volts (noise,
 ADC quantisation) -> recipe scaling -> filters -> controller -> valve commands
 -> valve saturation and dynamics -> chamber openings -> plant.
 
-The controller's law, the plant's integrator and its truth are compiled kernels passed in
-as first-class functions (`control.base.CONTROL_SIG`, `plant.base.ADVANCE_SIG`,
-`TRUTH_SIG`): the block loop below is one compiled function for every law and plant.
+The controller's law, the plant's integrator and its truth are compiled kernels of fixed
+signatures (`control.base.CONTROL_SIG`, `plant.base.ADVANCE_SIG`, `TRUTH_SIG`); the block loop
+that calls them is composed for each (law, plant) pair by `sim.compose`.
 
 Results come in blocks of about one second of simulated time, so a log writer
 can take them as they are made; `simulate` gathers them into arrays.
@@ -21,74 +21,20 @@ from dataclasses import dataclass, field
 from typing import Callable, Iterator
 
 import numpy as np
-from .._jit import njit, types
 
-from ..control.base import CONTROL_FN
-from ..control.measurement import MeasurementPipeline, pipeline_step
+from ..control.measurement import MeasurementPipeline
 from ..control.registry import controller_spec
 from ..log import schemas
-from ..plant.base import ADVANCE_FN, TRUTH_FN, Plant, build_plant
-from ..plant.valve_set import ValveSet, actuate
+from ..plant.base import Plant, build_plant
+from ..plant.valve_set import ValveSet
 from ..rig.recipe import Rig, load_rig
+from ..rig.scaling import scaling_table
+from .compose import block_functions
 from .scenario import Scenario, check_fits_rig
-from ..rig.scaling import scaling_table, true_to_volts, volts_to_si
 
 # an offline run keeps every sample for its report: refuse one that would not fit
 SIM_MEMORY_BUDGET_BYTES = 4 * 2**30
 COMPILED_BLOCKS = True  # False: step controllers from Python (what a benchmark of other plants needs)
-
-_F8, _I8, _B = types.float64, types.int64, types.boolean
-_VEC, _MAT, _IVEC = types.float64[::1], types.float64[:, ::1], types.int64[::1]
-
-
-@njit(types.void(TRUTH_FN, _VEC, _VEC, _MAT, _IVEC, _MAT, _VEC, _VEC, _VEC, _VEC, _IVEC, _F8, _VEC, _VEC, _F8, _VEC,
-                 _VEC), cache=True)
-def _measure(truth_fn, s, p, cin, sources, table, normals, true_vals, volts, raw, slots, t, pipe_state, pipe_prm,
-             dt, meas, row):
-    """Plant truth -> ADC volts -> SI -> filtered measurement (what a rig gives a controller)."""
-    truth_fn(t, s, p, cin, row)
-    for i in range(sources.shape[0]):
-        true_vals[i] = row[sources[i]] if sources[i] >= 0 else 0.0
-    true_to_volts(true_vals, table, normals, volts)
-    volts_to_si(volts, table, raw)
-    pipeline_step(raw, slots, t, pipe_state, pipe_prm, dt, meas)
-
-
-_STEP_ARGS = (_I8, _VEC, _I8, _B, _I8, _F8, _F8, _I8,  # j, command, area_term, ideal, n_valves.., t, dt, n_sub
-              _MAT, _MAT, _MAT, _MAT, _MAT,  # vprm, vstate, lut_u, lut_a, cin
-              _VEC, _VEC, _MAT, _MAT, _MAT, _VEC,  # s, p, scratch, truth_rows, term_rows, terms
-              _IVEC, _MAT, _MAT, _MAT, _IVEC, _VEC, _VEC, _MAT, _VEC)  # sensors, pipeline, meas_rows, scratch row
-
-
-@njit(types.void(ADVANCE_FN, TRUTH_FN, *_STEP_ARGS), cache=True)
-def _actuate_and_measure(advance, truth_fn, j, command, area_term, ideal, _unused, t, dt, n_sub, vprm, vstate, lut_u,
-                         lut_a, cin, s, p, scratch, truth_rows, term_rows, terms, sources, table, normals, sensor_buf,
-                         slots, pipe_state, pipe_prm, meas_rows, row):
-    """Record step j (controller terms, truth at t), drive the valves with the held commands,
-    advance the plant over dt (zero-order hold), then take the measurement of t + dt."""
-    term_rows[j, :] = terms
-    actuate(command, vprm, vstate, lut_u, lut_a, dt, terms[area_term] if ideal else math.nan, cin)
-    truth_fn(t, s, p, cin, truth_rows[j])
-    advance(t, s, p, cin, dt, n_sub, scratch)
-    _measure(truth_fn, s, p, cin, sources, table, normals[j], sensor_buf[0], sensor_buf[1], sensor_buf[2], slots,
-             t + dt, pipe_state, pipe_prm, dt, meas_rows[j + 1], row)
-
-
-@njit(_F8(CONTROL_FN, ADVANCE_FN, TRUTH_FN, _I8, _I8, _I8, _F8, _VEC, _VEC, *_STEP_ARGS[1:5], _F8, _I8,
-          *_STEP_ARGS[8:]), cache=True)
-def _run_steps(law, advance, truth_fn, j0, j1, k0, t_ctrl, cprm, cstate, command, area_term, ideal, n_valves, dt,
-               n_sub, vprm, vstate, lut_u, lut_a, cin, s, p, scratch, truth_rows, term_rows, terms, sources, table,
-               normals, sensor_buf, slots, pipe_state, pipe_prm, meas_rows, row):
-    """Steps j0..j1-1 of a block entirely compiled: the controller's own kernel, then the
-    valves, plant and sensors exactly as in the per-step path.  Returns the controller's clock."""
-    for j in range(j0, j1):
-        law(t_ctrl, dt, meas_rows[j], cprm, cstate, terms, command)
-        t_ctrl += dt
-        _actuate_and_measure(advance, truth_fn, j, command, area_term, ideal, n_valves, (k0 + j) * dt, dt, n_sub,
-                             vprm, vstate, lut_u, lut_a, cin, s, p, scratch, truth_rows, term_rows, terms, sources,
-                             table, normals, sensor_buf, slots, pipe_state, pipe_prm, meas_rows, row)
-    return t_ctrl
-
 
 @dataclass
 class SimulationSetup:
@@ -152,6 +98,11 @@ def check_memory(setup: SimulationSetup, bytes_per_step: int, what: str) -> None
                          "shorten scenario.duration")
 
 
+def step_functions(plant: Plant, law=None):
+    """The compiled block loop of this plant (and law): see `sim.compose`."""
+    return block_functions(plant.advance_kernel, plant.truth_kernel, law)
+
+
 def sensor_sources(rig: Rig, plant: Plant, names) -> np.ndarray:
     """For each sensor the truth column it reads (-1: a quantity this plant does not have, read as 0)."""
     return np.array([plant.sensor_source(rig.sensors[nm].measures) for nm in names], dtype=np.int64)
@@ -196,8 +147,10 @@ def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
     command = valves.state[:, 0].copy()  # (replaced by the controller's first command)
     noise_scale = 1.0 if sc.sensor_noise else 0.0
     normals = rng.standard_normal((block_len + 1, len(names))) * noise_scale
-    _measure(plant.truth_kernel, s_vec, p_vec, cin, sources, table, normals[block_len], sensor_buf[0], sensor_buf[1],
-             sensor_buf[2], pipe.slots, 0.0, pipe.state, pipe.params, dt, meas_rows[0], row)
+    compiled = getattr(ctrl, "compiled", None) if COMPILED_BLOCKS else None
+    blocks = step_functions(plant, compiled[0] if compiled is not None else None)
+    blocks.measure(s_vec, p_vec, cin, sources, table, normals[block_len], sensor_buf[0], sensor_buf[1], sensor_buf[2],
+                   pipe.slots, 0.0, pipe.state, pipe.params, dt, meas_rows[0], row)
     step_args = (valves.params, valves.state, valves.lut_u, valves.lut_a, cin, s_vec, p_vec, scratch, truth_rows,
                  term_rows, ctrl.terms, sources, table)
     k = 0
@@ -205,13 +158,13 @@ def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
         m = min(block_len, n - k)
         normals = np.ascontiguousarray(rng.standard_normal((m, len(names))) * noise_scale)
         block_events = []
-        compiled = getattr(ctrl, "compiled", None) if COMPILED_BLOCKS else None
         j = 0
         while j < m:
             t = (k + j) * dt
             while events and events[0].t_s <= t + 1e-12:
                 ev = events.pop(0)
                 plant.set_mass(base_mass + ev.payload_mass_kg)
+                plant.truth_kernel(t, s_vec, p_vec, cin, row)  # the truth row of t carries the new mass
                 block_events.append((t, schemas.INFO, f"payload changed to {ev.payload_mass_kg:g} kg "
                                                       f"(moving mass {base_mass + ev.payload_mass_kg:g} kg)"))
             # run up to the next event (or the block's end) in one go
@@ -220,15 +173,14 @@ def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
                 stop = min(m, max(j + 1, int(math.ceil(events[0].t_s / dt - 1e-9)) - k))
             if compiled is not None:
                 kernel, cprm, cstate = compiled
-                ctrl.t_s = _run_steps(kernel, plant.advance_kernel, plant.truth_kernel, j, stop, k, ctrl.t_s, cprm,
-                                      cstate, command, area_term, ideal, len(command), dt, n_sub, *step_args, normals,
-                                      sensor_buf, pipe.slots, pipe.state, pipe.params, meas_rows, row)
+                ctrl.t_s = blocks.run_steps(j, stop, k, ctrl.t_s, cprm, cstate, command, area_term, ideal, dt, n_sub,
+                                            *step_args, normals, sensor_buf, pipe.slots, pipe.state, pipe.params,
+                                            meas_rows, row)
             else:  # a controller without a compiled kernel: step by step from Python
                 for jj in range(j, stop):
                     command[:] = np.asarray(ctrl.step(meas_rows[jj], dt), dtype=float).ravel()
-                    _actuate_and_measure(plant.advance_kernel, plant.truth_kernel, jj, command, area_term, ideal,
-                                         len(command), (k + jj) * dt, dt, n_sub, *step_args, normals, sensor_buf,
-                                         pipe.slots, pipe.state, pipe.params, meas_rows, row)
+                    blocks.actuate_and_measure(jj, command, area_term, ideal, (k + jj) * dt, dt, n_sub, *step_args,
+                                               normals, sensor_buf, pipe.slots, pipe.state, pipe.params, meas_rows, row)
             j = stop
         rows = {schemas.STATE_TOPIC: meas_rows[:m].copy(), schemas.TRUTH_TOPIC: truth_rows[:m].copy()}
         t_col = meas_rows[:m, :1]
