@@ -38,3 +38,19 @@ def test_chapter2_sample_log_metrics_within_one_percent(name):
             assert after == pytest.approx(before, rel=0.01, abs=1e-9), f"{name}{path}"
             checked += 1
     assert checked >= 3  # the report said something numeric to compare
+
+
+@pytest.mark.parametrize("name, quantity", [("mrac-payload-step-60mm.mcap", "position"),
+                                            ("mrac-sine-1hz.mcap", "position"),
+                                            ("force-smc-force-20hz.mcap", "force")])
+def test_the_lean_read_back_of_a_long_run_gives_the_same_report(name, quantity):
+    """`pneumactl sim` reads its report back with only the columns the controller's report uses
+    and no log times (issue 8: an hour-long run peaks under 500 MB); the report is the same."""
+    from pneumactl.analyze.log_report import report_columns
+
+    path = ROOT / "sample_logs" / name
+    lean = read_log(path, columns=report_columns(quantity), log_times=False)
+    assert all(len(c.log_time_ns) == 0 for c in lean.channels.values() if c.fields)
+    full = analyze(read_log(path))
+    assert json.loads(to_json(analyze(lean)))["chapter2"] == json.loads(to_json(full))["chapter2"]
+    assert analyze(lean)["general"]["samples"] == full["general"]["samples"]

@@ -51,6 +51,20 @@ NEEDED_COLUMNS = {
 }
 
 
+def report_columns(reference_quantity: str | None) -> dict[str, tuple[str, ...]]:
+    """The columns the report of a run whose controller tracks this quantity reads: a position
+    loop's report never looks at forces, a force loop's never at positions or estimates (what
+    keeps reading back an hour-long run small)."""
+    if reference_quantity == "position":  # one t_s for all: every channel shares the control grid
+        return {schemas.STATE_TOPIC: ("x_m",), schemas.REFERENCE_TOPIC: ("t_s", "x_d_m"),
+                schemas.ESTIMATE_TOPIC: NEEDED_COLUMNS[schemas.ESTIMATE_TOPIC][1:]}
+    if reference_quantity == "force":
+        return {schemas.STATE_TOPIC: ("f_a_n",), schemas.REFERENCE_TOPIC: ("t_s", "f_d_n")}
+    if reference_quantity is None:
+        return {schemas.STATE_TOPIC: ("t_s",)}
+    return NEEDED_COLUMNS
+
+
 def _chapter2(ch: Channels, log: RunLog) -> dict | None:
     rep = chapter2_report(ch, payload_change_times(log), plant_truth(log))
     return rep or None
@@ -84,6 +98,8 @@ def general(log: RunLog) -> dict:
     run = log.metadata.get(schemas.RUN_METADATA, {})
     end = log.metadata.get(schemas.RUN_END_METADATA)
     state = log.channels.get(schemas.STATE_TOPIC)
+    if state is not None and "t_s" not in state.fields:  # (a report that read only the reference's t_s)
+        state = log.channels.get(schemas.REFERENCE_TOPIC)
     t = state.rows[:, state.fields.index("t_s")] if state is not None and len(state.rows) else np.zeros(0)
     dt = float(np.median(np.diff(t))) if len(t) > 2 else math.nan
     duration = float(t[-1] - t[0] + (dt if math.isfinite(dt) else 0.0)) if len(t) else 0.0

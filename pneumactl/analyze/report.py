@@ -99,7 +99,9 @@ def chapter2_report(ch: Channels, payload_changes_s: list[float] | None = None,
             notes.append(f"force tracking: {n} sample(s) hold less than one whole period of the reference "
                          "(or the reference is not periodic)")
     if all(ch.has(est, e) for e in ESTIMATES):
-        t = ch.col(est, "t_s")
+        # every channel of a run shares the control grid: a reader that skipped the estimates'
+        # t_s (an hour-long run's report) gives the reference's
+        t = ch.col(est, "t_s") if ch.has(est, "t_s") else ch.col(ref, "t_s")[:len(ch.col(est, ESTIMATES[0]))]
         if len(t) < MIN_SAMPLES:
             notes.append(f"estimates: {len(t)} sample(s) logged, too few for a convergence report")
         else:

@@ -25,14 +25,14 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     """Simulate CONTROLLER on a rig for a scenario; write an MCAP log and print a summary.
 
     Exit code 1 when the simulated plant leaves its physical range (the log keeps the run up to there)."""
-    from ..analyze.log_report import NEEDED_COLUMNS, analyze
+    from ..analyze.log_report import analyze, report_columns
     from ..log.reader import read_log
     from ..control.registry import controller_spec
     from ..log.paths import claim_log_path, release_if_empty
     from ..sim.run import run_simulation
     from ..sim.scenario import load_scenario
 
-    controller_spec(controller)
+    spec = controller_spec(controller)
     sc = load_scenario(scenario or DEFAULT_SCENARIO.get(controller, ""), set_ or [])
     if sc.controller != controller:
         raise UsageError(f"scenario {sc.name} is for controller {sc.controller}, not {controller}")
@@ -46,7 +46,9 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     finally:
         progress.stop()
     res = outcome.result
-    report = analyze(read_log(path, columns=NEEDED_COLUMNS)).get("chapter2", {})  # from the log just written
+    # from the log just written: only what this controller's report reads, without log times
+    log = read_log(path, columns=report_columns(spec.reference_quantity), log_times=False)
+    report = analyze(log).get("chapter2", {})
     n = res.samples
     summary = {"log": str(path), "controller": controller, "scenario": sc.name, "rig": res.setup.rig.name,
                "duration_s": sc.duration_s, "samples": n, "wall_time_s": outcome.wall_s,

@@ -139,6 +139,7 @@ class _Channel:
     out_times: np.ndarray | None = None
     filled: int = 0
     dtype: np.dtype | None = None  # the writer's message_dtype(len(fields)): the fast path's record
+    keep_times: bool = True  # False: the log times of the fast path are not kept (a report needs only t_s)
 
     def __post_init__(self) -> None:
         if self.fields is not None:
@@ -156,6 +157,8 @@ class _Channel:
             self.filled += n
             return
         if self.out_rows is not None and not self.parts:  # the statistics were wrong: keep what is there
+            if len(self.out_times) < self.filled:  # (times not kept: they are not needed then)
+                self.out_times = np.zeros(self.filled, dtype="<u8")
             self.parts.append((self.out_times[:self.filled].copy(), self.out_rows[:self.filled].copy()))
             self.out_rows = self.out_times = None
         self.parts.append((np.array(times), np.array(rows)))
@@ -176,11 +179,12 @@ class _Channel:
         if self.expected is not None and not self.parts and self.filled + n <= self.expected:
             if self.out_rows is None:  # column-major: each field is copied into contiguous memory
                 self.out_rows = np.empty((len(cols), self.expected)).T
-                self.out_times = np.empty(self.expected, dtype="<u8")
+                self.out_times = np.empty(self.expected if self.keep_times else 0, dtype="<u8")
             sl = slice(self.filled, self.filled + n)
             for j, c in enumerate(cols):
                 self.out_rows[sl, j] = data[:, c]
-            self.out_times[sl] = recs["log_time"]
+            if self.keep_times:
+                self.out_times[sl] = recs["log_time"]
             self.filled += n
             return
         self.add(recs["log_time"].copy(), data[:, list(cols)])
@@ -212,8 +216,9 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
 
 
 class _Reader:
-    def __init__(self, path: Path, fast: bool, columns: dict[str, tuple[str, ...]] | None = None):
-        self.path, self.fast, self.columns = path, fast, columns
+    def __init__(self, path: Path, fast: bool, columns: dict[str, tuple[str, ...]] | None = None,
+                 log_times: bool = True):
+        self.path, self.fast, self.columns, self.log_times = path, fast, columns, log_times
         self.schemas: dict[int, tuple[str, str, bytes]] = {}
         self.channels: dict[int, _Channel] = {}
         self.metadata: dict[str, dict[str, str]] = {}
@@ -333,7 +338,8 @@ class _Reader:
                 wanted = self.columns.get(topic, ())
                 select = tuple(i for i, f in enumerate(fields) if f in wanted)
             self.channels.setdefault(cid, _Channel(cid, topic, encoding, name, s_enc, s_data, fields,
-                                                   expected=self.expected_counts.get(cid), select=select))
+                                                   expected=self.expected_counts.get(cid), select=select,
+                                                   keep_times=self.log_times))
         elif opcode == OP_CHUNK:
             self._finish_chunk()
             self._chunk(content, pos)
@@ -585,17 +591,20 @@ def _numeric_table(items):
     return fields, times, rows
 
 
-def read_log(path: str | Path, fast: bool = True, columns: dict[str, tuple[str, ...]] | None = None) -> RunLog:
+def read_log(path: str | Path, fast: bool = True, columns: dict[str, tuple[str, ...]] | None = None,
+             log_times: bool = True) -> RunLog:
     """Read a run log; raises BadInputFile for a missing, empty or foreign file.
 
     ``columns`` (topic -> field names) decodes only those fields of fixed-size channels
-    (others are counted, not decoded); None decodes everything."""
+    (others are counted, not decoded); None decodes everything. ``log_times=False`` keeps no
+    log times of fixed-size channels (their `log_time_ns` is empty; rows stay in file order,
+    which a pneumactl writer makes time order): 8 bytes a message less for a report."""
     p = Path(path)
     if not p.exists():
         raise BadInputFile(f"{p}: no such file")
     if not p.is_file():
         raise BadInputFile(f"{p}: not a file")
     try:
-        return _Reader(p, fast, columns).read()
+        return _Reader(p, fast, columns, log_times).read()
     except OSError as exc:
         raise BadInputFile(f"{p}: cannot read: {exc.strerror or exc}") from None

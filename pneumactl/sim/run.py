@@ -28,9 +28,9 @@ class RunOutcome:
     reason: str
 
 
-# what reading a run's report back from its log holds per control sample: the columns
-# `analyze` decodes (NEEDED_COLUMNS, 10 fields) and three log-time arrays, 8 bytes each
-REPORT_BYTES_PER_STEP = (10 + 3) * 8
+# what reading a run's report back from its log holds per control sample at most: the columns
+# `analyze` decodes for it (log_report.report_columns: 6 fields for a position loop), 8 bytes each
+REPORT_BYTES_PER_STEP = 6 * 8
 
 
 def run_simulation(scenario: Scenario, rig: str | None, log_path: Path,
