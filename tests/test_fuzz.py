@@ -25,6 +25,15 @@ SAMPLE = REPO / "sample_logs" / "mrac-step-20mm.mcap"
 SLT16 = (REPO / "recipes/rigs/festo-slt16.toml").read_text()
 WORK = Path(tempfile.mkdtemp(prefix="pneumactl-fuzz-"))
 
+
+@pytest.fixture(autouse=True, scope="module")
+def _in_the_work_folder():
+    """`-o ""` is `-o .`, the current folder: the campaign's logs go to its own folder, not the checkout."""
+    before = os.getcwd()
+    os.chdir(WORK)
+    yield
+    os.chdir(before)
+
 # numbers a hostile user types: nan, inf, signed zeros, huge, tiny, denormal, plain
 NUMBERS = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),

@@ -153,11 +153,20 @@ def test_a_reference_beyond_the_travel_is_refused(runner, app, tmp_path):
     (["design", "oscillator", "--rig", "festo-slt16", "--pa0", "4e5", "--xmax", "0.01"], ["vertical", "horizontal"]),
     (["run", "mrac", "--duration", "nan"], ["--duration"]),
     (["run", "mrac", "--duration", "inf"], ["--duration"]),
-    (["sim", "mrac", "--set", "scenario.duration_s=80000"], ["GiB", "scenario.duration"]),
 ])
 def test_bad_option_values_are_usage_errors(runner, app, tmp_path, args, words):
     one_error_line(runner.invoke(app, [*args, "-o", str(tmp_path / "x.mcap")] if args[0] in ("run", "sim") else args),
                    2, *words)
+
+
+def test_a_simulation_whose_report_would_not_fit_memory_is_refused_before_it_starts(runner, app, tmp_path):
+    """`sim` streams its samples to the log and reads back only its report's columns (48 bytes a
+    control sample for MRAC): 22 h at a 10 kHz control rate would need about 35 GiB."""
+    rig = rig_variant(tmp_path, "control_rate_hz = 1000", "control_rate_hz = 10000")
+    result = runner.invoke(app, ["sim", "mrac", "--rig", str(rig), "--set", "scenario.duration_s=80000",
+                                 "-o", str(tmp_path / "x.mcap")])
+    one_error_line(result, 2, "GiB", "scenario.duration")
+    assert not (tmp_path / "x.mcap").exists()
 
 
 @pytest.mark.parametrize("args, limit", [

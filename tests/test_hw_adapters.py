@@ -254,6 +254,44 @@ def test_uldaq_picks_a_range_the_board_has(monkeypatch, tmp_path):
         make_driver("uldaq", rig).open()
 
 
+def test_uldaq_drives_solenoid_coils_on_digital_lines(monkeypatch, tmp_path):
+    """The hopper's two solenoids on a Measurement Computing board: each coil a bit, its port set
+    to output (a bitwise port bit by bit), the safe state (both exhaust) on open and close."""
+    wiring = [(f'"Dev1/port0/line{k}"', f'"board0/port{k // 2}/line{k % 2 + 4}"') for k in range(4)]
+    rig = _rig_with(tmp_path, "bimba-hopper", wiring + [(f'"Dev1/ai{k}"', f'"board0/ai{k}"') for k in range(4)]
+                    + [('"nidaqmx"', '"uldaq"')])
+    lib = UlLibrary()
+    import_uldaq_with(lib, monkeypatch)
+    drv = make_driver("uldaq", rig)
+    drv.open()
+    from vendor_devices import FIRSTPORTA, FIRSTPORTB
+
+    config = [c for c in lib.calls if c[0].startswith("DConfig")]
+    assert config == [("DConfigPort", FIRSTPORTA, 2), ("DConfigBit", FIRSTPORTB, 4, 2), ("DConfigBit", FIRSTPORTB, 5, 2)]
+    bits = lambda: {(c[1], c[2]): c[3] for c in lib.calls if c[0] == "DBitOut"}  # noqa: E731 (the last write)
+    # valve a: charge A4, exhaust A5; valve b: charge B4, exhaust B5 -- both exhaust when safe
+    assert bits() == {(FIRSTPORTA, 4): 0, (FIRSTPORTA, 5): 1, (FIRSTPORTB, 4): 0, (FIRSTPORTB, 5): 1}
+    drv.write([SolenoidState.CHARGE, SolenoidState.SEAL])
+    assert bits() == {(FIRSTPORTA, 4): 1, (FIRSTPORTA, 5): 0, (FIRSTPORTB, 4): 0, (FIRSTPORTB, 5): 0}
+    drv.close()
+    assert bits() == {(FIRSTPORTA, 4): 0, (FIRSTPORTA, 5): 1, (FIRSTPORTB, 4): 0, (FIRSTPORTB, 5): 1}
+
+
+def test_uldaq_board_without_digital_io_or_with_too_few_bits_is_exit_69(monkeypatch, tmp_path):
+    wiring = [(f'"Dev1/port0/line{k}"', f'"board0/port0/line{k}"') for k in range(4)]
+    rig = _rig_with(tmp_path, "bimba-hopper", wiring + [(f'"Dev1/ai{k}"', f'"board0/ai{k}"') for k in range(4)]
+                    + [('"nidaqmx"', '"uldaq"')])
+    import_uldaq_with(UlLibrary(has_dio=False), monkeypatch)
+    with pytest.raises(HardwareUnavailable, match="no digital I/O") as info:
+        make_driver("uldaq", rig).open()
+    assert info.value.exit_code == 69
+    from vendor_devices import FIRSTPORTA, PORT_IO
+
+    import_uldaq_with(UlLibrary(dio_ports=((FIRSTPORTA, PORT_IO, 2),)), monkeypatch)
+    with pytest.raises(HardwareUnavailable, match="board0/port0/line2 does not exist"):
+        make_driver("uldaq", rig).open()
+
+
 # --- LabJack LJM ------------------------------------------------------------------------
 
 

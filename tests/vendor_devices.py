@@ -224,7 +224,10 @@ class LjmLibrary:
 
 # libuldaq's enum values (uldaq/ul_enums.py, uldaq/ul_c_interface.py)
 RANGE_BIP10, RANGE_UNI10, RANGE_BIP5 = 5, 1005, 6  # Range
-DEV_HAS_AI, DEV_HAS_AO = 1, 2  # DevItemInfo
+DEV_HAS_AI, DEV_HAS_AO, DEV_HAS_DIO = 1, 2, 3  # DevItemInfo
+DIO_NUM_PORTS, DIO_PORT_TYPE, DIO_PORT_IO_TYPE, DIO_NUM_BITS = 1, 2, 3, 4  # DioInfoItem
+FIRSTPORTA, FIRSTPORTB = 10, 11  # DigitalPortType
+PORT_IO, PORT_BITIO = 3, 4  # DigitalPortIoType
 AI_NUM_CHANS_BY_MODE, AI_NUM_SE_RANGES, AI_SE_RANGE = 3, 9, 11  # AiInfoItem
 AO_NUM_CHANS, AO_NUM_RANGES, AO_RANGE = 2, 5, 6  # AoInfoItem
 
@@ -235,8 +238,10 @@ class UlLibrary:
     ERR_BAD_RANGE = 13  # ULError.BAD_RANGE
 
     def __init__(self, devices=1, has_ai=True, has_ao=True, ai_chans=8, ai_ranges=(RANGE_BIP10, RANGE_BIP5),
-                 ao_chans=6, ao_ranges=(RANGE_UNI10, RANGE_BIP10), volts=4.0):
-        self.devices, self.has_ai, self.has_ao = devices, has_ai, has_ao
+                 ao_chans=6, ao_ranges=(RANGE_UNI10, RANGE_BIP10), volts=4.0, has_dio=True,
+                 dio_ports=((FIRSTPORTA, PORT_IO, 8), (FIRSTPORTB, PORT_BITIO, 8))):
+        self.devices, self.has_ai, self.has_ao, self.has_dio = devices, has_ai, has_ao, has_dio
+        self.dio_ports = dio_ports  # (DigitalPortType, DigitalPortIoType, bits) per port index
         self.ai_chans, self.ai_ranges, self.ao_chans, self.ao_ranges = ai_chans, ai_ranges, ao_chans, ao_ranges
         self.volts = volts
         self.calls: list[tuple] = []
@@ -275,7 +280,7 @@ class UlLibrary:
         return 0
 
     def _ulDevGetInfo(self, handle, item, index, value_ref):
-        v = {DEV_HAS_AI: self.has_ai, DEV_HAS_AO: self.has_ao}.get(int(item), 0)
+        v = {DEV_HAS_AI: self.has_ai, DEV_HAS_AO: self.has_ao, DEV_HAS_DIO: self.has_dio}.get(int(item), 0)
         ctypes.cast(value_ref, ctypes.POINTER(ctypes.c_longlong)).contents.value = int(v)
         return 0
 
@@ -324,6 +329,28 @@ class UlLibrary:
         if int(rng) not in self.ao_ranges:
             return self.ERR_BAD_RANGE
         self.calls.append(("AOut", int(channel), int(rng), float(data)))
+        return 0
+
+    def _ulDIOGetInfo(self, handle, item, index, ref):
+        item, index = int(item), int(index)
+        if item == DIO_NUM_PORTS:
+            v = len(self.dio_ports)
+        else:
+            port_type, io_type, bits = self.dio_ports[index]
+            v = {DIO_PORT_TYPE: port_type, DIO_PORT_IO_TYPE: io_type, DIO_NUM_BITS: bits}[item]
+        ctypes.cast(ref, ctypes.POINTER(ctypes.c_longlong)).contents.value = v
+        return 0
+
+    def _ulDConfigPort(self, handle, port_type, direction):
+        self.calls.append(("DConfigPort", int(port_type), int(direction)))
+        return 0
+
+    def _ulDConfigBit(self, handle, port_type, bit, direction):
+        self.calls.append(("DConfigBit", int(port_type), int(bit), int(direction)))
+        return 0
+
+    def _ulDBitOut(self, handle, port_type, bit, data):
+        self.calls.append(("DBitOut", int(port_type), int(bit), int(data)))
         return 0
 
     def _ulGetErrMsg(self, code, buffer):

@@ -4,7 +4,10 @@ PCIM-DDA06/16 analog-output board of the ch. II rig.
 uldaq offers no hardware-timed single-point mode, so a board that paces the loop
 uses the sleep-then-spin pacer; as an output-only board beside another input board
 it is written once per cycle.  Channels are "board<N>/ai<k>" / "board<N>/ao<k>", N
-being the index in uldaq's device inventory.  Each channel gets the narrowest range
+being the index in uldaq's device inventory; a solenoid's coils are digital lines
+"board<N>/port<P>/line<k>" (P: the index in the board's `get_port_types()`), each set to
+output (`d_config_bit` on a bit-configurable port, `d_config_port` otherwise) and written
+with `d_bit_out`.  Each channel gets the narrowest range
 the board itself reports (`get_ranges`) that covers the recipe's span; a board
 without the subsystem a recipe asks for (`get_ai_device()` / `get_ao_device()` give
 None), a channel it does not have or a span none of its ranges covers is exit 69
@@ -24,8 +27,22 @@ from .pacing import SleepSpinPacer
 
 
 def _parse(channel: str) -> tuple[int, str, int]:
-    board, ch = channel.split("/")
+    board, ch = channel.split("/")[:2]
     return int(board.removeprefix("board")), ch[:2], int(ch[2:])
+
+
+def _parse_line(channel: str) -> tuple[int, int, int]:
+    """board<N>/port<P>/line<k> -> (N, P, k)."""
+    board, port, line = channel.split("/")
+    return int(board.removeprefix("board")), int(port.removeprefix("port")), int(line.removeprefix("line"))
+
+
+def _coils(state) -> tuple[int, int]:
+    """(charge coil, exhaust coil) of a 3-position solenoid state (ch. IV §6)."""
+    from ..physics.valves import SolenoidState
+
+    st = SolenoidState(int(state))
+    return int(st == SolenoidState.CHARGE), int(st == SolenoidState.EXHAUST)
 
 
 def range_span_v(rng) -> tuple[float, float]:
@@ -50,11 +67,14 @@ class UldaqDriver:
     def __init__(self, rig, sensors: tuple[str, ...], valves: tuple[str, ...], paced: bool = True):
         self.rig, self.inputs, self.outputs = rig, tuple(sensors), tuple(valves)
         self.bindings = [vb for vb in rig.valves if vb.name in self.outputs]
+        self.analog = [vb for vb in self.bindings if not vb.is_solenoid]
+        self.digital = [vb for vb in self.bindings if vb.is_solenoid]
         self.paced = paced
         self.pacer = SleepSpinPacer()
-        self.device = self.ai = self.ao = None
+        self.device = self.ai = self.ao = self.dio = None
         self._ai_args: list[tuple] = []
         self._ao_args: list[tuple] = []
+        self._do_args: dict[str, tuple] = {}  # valve -> ((port type, bit) of the charge coil, of the exhaust coil)
 
     def describe(self):
         return describe_rig_channels(self.rig, self.inputs, self.outputs)
@@ -62,8 +82,9 @@ class UldaqDriver:
     def open(self) -> None:
         self.ul = ul = vendor_import("uldaq", "mcc")
         check_rig_channels_for("uldaq", self.rig, self.inputs, self.outputs)
-        channels = [self.rig.sensors[n].channel for n in self.inputs] + [vb.channel for vb in self.bindings]
-        boards = sorted({_parse(c)[0] for c in channels})
+        channels = ([self.rig.sensors[n].channel for n in self.inputs] + [vb.channel for vb in self.analog]
+                    + [line for vb in self.digital for line in (vb.charge_line, vb.exhaust_line)])
+        boards = sorted({int(c.split("/")[0].removeprefix("board")) for c in channels})
         if len(boards) != 1:
             raise HardwareUnavailable(f"uldaq: one board per driver, the recipe uses boards {boards}")
         (board,) = boards
@@ -78,11 +99,17 @@ class UldaqDriver:
                 if self.ai is None:
                     raise HardwareUnavailable(f"uldaq: {devices[board].product_name} has no analog inputs")
                 self._ai_args = self._input_args()
-            if self.bindings:
+            if self.analog:
                 self.ao = self.device.get_ao_device()
                 if self.ao is None:
                     raise HardwareUnavailable(f"uldaq: {devices[board].product_name} has no analog outputs")
                 self._ao_args = self._output_args()
+            if self.digital:
+                self.dio = self.device.get_dio_device()
+                if self.dio is None:
+                    raise HardwareUnavailable(f"uldaq: {devices[board].product_name} has no digital I/O "
+                                              "(the solenoid valves need digital lines)")
+                self._do_args = self._line_args()
             self.safe()
         except HardwareUnavailable:
             self._release()
@@ -112,7 +139,7 @@ class UldaqDriver:
         ul, info = self.ul, self.ao.get_info()
         n_chans, ranges = info.get_num_chans(), info.get_ranges()
         args = []
-        for vb in self.bindings:
+        for vb in self.analog:
             ch = _parse(vb.channel)[2]
             if ch >= n_chans:
                 raise HardwareUnavailable(f"uldaq: {vb.channel} does not exist ({n_chans} analog outputs)")
@@ -122,6 +149,38 @@ class UldaqDriver:
                                           f"{vb.valve.max_voltage_v:g} V (valve {vb.name})")
             args.append((ch, rng, ul.AOutFlag.DEFAULT))
         return args
+
+    def _line_args(self) -> dict[str, tuple]:
+        """Each coil line as (port type, bit), its port or bit set to output."""
+        ul, info = self.ul, self.dio.get_info()
+        ports = info.get_port_types()
+        configured = set()
+        out = {}
+        for vb in self.digital:
+            coils = []
+            for line in (vb.charge_line, vb.exhaust_line):
+                _, p, bit = _parse_line(line)
+                if p >= len(ports):
+                    raise HardwareUnavailable(f"uldaq: {line} does not exist ({len(ports)} digital port(s))")
+                port = ports[p]
+                port_info = info.get_port_info(port)
+                if bit >= port_info.number_of_bits:
+                    raise HardwareUnavailable(f"uldaq: {line} does not exist ({port.name} has "
+                                              f"{port_info.number_of_bits} bits)")
+                if port_info.port_io_type == ul.DigitalPortIoType.IN:
+                    raise HardwareUnavailable(f"uldaq: {line} is on {port.name}, an input-only port")
+                if port_info.port_io_type == ul.DigitalPortIoType.BITIO:
+                    self.dio.d_config_bit(port, bit, ul.DigitalDirection.OUTPUT)
+                elif port_info.port_io_type == ul.DigitalPortIoType.IO and port not in configured:
+                    self.dio.d_config_port(port, ul.DigitalDirection.OUTPUT)
+                    configured.add(port)
+                coils.append((port, bit))
+            out[vb.name] = tuple(coils)
+        return out
+
+    def _set_coils(self, vb, state) -> None:
+        for (port, bit), on in zip(self._do_args[vb.name], _coils(state)):
+            self.dio.d_bit_out(port, bit, on)
 
     def start(self, period_s: float) -> None:
         self.pacer.start(period_s)
@@ -136,17 +195,26 @@ class UldaqDriver:
             raise DriverFault(f"uldaq: {exc}") from None
 
     def write(self, commands) -> None:
+        """One command per output valve: volts for a proportional valve, a solenoid state for the
+        coil lines of a solenoid."""
         try:
-            for (ch, rng, flag), vb, c in zip(self._ao_args, self.bindings, commands):
-                self.ao.a_out(ch, rng, flag, float(vb.valve.saturate(c)))
+            analog = iter(self._ao_args)
+            for vb, c in zip(self.bindings, commands):
+                if vb.is_solenoid:
+                    self._set_coils(vb, c)
+                else:
+                    ch, rng, flag = next(analog)
+                    self.ao.a_out(ch, rng, flag, float(vb.valve.saturate(c)))
         except self.ul.ULException as exc:
             raise DriverFault(f"uldaq: {exc}") from None
 
     def safe(self) -> None:
-        if self.ao is None or not self._ao_args:
-            return
-        for (ch, rng, flag), vb in zip(self._ao_args, self.bindings):
-            self.ao.a_out(ch, rng, flag, vb.safe_voltage_v)
+        if self.ao is not None and self._ao_args:
+            for (ch, rng, flag), vb in zip(self._ao_args, self.analog):
+                self.ao.a_out(ch, rng, flag, vb.safe_voltage_v)
+        if self.dio is not None and self._do_args:
+            for vb in self.digital:
+                self._set_coils(vb, vb.safe_state)
 
     def _release(self) -> None:
         if self.device is None:
@@ -160,7 +228,7 @@ class UldaqDriver:
             self.device.release()
         except Exception:
             pass
-        self.device = self.ai = self.ao = None
+        self.device = self.ai = self.ao = self.dio = None
 
     def close(self) -> None:
         if self.device is None:

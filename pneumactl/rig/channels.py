@@ -5,8 +5,9 @@ for NI would otherwise send NI names to LJM).
 The names are the vendors' own:
 - NI-DAQmx physical channels: ``Dev1/ai0``, ``Dev1/ao0``, ``Dev1/port0/line3`` (one DO
   line per channel; ``PXI1Slot2/ai0``, ``cDAQ1Mod1/ai0`` alike);
-- Measurement Computing (uldaq): ``board<N>/ai<k>``, ``board<N>/ao<k>``, the board being
-  the index in uldaq's device inventory; no digital lines (no solenoid valves);
+- Measurement Computing (uldaq): ``board<N>/ai<k>``, ``board<N>/ao<k>``, digital lines
+  ``board<N>/port<P>/line<k>`` (P: the index in the board's list of digital ports), the board
+  being the index in uldaq's device inventory;
 - LabJack LJM register names: ``AIN<k>`` in, ``DAC<k>`` / ``TDAC<k>`` out, digital lines
   ``FIO<k>``, ``EIO<k>``, ``CIO<k>``, ``MIO<k>``;
 - the embedded ``sim`` rig takes any name (it labels, it does not address).
@@ -21,7 +22,8 @@ PATTERNS: dict[str, dict[str, tuple[str, str]]] = {
     # driver -> role -> (regex, what a user should write)
     "nidaqmx": {"ai": (rf"{_NI_DEVICE}/ai\d+", "Dev1/ai0"), "ao": (rf"{_NI_DEVICE}/ao\d+", "Dev1/ao0"),
                 "line": (rf"{_NI_DEVICE}/port\d+/line\d+", "Dev1/port0/line0")},
-    "uldaq": {"ai": (r"board\d+/ai\d+", "board0/ai0"), "ao": (r"board\d+/ao\d+", "board0/ao0")},
+    "uldaq": {"ai": (r"board\d+/ai\d+", "board0/ai0"), "ao": (r"board\d+/ao\d+", "board0/ao0"),
+              "line": (r"board\d+/port\d+/line\d+", "board0/port0/line0")},
     "labjack": {"ai": (r"AIN\d+", "AIN0"), "ao": (r"T?DAC\d+", "DAC0"), "line": (r"(FIO|EIO|CIO|MIO)\d+", "FIO0")},
 }
 ROLE_TEXT = {"ai": "an analog input", "ao": "an analog output", "line": "a digital output line"}
