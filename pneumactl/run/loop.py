@@ -136,7 +136,8 @@ class _Blocks:
 
 def status_line(s: dict) -> str:
     """The live line on a terminal: pressures absolute (as logged), units on every number."""
-    return (f" t {s.get('t', 0):7.2f} s  x {s.get('x', 0) * 1e3:7.2f} mm  x_d {s.get('x_d', 0) * 1e3:7.2f} mm  "
+    x_d = f"x_d {s['x_d'] * 1e3:7.2f} mm  " if s.get("x_d") is not None else ""  # (a position loop's)
+    return (f" t {s.get('t', 0):7.2f} s  x {s.get('x', 0) * 1e3:7.2f} mm  {x_d}"
             f"p_a {s.get('p_a', 0) / 1e5:5.2f} bar abs  p_b {s.get('p_b', 0) / 1e5:5.2f} bar abs  "
             f"period {s.get('period', 0) * 1e6:6.0f} us  late {s.get('late', 0)}  ")
 
@@ -190,6 +191,7 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
     term_index = {topic: np.array([controller.term_names.index(f) for f in fields])
                   for topic, fields in controller.log_channels.items()}
     blocks = _Blocks(writer, channels)
+    x_d_term = controller.term_names.index("x_d_m") if "x_d_m" in controller.term_names else None
     status, reason, code, latency = "success", "completed", 0, None
     snapshot: dict = {}
     shown = _Display(snapshot) if display else None
@@ -258,7 +260,8 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
             t_prev = t_wake
             blocks.commit()
             snapshot.update(t=cycle.t_s, x=meas[X_M], p_a=meas[P_A], p_b=meas[P_B], period=period,
-                            late=interlocks.late_total, x_d=float(controller.terms[0]))
+                            late=interlocks.late_total,
+                            x_d=float(controller.terms[x_d_term]) if x_d_term is not None else None)
     except WriterDied as exc:
         status, reason, code = "fail", str(exc), 1
     except Exception as exc:
