@@ -45,7 +45,7 @@ def payload_change_times(log: RunLog) -> list[float]:
 
 # the fields the sections read: `analyze` decodes only these (plus t_s)
 NEEDED_COLUMNS = {
-    schemas.STATE_TOPIC: ("t_s", "x_m", "f_a_n"),
+    schemas.STATE_TOPIC: ("t_s", "x_m", "f_a_n", "y_m"),
     schemas.REFERENCE_TOPIC: ("t_s", "x_d_m", "f_d_n"),
     schemas.ESTIMATE_TOPIC: ("t_s", "f_v_hat_n_s_m", "f_cpos_hat_n", "f_cneg_hat_n"),
 }
@@ -60,8 +60,8 @@ def report_columns(reference_quantity: str | None) -> dict[str, tuple[str, ...]]
                 schemas.ESTIMATE_TOPIC: NEEDED_COLUMNS[schemas.ESTIMATE_TOPIC][1:]}
     if reference_quantity == "force":
         return {schemas.STATE_TOPIC: ("f_a_n",), schemas.REFERENCE_TOPIC: ("t_s", "f_d_n")}
-    if reference_quantity is None:
-        return {schemas.STATE_TOPIC: ("t_s",)}
+    if reference_quantity is None:  # open loop, hopping: the hop report reads the housing and the foot
+        return {schemas.STATE_TOPIC: ("t_s", "x_m", "y_m")}
     return NEEDED_COLUMNS
 
 
@@ -89,8 +89,22 @@ def plant_truth(log: RunLog) -> dict[str, float] | None:
         return None
 
 
+def _hopping(ch: Channels, log: RunLog) -> dict | None:
+    """Ch. IV: hops from the foot sensor (a rig without one, or a foot that never left the ground, has none)."""
+    from .hopping import hopping_report
+
+    st = schemas.STATE_TOPIC
+    if not (ch.has(st, "y_m") and ch.has(st, "x_m") and ch.has(st, "t_s")):
+        return None
+    y = ch.col(st, "y_m")
+    if len(y) < 3 or not np.any(y != 0.0):
+        return None
+    return hopping_report(ch.col(st, "t_s"), ch.col(st, "x_m"), y)
+
+
 SECTIONS: list[tuple[str, Callable[[Channels, RunLog], dict | None]]] = [
     ("chapter2", _chapter2),
+    ("hopping", _hopping),
 ]
 
 

@@ -39,3 +39,19 @@ def print_chapter2(con, c2: dict) -> None:
         con.print(t)
     for note in c2.get("notes", []):
         con.print(f"  not reported: {note}")
+
+
+def print_hopping(con, hop: dict | None) -> None:
+    """Ch. IV: the steady hop (after the first three) and its spread, then each hop."""
+    if not hop:
+        return
+    if "steady_t_hop_s" in hop:
+        con.print(f"  hopping, {hop['steady_hops']} steady hops: T_hop {hop['steady_t_hop_s']:.3f} s "
+                  f"(spread {hop['steady_t_hop_spread'] * 100:.1f} %), T_air {hop['steady_t_air_s']:.3f} s "
+                  f"(spread {hop['steady_t_air_spread'] * 100:.1f} %), apex {hop['steady_apex_m'] * 1e3:.1f} mm, "
+                  f"foot clearance {hop['steady_foot_clearance_m'] * 1e3:.1f} mm")
+    t = table("Hops", ["lift-off [s]", "T_hop [s]", "T_air [s]", "apex [mm]", "foot clearance [mm]"])
+    for h in hop["hops"]:
+        t.add_row(fmt(h["t_liftoff_s"], 4), fmt(h["t_hop_s"], 3), fmt(h["t_air_s"], 3), fmt(h["apex_m"] * 1e3, 3),
+                  fmt(h["foot_clearance_m"] * 1e3, 3))
+    con.print(t)

@@ -9,14 +9,14 @@ import typer
 
 from ..errors import UsageError
 from .common import styled, console, handle_errors, print_json
-from .report_view import print_chapter2
+from .report_view import print_chapter2, print_hopping
 from .sim import DEFAULT_SCENARIO
 
 
 MAX_RUN_S = 86400.0
 
 
-def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop.")],
+def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, hop-energetic.")],
         rig: Annotated[Optional[str], typer.Option(help="Rig name or recipe path (default: the scenario's rig).")] = None,
         driver: Annotated[str, typer.Option(help="sim (the embedded simulated rig), recipe (the recipe's [daq] drivers), nidaqmx, uldaq or labjack.")] = "sim",
         scenario: Annotated[Optional[str], typer.Option(help="Scenario: reference and gains (pneumactl scenarios list).")] = None,
@@ -83,6 +83,7 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
                       f"max {lp['period_error_max_s'] * 1e6:.0f} us; late {lp['late_fraction'] * 100:.2f} %")
         con.print(f"log: {path}")
         print_chapter2(con, report.get("chapter2", {}))
+        print_hopping(con, report.get("hopping"))
     if outcome.exit_code:
         if outcome.exit_status == "fail":
             typer.echo(f"pneumactl: error: {outcome.reason}; outputs were put safe", err=True)

@@ -10,7 +10,7 @@ import typer
 
 from ..errors import UsageError
 from .common import styled, console, handle_errors, print_json
-from .report_view import print_chapter2
+from .report_view import print_chapter2, print_hopping
 
 DEFAULT_SCENARIO = {"mrac": "step-60mm", "force-smc": "force-20hz"}
 
@@ -48,11 +48,14 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     res = outcome.result
     # from the log just written: only what this controller's report reads, without log times
     log = read_log(path, columns=report_columns(spec.reference_quantity), log_times=False)
-    report = analyze(log).get("chapter2", {})
+    full = analyze(log)
+    report = full.get("chapter2", {})
     n = res.samples
     summary = {"log": str(path), "controller": controller, "scenario": sc.name, "rig": res.setup.rig.name,
                "duration_s": sc.duration_s, "samples": n, "wall_time_s": outcome.wall_s,
                "exit_status": outcome.exit_status, "reason": outcome.reason, "report": report}
+    if "hopping" in full:
+        summary["hopping"] = full["hopping"]
     if as_json:
         print_json(summary)
     else:
@@ -104,3 +107,4 @@ def _print_summary(s: dict) -> None:
               f"{s['samples']} samples in {s['wall_time_s']:.2f} s ({s['exit_status']})"))
     con.print(f"log: {s['log']}")
     print_chapter2(con, s["report"])
+    print_hopping(con, s.get("hopping"))

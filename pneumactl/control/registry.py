@@ -17,6 +17,7 @@ class ControllerSpec:
     reference_quantity: str | None  # "position", "force", or None (nothing to track: open loop)
     settings: Section
     build: Callable  # (rig, settings dict, reference dict, scenario) -> Controller
+    plays_commands: bool = False  # it plays the scenario's [[command]] tables (open loop)
 
 
 def _build_mrac(rig, s: dict, ref: dict, scenario=None):
@@ -49,6 +50,13 @@ def _build_open_loop(rig, s: dict, ref: dict, scenario=None):
     return OpenLoop(rig, scenario.commands if scenario is not None else ())
 
 
+def _build_hop_energetic(rig, s: dict, ref: dict, scenario=None):
+    from .hop_energetic import HopEnergetic
+
+    return HopEnergetic(rig, t_hop_s=s["t_hop"], t_air_s=s["t_air"], lambda1=s["lambda1"], lambda2=s["lambda2"],
+                        k2=s["k2"], contact_height_m=s["contact_height"])
+
+
 _FORCE_LOOP = (positive("kappa", "area"), positive("phi", "force"))
 
 CONTROLLERS: dict[str, ControllerSpec] = {
@@ -72,9 +80,20 @@ CONTROLLERS: dict[str, ControllerSpec] = {
     "force-smc": ControllerSpec(
         "force-smc", "sliding-mode actuator-force tracking, rod held (ch. II §3, Eq. 11-16)", "force",
         Section(_FORCE_LOOP), _build_force_smc),
+    "hop-energetic": ControllerSpec(
+        "hop-energetic", "energetic hopping with proportional valves: P_a tracks Eq. 44, x' tracks Eq. 50 "
+        "(ch. IV, Eq. 44-59)", None,
+        Section((
+            positive("t_hop", "time"), positive("t_air", "time"),  # the design of ch. IV §3 (P_a0, E_d)
+            N("lambda1", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (46)
+            N("lambda2", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (54)
+            N("k2", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (55)
+            non_negative("contact_height", "length"),  # the foot below this height is on the ground
+        )),
+        _build_hop_energetic),
     "open-loop": ControllerSpec(
         "open-loop", "per-valve steps and ramps from the scenario's [[command]] tables (rig characterisation)",
-        None, Section((), required=False), _build_open_loop),
+        None, Section((), required=False), _build_open_loop, plays_commands=True),
 }
 
 

@@ -157,7 +157,7 @@ def _scenario(path: Path, doc) -> Scenario:
     events = tuple(sorted((PayloadChange(v["t"], v["payload_mass"])
                            for v in (_values(entries, f"event[{i}]") for i in range(n_events))), key=lambda e: e.t_s))
     commands = _commands(path, entries)
-    if spec.reference_quantity is None and not commands:
+    if spec.plays_commands and not commands:
         raise RecipeError(path, "[[command]]", f"missing: the {controller} controller plays the [[command]] tables")
     return Scenario(
         name=sc["name"], title=sc["title"], source=sc["source"], controller=controller, rig=sc["rig"],

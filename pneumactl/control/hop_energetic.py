@@ -1,0 +1,193 @@
+"""Energetic hopping with proportional valves (ch. IV §4-5, Eq. 44-59).
+
+While the foot is on the ground, chamber a keeps the position-dependent pressure of Eq. (44),
+which fixes the air spring's stiffness (Eq. 13) and so the time scale of contact; chamber b keeps
+the position-dependent velocity of Eq. (50), which puts back the energy the hop loses. In
+flight both valves are sealed (m_a' = m_b' = 0). P_a0 and E_d come from the desired hop period
+and flight time by the design of ch. IV §3 (`design.hopper`). Each valve is used as 3-way: a
+mass flow is turned into its orifice area by Eq. (6)-(9), ch. II at the measured pressure, and
+that into volts by the valve's lookup (ch. II A1).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import njit
+from ..physics import kernels
+from ..physics.orifice import flow_constants
+from .base import CONTROL_SIG, check_drives, pack, part
+from .measurement import P_A, P_B, X_M, XDDOT, XDOT, Y_M
+
+(M_HOUSING, GAMMA, R_GAS, TEMP, A_A, A_B, V_MID_A, V_MID_B, P_ATM, P_S, G, P_A0, P_B0, E_D, LAMBDA1, LAMBDA2, K2,
+ CONTACT_Y, CF_A, CF_B, K_HEAT, C1, C2, CR, VALVE_A, N_PRM) = range(26)
+
+HOP_TERMS = ("p_ad_pa", "xdot_d_m_s", "xddot_d_m_s2", "s_m_s3", "contact", "mdot_a_kg_s", "mdot_b_kg_s",
+             "a_a_m2", "a_b_m2", "u_a_v", "u_b_v")
+(T_PAD, T_XDD, T_XDDD, T_S, T_CONTACT, T_MDA, T_MDB, T_AA, T_AB, T_UA, T_UB) = range(len(HOP_TERMS))
+
+
+@njit(cache=True)
+def _chamber_pe(p0, v_mid, v, gamma, p_atm):
+    """PEa(x) or PEb(x) of Eq. (16)-(17), ch. IV: the chamber's adiabatic potential at volume v."""
+    ratio = (v_mid / v) ** gamma
+    return p0 * v / (1.0 - gamma) * ratio * ((p0 / p_atm * ratio) ** ((1.0 - gamma) / gamma) - 1.0)
+
+
+@njit(cache=True)
+def desired_motion(x, xdot, prm):
+    """(P_ad, xdot_d, xddot_d, x'''_d) at x: Eq. (44), (50), (51), (52), ch. IV."""
+    g, p0, big_m = prm[GAMMA], prm[P_A0], prm[M_HOUSING]
+    v_a = prm[V_MID_A] + prm[A_A] * x
+    v_b = prm[V_MID_B] - prm[A_B] * x
+    ra = (prm[V_MID_A] / v_a) ** g
+    rb = (prm[V_MID_B] / v_b) ** g
+    p_ad = p0 * ra  # Eq. (44), ch. IV
+    a_r = prm[A_A] - prm[A_B]
+    rest = (prm[E_D] - _chamber_pe(p0, prm[V_MID_A], v_a, g, prm[P_ATM])
+            - _chamber_pe(prm[P_B0], prm[V_MID_B], v_b, g, prm[P_ATM])
+            - prm[P_ATM] * a_r * x - big_m * prm[G] * x)  # E_d - PEa - PEb - PEr - M g x
+    direction = 1.0 if xdot >= 0.0 else -1.0  # sign(x'), with x' = 0 taken as rising (the start)
+    k = 2.0 / big_m * rest
+    xdot_d = direction * math.sqrt(abs(k)) * (1.0 if k >= 0.0 else -1.0)  # Eq. (50), ch. IV
+    load = prm[P_ATM] * a_r + big_m * prm[G]
+    xddot_d = (p0 * prm[A_A] * (ra - rb) + load * (rb - 1.0)) / big_m  # Eq. (51), ch. IV
+    jerk = (-g * prm[A_A] ** 2 * p0 * prm[V_MID_A] ** g / v_a ** (1.0 + g)
+            - g * prm[A_B] * (p0 * prm[A_A] - load) * prm[V_MID_B] ** g / v_b ** (1.0 + g)) / big_m * xdot_d  # Eq. (52)
+    return p_ad, xdot_d, xddot_d, jerk
+
+
+@njit(cache=True)
+def area_for_flow(mdot, p, cf, prm):
+    """The signed 3-way orifice area that passes mdot into a chamber at pressure p, Eq. (6)-(9),
+    ch. II: from the supply for mdot > 0, to the atmosphere for mdot < 0 (0 where none can flow)."""
+    k, c1, c2, cr, t = prm[K_HEAT], prm[C1], prm[C2], prm[CR], prm[TEMP]
+    if mdot > 0.0:
+        psi = kernels.psi(prm[P_S], p, cf, t, k, c1, c2, cr)
+        return mdot / psi if psi > 0.0 else 0.0
+    if mdot < 0.0:
+        psi = kernels.psi(p, prm[P_ATM], cf, t, k, c1, c2, cr)
+        return mdot / psi if psi > 0.0 else 0.0
+    return 0.0
+
+
+@njit(cache=True)
+def hop_energetic_step(dt, meas, prm, lut_ua, lut_aa, lut_ub, lut_ab, terms, command):
+    x, xdot, xddot, pa, pb = meas[X_M], meas[XDOT], meas[XDDOT], meas[P_A], meas[P_B]
+    g, rt = prm[GAMMA], prm[R_GAS] * prm[TEMP]
+    p_ad, xdot_d, xddot_d, jerk_d = desired_motion(x, xdot, prm)
+    contact = meas[Y_M] <= prm[CONTACT_Y]
+    mdot_a = mdot_b = 0.0
+    s = (xddot - xddot_d) + prm[LAMBDA2] * (xdot - xdot_d)  # Eq. (54), ch. IV
+    if contact:  # in flight both chambers are sealed (ch. IV §4)
+        v_a = prm[V_MID_A] + prm[A_A] * x
+        v_b = prm[V_MID_B] - prm[A_B] * x
+        mdot_a = (-prm[LAMBDA1] * v_a / (g * rt) + prm[A_A] * xdot / rt) * (pa - p_ad)  # Eq. (49), ch. IV
+        # Eq. (58) for the jerk: x''' = x'''_d - (l2 + k2)(x'' - x''_d) - k2 l2 (x' - x'_d) (Eq. 57), then Eq. (43)
+        # with m_a' = 0 solved for m_b': Eq. (59), ch. IV
+        jerk = jerk_d - (prm[LAMBDA2] + prm[K2]) * (xddot - xddot_d) - prm[K2] * prm[LAMBDA2] * (xdot - xdot_d)
+        va_rate, vb_rate = prm[A_A] * xdot, -prm[A_B] * xdot
+        mdot_b = -prm[M_HOUSING] * v_b / (g * rt * prm[A_B]) * (
+            g * pa * va_rate * prm[A_A] / (prm[M_HOUSING] * v_a) - g * pb * vb_rate * prm[A_B] / (prm[M_HOUSING] * v_b)
+            + jerk)  # Eq. (59), ch. IV
+    area_a = area_for_flow(mdot_a, pa, prm[CF_A], prm)
+    area_b = area_for_flow(mdot_b, pb, prm[CF_B], prm)
+    area_a = min(max(area_a, lut_aa[0]), lut_aa[-1])
+    area_b = min(max(area_b, lut_ab[0]), lut_ab[-1])
+    u_a, u_b = np.interp(area_a, lut_aa, lut_ua), np.interp(area_b, lut_ab, lut_ub)
+    i_a = int(prm[VALVE_A])  # the commands in the recipe's valve order
+    command[i_a], command[1 - i_a] = u_a, u_b
+    terms[T_PAD], terms[T_XDD], terms[T_XDDD], terms[T_S] = p_ad, xdot_d, xddot_d, s
+    terms[T_CONTACT], terms[T_MDA], terms[T_MDB] = 1.0 if contact else 0.0, mdot_a, mdot_b
+    terms[T_AA], terms[T_AB], terms[T_UA], terms[T_UB] = area_a, area_b, u_a, u_b
+
+
+@njit(CONTROL_SIG, cache=True)
+def hop_energetic_kernel(t, dt, meas, prm, state, terms, command):
+    hop_energetic_step(dt, meas, part(prm, 0), part(prm, 1), part(prm, 2), part(prm, 3), part(prm, 4), terms,
+                       command)
+
+
+def _lookup(valve):
+    """A valve's voltage <-> area table with a strictly increasing area axis (ch. II A1's lookup)."""
+    u = np.linspace(valve.min_voltage_v, valve.max_voltage_v, 2001)
+    a = np.asarray(valve.area(u), dtype=float)
+    keep = np.concatenate(([True], np.diff(a) > 0))
+    return np.ascontiguousarray(u[keep]), np.ascontiguousarray(a[keep])
+
+
+class HopEnergetic:
+    """The controlled hopper of ch. IV §4 with two proportional valves used as 3-way."""
+
+    name = "hop-energetic"
+
+    def __init__(self, rig, *, t_hop_s: float, t_air_s: float, lambda1: float, lambda2: float, k2: float,
+                 contact_height_m: float):
+        from ..design.hopper import HopperInputs, design_hopper
+        from ..errors import UsageError
+
+        check_drives(self.name, rig, valves=2, proportional=True, plants=("hopper",))
+        if {vb.connection for vb in rig.valves} != {"3-way-a", "3-way-b"}:
+            raise UsageError(f"controller {self.name} cannot drive rig {rig.name}: it needs one 3-way valve per "
+                             "chamber (3-way-a and 3-way-b)")
+        c, air = rig.cylinder, rig.air
+        gamma = air.polytropic_index  # what the controller assumes of the air (ch. IV: adiabatic)
+        design = design_hopper(HopperInputs(
+            m_housing_kg=rig.load.total_mass_kg, m_piston_kg=rig.load.foot_mass_kg, a_a_m2=c.a_a_m2,
+            a_b_m2=c.a_b_m2, v_mid_a_m3=c.v_mid_a_m3, v_mid_b_m3=c.v_mid_b_m3, gamma=gamma, p_atm_pa=air.p_atm_pa,
+            p_supply_pa=air.p_supply_pa, g_m_s2=rig.gravity_m_s2, t_hop_s=t_hop_s, t_air_s=t_air_s,
+            half_stroke_m=c.stroke_m / 2.0))
+        if not math.isfinite(design.e_d_j):
+            raise UsageError(f"controller {self.name}: the design for T_hop = {t_hop_s:g} s, T_air = {t_air_s:g} s "
+                             f"cannot be flown: {'; '.join(design.warnings)}")
+        self.design = design
+        valves = {vb.connection: vb.valve for vb in rig.valves}
+        c1, c2, cr = flow_constants(air.heat_capacity_ratio, air.gas_constant_j_kg_k)
+        p = np.zeros(N_PRM)
+        p[M_HOUSING], p[GAMMA], p[R_GAS], p[TEMP] = rig.load.total_mass_kg, gamma, air.gas_constant_j_kg_k, air.temperature_k
+        p[A_A], p[A_B], p[V_MID_A], p[V_MID_B] = c.a_a_m2, c.a_b_m2, c.v_mid_a_m3, c.v_mid_b_m3
+        p[P_ATM], p[P_S], p[G] = air.p_atm_pa, air.p_supply_pa, rig.gravity_m_s2
+        p[P_A0], p[P_B0], p[E_D] = design.pa0_pa, design.pb0_pa, design.e_d_j
+        p[LAMBDA1], p[LAMBDA2], p[K2], p[CONTACT_Y] = lambda1, lambda2, k2, contact_height_m
+        p[CF_A], p[CF_B] = valves["3-way-a"].discharge_coefficient, valves["3-way-b"].discharge_coefficient
+        p[K_HEAT], p[C1], p[C2], p[CR] = air.heat_capacity_ratio, c1, c2, cr
+        p[VALVE_A] = [vb.connection for vb in rig.valves].index("3-way-a")
+        self.params = p
+        ua, aa = _lookup(valves["3-way-a"])
+        ub, ab = _lookup(valves["3-way-b"])
+        self._prm = pack(p, ua, aa, ub, ab)
+        # the valve commands are named after the recipe's valves: u_<valve>_v (chamber a's, then b's)
+        by_conn = {vb.connection: vb.command_field for vb in rig.valves}
+        self.term_names = HOP_TERMS[:T_UA] + (by_conn["3-way-a"], by_conn["3-way-b"])
+        self.log_channels = {
+            "/controller/reference": ("p_ad_pa", "xdot_d_m_s", "xddot_d_m_s2"),
+            "/controller/command": (*(vb.command_field for vb in rig.valves), "a_a_m2", "a_b_m2", "mdot_a_kg_s",
+                                    "mdot_b_kg_s"),
+            "/controller/estimate": ("s_m_s3", "contact"),
+        }
+        self.terms = np.zeros(len(HOP_TERMS))
+        self._state = np.zeros(1)
+        self._command = np.zeros(2)
+        self.settings = dict(t_hop_s=t_hop_s, t_air_s=t_air_s, lambda1=lambda1, lambda2=lambda2, k2=k2,
+                             contact_height_m=contact_height_m, p_a0_pa=design.pa0_pa, p_b0_pa=design.pb0_pa,
+                             e_d_j=design.e_d_j)
+        self.t_s = 0.0
+
+    @property
+    def compiled(self) -> tuple:
+        return hop_energetic_kernel, self._prm, self._state
+
+    def reset(self) -> None:
+        self.t_s = 0.0
+        self.terms[:] = 0.0
+
+    def step(self, meas: np.ndarray, dt_s: float) -> np.ndarray:
+        hop_energetic_kernel(self.t_s, dt_s, np.ascontiguousarray(meas, dtype=float), self._prm, self._state,
+                             self.terms, self._command)
+        self.t_s += dt_s
+        return self._command
+
+    def describe(self) -> dict:
+        return {"controller": self.name, **self.settings}

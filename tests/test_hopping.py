@@ -1,0 +1,53 @@
+"""Ch. IV hopping (issue 10, first part): the hop report's detection, and the energetic law's
+own invariants -- chamber a held on Eq. (44)'s pressure in stance (Eq. 46), both valves sealed
+in flight."""
+
+import numpy as np
+import pytest
+
+from pneumactl.analyze.hopping import hopping_report
+from pneumactl.sim.engine import build, simulate
+from pneumactl.sim.scenario import load_scenario
+
+
+def test_hop_detection_survives_touchdown_bounce_and_sensor_noise():
+    """Ballistic flights of a known length every 0.4 s, each followed by a 3 ms, 0.3 mm bounce of
+    the foot, under 0.01 mm of noise: the report finds exactly those hops."""
+    dt, g, t_air, period = 1e-3, 9.81, 0.18, 0.4
+    t = np.arange(0.0, 4.0, dt)
+    y = np.zeros_like(t)
+    lifts = np.arange(0.1, 3.7, period)
+    for t0 in lifts:
+        k = (t >= t0) & (t < t0 + t_air)
+        tau = t[k] - t0
+        y[k] = 0.5 * g * tau * (t_air - tau)  # up and down in t_air
+        bounce = (t >= t0 + t_air + 0.001) & (t < t0 + t_air + 0.004)
+        y[bounce] = 0.3e-3
+    y += np.random.default_rng(1).normal(0.0, 1e-5, len(t))
+    rep = hopping_report(t, np.zeros_like(t), y)
+    assert rep["count"] == len(lifts)
+    assert rep["steady_t_hop_s"] == pytest.approx(period, abs=dt)
+    assert rep["steady_t_air_s"] == pytest.approx(t_air, abs=2 * dt)
+    assert rep["steady_foot_clearance_m"] == pytest.approx(g * t_air**2 / 8, rel=0.02)  # the apex of the flight
+    assert rep["steady_t_hop_spread"] < 0.02
+
+
+def test_hop_energetic_holds_eq44_in_stance_seals_in_flight_and_hops():
+    res = simulate(build(load_scenario("hop-case-2", ["scenario.duration_s=3"])))
+    assert res.fault is None
+    pa, contact = res.column("/rig/state", "p_a_pa"), res.column("/controller/estimate", "contact")
+    p_ad = res.column("/controller/reference", "p_ad_pa")
+    stance = contact > 0.5
+    stance[:500] = False  # after the first hops build up
+    assert stance.sum() > 500
+    # Eq. (46): e' = -lambda1 e with lambda1 = 1000 /s keeps P_a within a fraction of a percent of P_ad(x)
+    assert np.median(np.abs(pa - p_ad)[stance] / p_ad[stance]) < 0.005
+    flight = contact < 0.5
+    null = [vb.valve.null_voltage_v for vb in res.setup.rig.valves]
+    for i, vb in enumerate(res.setup.rig.valves):
+        u = res.column("/controller/command", f"u_{vb.name}_v")
+        assert np.all(u[flight] == null[i])  # m_a' = m_b' = 0 in flight (ch. IV §4): both valves closed
+    y = res.column("/sim/truth", "y_m")
+    rep = hopping_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "x_m"),
+                         res.column("/rig/state", "y_m"))
+    assert rep is not None and rep["count"] >= 5 and y.max() > 0.01  # it hops, more than a centimetre
