@@ -13,7 +13,7 @@ A controller never reads a clock or touches a device.
 For the simulation engine a controller also offers ``compiled = (kernel, prm, state)``:
 its law as a compiled function of `CONTROL_SIG`, which its own `step` calls too, so the
 engine can run whole blocks without returning to Python -- and without a central switch
-over the laws (the kernel is passed in as a first-class function).
+over the laws (`sim.compose` builds the block loop around the kernel it names).
 """
 
 from __future__ import annotations
@@ -27,7 +27,6 @@ from .._jit import njit, types
 _F8, _VEC = types.float64, types.float64[::1]
 # kernel(t, dt, meas, prm, state, terms, command)
 CONTROL_SIG = types.void(_F8, _F8, _VEC, _VEC, _VEC, _VEC, _VEC)
-CONTROL_FN = types.FunctionType(CONTROL_SIG)
 
 
 class Controller(Protocol):

@@ -1,10 +1,10 @@
 """What every simulated plant is: compiled kernels of one fixed signature, its state and
 parameters, and the names of what it reports.
 
-A plant module (`plant/<name>.py`) exposes ``build(rig, options) -> Plant``. The engine and
-the `sim` driver call its kernels through numba first-class functions of the signatures
-below, so adding a plant never means editing a dispatch: the rig recipe names the module
-(`[rig] plant`), and the engine imports it.
+A plant module (`plant/<name>.py`) exposes ``build(rig, substeps, options) -> Plant``. Its
+kernels have the signatures below; the engine's block loop is composed around them by name
+(`sim.compose`) and the `sim` driver calls them directly, so adding a plant never means editing
+a dispatch: the rig recipe names the module (`[rig] plant`), and the engine imports it.
 
 Every plant's parameter vector starts with the air block (`P_S` ... `V_MIN`), so the chamber
 flow law (`chamber_flow`) is one function for all of them. Valves reach a plant as one row
@@ -32,7 +32,6 @@ ADVANCE_SIG = types.void(F8, VEC, VEC, MAT, F8, I8, MAT)
 # truth(t, s, p, chamber_in, out): the /sim/truth row of state s (out[0] = t_s); a function of t, s and p
 # alone (the engine records the row a measurement was taken from as the next step's truth)
 TRUTH_SIG = types.void(F8, VEC, VEC, MAT, VEC)
-ADVANCE_FN, TRUTH_FN = types.FunctionType(ADVANCE_SIG), types.FunctionType(TRUTH_SIG)
 
 # the air block at the start of every plant's parameters
 P_S, P_ATM, TEMP, R_GAS, POLY, K_HEAT, C1, C2, CR, V_MIN, N_AIR = range(11)
