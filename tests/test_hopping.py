@@ -51,3 +51,19 @@ def test_hop_energetic_holds_eq44_in_stance_seals_in_flight_and_hops():
     rep = hopping_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "x_m"),
                          res.column("/rig/state", "y_m"))
     assert rep is not None and rep["count"] >= 5 and y.max() > 0.01  # it hops, more than a centimetre
+
+
+def test_the_energetic_oscillator_reaches_its_40_mm_at_a_regular_period():
+    """ch. IV A1 (Fig. 4-21): P_a0 = 450 kPa, x_max = 40 mm on the 5.7 kg cart: the amplitude is
+    40 mm within 10 % and the period spreads under 2 % (the issue's targets), from the truth."""
+    res = simulate(build(load_scenario("oscillator-450kpa")))
+    assert res.fault is None
+    t, x = res.column("/sim/truth", "t_s"), res.column("/sim/truth", "x_m")
+    late = t > 2.0  # after the energy has been brought up
+    assert x[late].max() == pytest.approx(0.040, rel=0.10)
+    assert -x[late].min() == pytest.approx(0.040, rel=0.10)
+    up = np.flatnonzero((np.sign(x[:-1]) < 0) & (np.sign(x[1:]) >= 0))
+    up = up[t[up] > 2.0]
+    periods = np.diff(t[up])
+    assert len(periods) >= 4
+    assert np.ptp(periods) / np.median(periods) < 0.02

@@ -22,7 +22,7 @@ from .base import CONTROL_SIG, check_drives, pack, part
 from .measurement import P_A, P_B, X_M, XDDOT, XDOT, Y_M
 
 (M_HOUSING, GAMMA, R_GAS, TEMP, A_A, A_B, V_MID_A, V_MID_B, P_ATM, P_S, G, P_A0, P_B0, E_D, LAMBDA1, LAMBDA2, K2,
- CONTACT_Y, CF_A, CF_B, K_HEAT, C1, C2, CR, VALVE_A, N_PRM) = range(26)
+ CONTACT_Y, CF_A, CF_B, K_HEAT, C1, C2, CR, VALVE_A, CHARGE_A_ONLY, N_PRM) = range(27)
 
 HOP_TERMS = ("p_ad_pa", "xdot_d_m_s", "xddot_d_m_s2", "s_m_s3", "contact", "mdot_a_kg_s", "mdot_b_kg_s",
              "a_a_m2", "a_b_m2", "u_a_v", "u_b_v")
@@ -85,6 +85,8 @@ def hop_energetic_step(dt, meas, prm, lut_ua, lut_aa, lut_ub, lut_ab, terms, com
         v_a = prm[V_MID_A] + prm[A_A] * x
         v_b = prm[V_MID_B] - prm[A_B] * x
         mdot_a = (-prm[LAMBDA1] * v_a / (g * rt) + prm[A_A] * xdot / rt) * (pa - p_ad)  # Eq. (49), ch. IV
+        if prm[CHARGE_A_ONLY] > 0.5:  # ch. IV A1: "only executed for positive mass flow rates"
+            mdot_a = max(mdot_a, 0.0)
         # Eq. (58) for the jerk: x''' = x'''_d - (l2 + k2)(x'' - x''_d) - k2 l2 (x' - x'_d) (Eq. 57), then Eq. (43)
         # with m_a' = 0 solved for m_b': Eq. (59), ch. IV
         jerk = jerk_d - (prm[LAMBDA2] + prm[K2]) * (xddot - xddot_d) - prm[K2] * prm[LAMBDA2] * (xdot - xdot_d)
@@ -108,6 +110,27 @@ def hop_energetic_step(dt, meas, prm, lut_ua, lut_aa, lut_ub, lut_ab, terms, com
 def hop_energetic_kernel(t, dt, meas, prm, state, terms, command):
     hop_energetic_step(dt, meas, part(prm, 0), part(prm, 1), part(prm, 2), part(prm, 3), part(prm, 4), terms,
                        command)
+
+
+def energetic_params(rig, *, p_a0, p_b0, e_d, g, lambda1, lambda2, k2, contact_height_m,
+                     charge_a_only=False) -> np.ndarray:
+    """The energetic laws' parameter vector: the rig as the controller knows it, the design
+    (P_a0, P_b0, E_d), the gains and how contact is told."""
+    c, air = rig.cylinder, rig.air
+    valves = {vb.connection: vb.valve for vb in rig.valves}
+    c1, c2, cr = flow_constants(air.heat_capacity_ratio, air.gas_constant_j_kg_k)
+    p = np.zeros(N_PRM)
+    p[M_HOUSING], p[GAMMA], p[R_GAS], p[TEMP] = (rig.load.total_mass_kg, air.polytropic_index,
+                                                 air.gas_constant_j_kg_k, air.temperature_k)
+    p[A_A], p[A_B], p[V_MID_A], p[V_MID_B] = c.a_a_m2, c.a_b_m2, c.v_mid_a_m3, c.v_mid_b_m3
+    p[P_ATM], p[P_S], p[G] = air.p_atm_pa, air.p_supply_pa, g
+    p[P_A0], p[P_B0], p[E_D] = p_a0, p_b0, e_d
+    p[LAMBDA1], p[LAMBDA2], p[K2], p[CONTACT_Y] = lambda1, lambda2, k2, contact_height_m
+    p[CF_A], p[CF_B] = valves["3-way-a"].discharge_coefficient, valves["3-way-b"].discharge_coefficient
+    p[K_HEAT], p[C1], p[C2], p[CR] = air.heat_capacity_ratio, c1, c2, cr
+    p[VALVE_A] = [vb.connection for vb in rig.valves].index("3-way-a")
+    p[CHARGE_A_ONLY] = 1.0 if charge_a_only else 0.0
+    return p
 
 
 def _lookup(valve):
@@ -143,18 +166,16 @@ class HopEnergetic:
             raise UsageError(f"controller {self.name}: the design for T_hop = {t_hop_s:g} s, T_air = {t_air_s:g} s "
                              f"cannot be flown: {'; '.join(design.warnings)}")
         self.design = design
-        valves = {vb.connection: vb.valve for vb in rig.valves}
-        c1, c2, cr = flow_constants(air.heat_capacity_ratio, air.gas_constant_j_kg_k)
-        p = np.zeros(N_PRM)
-        p[M_HOUSING], p[GAMMA], p[R_GAS], p[TEMP] = rig.load.total_mass_kg, gamma, air.gas_constant_j_kg_k, air.temperature_k
-        p[A_A], p[A_B], p[V_MID_A], p[V_MID_B] = c.a_a_m2, c.a_b_m2, c.v_mid_a_m3, c.v_mid_b_m3
-        p[P_ATM], p[P_S], p[G] = air.p_atm_pa, air.p_supply_pa, rig.gravity_m_s2
-        p[P_A0], p[P_B0], p[E_D] = design.pa0_pa, design.pb0_pa, design.e_d_j
-        p[LAMBDA1], p[LAMBDA2], p[K2], p[CONTACT_Y] = lambda1, lambda2, k2, contact_height_m
-        p[CF_A], p[CF_B] = valves["3-way-a"].discharge_coefficient, valves["3-way-b"].discharge_coefficient
-        p[K_HEAT], p[C1], p[C2], p[CR] = air.heat_capacity_ratio, c1, c2, cr
-        p[VALVE_A] = [vb.connection for vb in rig.valves].index("3-way-a")
+        p = energetic_params(rig, p_a0=design.pa0_pa, p_b0=design.pb0_pa, e_d=design.e_d_j, g=rig.gravity_m_s2,
+                             lambda1=lambda1, lambda2=lambda2, k2=k2, contact_height_m=contact_height_m)
+        self._setup(rig, p, dict(t_hop_s=t_hop_s, t_air_s=t_air_s, lambda1=lambda1, lambda2=lambda2, k2=k2,
+                                 contact_height_m=contact_height_m, p_a0_pa=design.pa0_pa, p_b0_pa=design.pb0_pa,
+                                 e_d_j=design.e_d_j))
+
+    def _setup(self, rig, p: np.ndarray, settings: dict) -> None:
+        """Lookups, terms and log channels around a parameter vector (`energetic_params`)."""
         self.params = p
+        valves = {vb.connection: vb.valve for vb in rig.valves}
         ua, aa = _lookup(valves["3-way-a"])
         ub, ab = _lookup(valves["3-way-b"])
         self._prm = pack(p, ua, aa, ub, ab)
@@ -170,9 +191,7 @@ class HopEnergetic:
         self.terms = np.zeros(len(HOP_TERMS))
         self._state = np.zeros(1)
         self._command = np.zeros(2)
-        self.settings = dict(t_hop_s=t_hop_s, t_air_s=t_air_s, lambda1=lambda1, lambda2=lambda2, k2=k2,
-                             contact_height_m=contact_height_m, p_a0_pa=design.pa0_pa, p_b0_pa=design.pb0_pa,
-                             e_d_j=design.e_d_j)
+        self.settings = settings
         self.t_s = 0.0
 
     @property
@@ -191,3 +210,33 @@ class HopEnergetic:
 
     def describe(self) -> dict:
         return {"controller": self.name, **self.settings}
+
+
+class OscillatorLaw(HopEnergetic):
+    """The horizontal pneumatic oscillator of ch. IV A1 (Eq. 73-77): the hopper's two laws without
+    gravity or flight -- chamber a on Eq. (44)'s P_ad(x) for the chosen P_a0 (charging only, as in
+    the experiment), chamber b on Eq. (76)'s x_d'(x) for the E_d of Eq. (77) from x_max."""
+
+    name = "oscillator"
+
+    def __init__(self, rig, *, p_a0_pa: float, x_max_m: float, lambda1: float, lambda2: float, k2: float,
+                 charge_a_only: bool = True):
+        from ..design.oscillator import OscillatorInputs, design_oscillator
+        from ..errors import UsageError
+
+        check_drives(self.name, rig, valves=2, proportional=True, plants=("oscillator",))
+        if {vb.connection for vb in rig.valves} != {"3-way-a", "3-way-b"}:
+            raise UsageError(f"controller {self.name} cannot drive rig {rig.name}: it needs one 3-way valve per "
+                             "chamber (3-way-a and 3-way-b)")
+        c, air = rig.cylinder, rig.air
+        design = design_oscillator(OscillatorInputs(
+            mass_kg=rig.load.total_mass_kg, a_a_m2=c.a_a_m2, a_b_m2=c.a_b_m2, v_mid_a_m3=c.v_mid_a_m3,
+            v_mid_b_m3=c.v_mid_b_m3, gamma=air.polytropic_index, p_atm_pa=air.p_atm_pa, p_supply_pa=air.p_supply_pa,
+            pa0_pa=p_a0_pa, x_max_m=x_max_m, half_stroke_m=c.stroke_m / 2.0))
+        if not math.isfinite(design.e_d_j):
+            raise UsageError(f"controller {self.name}: P_a0 = {p_a0_pa:g} Pa, x_max = {x_max_m:g} m cannot be "
+                             f"flown: {'; '.join(design.warnings)}")
+        p = energetic_params(rig, p_a0=p_a0_pa, p_b0=design.pb0_pa, e_d=design.e_d_j, g=0.0, lambda1=lambda1,
+                             lambda2=lambda2, k2=k2, contact_height_m=math.inf, charge_a_only=charge_a_only)
+        self._setup(rig, p, dict(p_a0_pa=p_a0_pa, x_max_m=x_max_m, lambda1=lambda1, lambda2=lambda2, k2=k2,
+                                 charge_a_only=charge_a_only, p_b0_pa=design.pb0_pa, e_d_j=design.e_d_j))

@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
-from ..rig.schema import C, N, Q, Section, non_negative, positive
+from ..rig.schema import B, C, N, Q, Section, non_negative, positive
 
 
 @dataclass(frozen=True)
@@ -57,6 +57,13 @@ def _build_hop_energetic(rig, s: dict, ref: dict, scenario=None):
                         k2=s["k2"], contact_height_m=s["contact_height"])
 
 
+def _build_oscillator(rig, s: dict, ref: dict, scenario=None):
+    from .hop_energetic import OscillatorLaw
+
+    return OscillatorLaw(rig, p_a0_pa=s["p_a0"], x_max_m=s["x_max"], lambda1=s["lambda1"], lambda2=s["lambda2"],
+                         k2=s["k2"], charge_a_only=s.get("charge_a_only", True))
+
+
 _FORCE_LOOP = (positive("kappa", "area"), positive("phi", "force"))
 
 CONTROLLERS: dict[str, ControllerSpec] = {
@@ -91,6 +98,17 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             non_negative("contact_height", "length"),  # the foot below this height is on the ground
         )),
         _build_hop_energetic),
+    "oscillator": ControllerSpec(
+        "oscillator", "energetic horizontal oscillator: P_a tracks Eq. 44, x' tracks Eq. 76 for the E_d of Eq. 77 "
+        "(ch. IV A1)", None,
+        Section((
+            positive("p_a0", "pressure"), positive("x_max", "length"),  # ch. IV A1: P_a0 and the amplitude
+            N("lambda1", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (46)
+            N("lambda2", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (54)
+            N("k2", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (55)
+            B("charge_a_only", required=False),  # ch. IV A1: chamber a's law only for positive mass flow
+        )),
+        _build_oscillator),
     "open-loop": ControllerSpec(
         "open-loop", "per-valve steps and ramps from the scenario's [[command]] tables (rig characterisation)",
         None, Section((), required=False), _build_open_loop, plays_commands=True),
