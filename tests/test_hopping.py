@@ -67,3 +67,24 @@ def test_the_energetic_oscillator_reaches_its_40_mm_at_a_regular_period():
     periods = np.diff(t[up])
     assert len(periods) >= 4
     assert np.ptp(periods) / np.median(periods) < 0.02
+
+
+def test_hop_solenoid_charges_a_only_when_under_pressure_seals_in_flight_and_hops():
+    """ch. IV §6 on the solenoid hopper: Eq. (66) charges chamber a only below P_ad(x); in flight
+    both valves are sealed; the hopper hops (its steadiness is not yet the paper's: see issue 10)."""
+    res = simulate(build(load_scenario("hop-solenoid-case-2", ["scenario.duration_s=3"])))
+    assert res.fault is None
+    rig = res.setup.rig
+    contact = res.column("/controller/estimate", "contact") > 0.5
+    pa, p_ad = res.column("/rig/state", "p_a_pa"), res.column("/controller/reference", "p_ad_pa")
+    s_a = res.column("/controller/command", "s_a")
+    s_b = res.column("/controller/command", "s_b")
+    assert set(np.unique(s_a)) <= {0.0, 1.0} and set(np.unique(s_b)) <= {-1.0, 0.0, 1.0}
+    assert np.all(pa[s_a == 1.0] < p_ad[s_a == 1.0])  # Eq. (66), ch. IV
+    assert np.all(s_a[~contact] == 0.0) and np.all(s_b[~contact] == 0.0)  # sealed in flight
+    assert (s_b == 1.0).any() and (s_b == -1.0).any() and (s_a == 1.0).any()  # every line is used
+    y = res.column("/sim/truth", "y_m")
+    rep = hopping_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "x_m"),
+                         res.column("/rig/state", "y_m"))
+    assert rep is not None and rep["count"] >= 5 and y.max() > 0.01
+    assert [vb.command_field for vb in rig.valves] == ["s_a", "s_b"]

@@ -112,8 +112,26 @@ def hop_energetic_kernel(t, dt, meas, prm, state, terms, command):
                        command)
 
 
+def design_for(controller: str, rig, t_hop_s: float, t_air_s: float):
+    """The hopper design of ch. IV §3 (P_a0, P_b0, E_d) for a rig and the desired periods, with the
+    air the controller assumes (the rig's polytropic index); an unflyable one is exit 2."""
+    from ..design.hopper import HopperInputs, design_hopper
+    from ..errors import UsageError
+
+    c, air = rig.cylinder, rig.air
+    design = design_hopper(HopperInputs(
+        m_housing_kg=rig.load.total_mass_kg, m_piston_kg=rig.load.foot_mass_kg, a_a_m2=c.a_a_m2, a_b_m2=c.a_b_m2,
+        v_mid_a_m3=c.v_mid_a_m3, v_mid_b_m3=c.v_mid_b_m3, gamma=air.polytropic_index, p_atm_pa=air.p_atm_pa,
+        p_supply_pa=air.p_supply_pa, g_m_s2=rig.gravity_m_s2, t_hop_s=t_hop_s, t_air_s=t_air_s,
+        half_stroke_m=c.stroke_m / 2.0))
+    if not math.isfinite(design.e_d_j):
+        raise UsageError(f"controller {controller}: the design for T_hop = {t_hop_s:g} s, T_air = {t_air_s:g} s "
+                         f"cannot be flown: {'; '.join(design.warnings)}")
+    return design
+
+
 def energetic_params(rig, *, p_a0, p_b0, e_d, g, lambda1, lambda2, k2, contact_height_m,
-                     charge_a_only=False) -> np.ndarray:
+                     charge_a_only=False, discharge=True) -> np.ndarray:
     """The energetic laws' parameter vector: the rig as the controller knows it, the design
     (P_a0, P_b0, E_d), the gains and how contact is told."""
     c, air = rig.cylinder, rig.air
@@ -126,7 +144,8 @@ def energetic_params(rig, *, p_a0, p_b0, e_d, g, lambda1, lambda2, k2, contact_h
     p[P_ATM], p[P_S], p[G] = air.p_atm_pa, air.p_supply_pa, g
     p[P_A0], p[P_B0], p[E_D] = p_a0, p_b0, e_d
     p[LAMBDA1], p[LAMBDA2], p[K2], p[CONTACT_Y] = lambda1, lambda2, k2, contact_height_m
-    p[CF_A], p[CF_B] = valves["3-way-a"].discharge_coefficient, valves["3-way-b"].discharge_coefficient
+    if discharge:  # proportional valves: the Cf of Eq. (9) that turns a mass flow into an area
+        p[CF_A], p[CF_B] = valves["3-way-a"].discharge_coefficient, valves["3-way-b"].discharge_coefficient
     p[K_HEAT], p[C1], p[C2], p[CR] = air.heat_capacity_ratio, c1, c2, cr
     p[VALVE_A] = [vb.connection for vb in rig.valves].index("3-way-a")
     p[CHARGE_A_ONLY] = 1.0 if charge_a_only else 0.0
@@ -148,24 +167,13 @@ class HopEnergetic:
 
     def __init__(self, rig, *, t_hop_s: float, t_air_s: float, lambda1: float, lambda2: float, k2: float,
                  contact_height_m: float):
-        from ..design.hopper import HopperInputs, design_hopper
         from ..errors import UsageError
 
         check_drives(self.name, rig, valves=2, proportional=True, plants=("hopper",))
         if {vb.connection for vb in rig.valves} != {"3-way-a", "3-way-b"}:
             raise UsageError(f"controller {self.name} cannot drive rig {rig.name}: it needs one 3-way valve per "
                              "chamber (3-way-a and 3-way-b)")
-        c, air = rig.cylinder, rig.air
-        gamma = air.polytropic_index  # what the controller assumes of the air (ch. IV: adiabatic)
-        design = design_hopper(HopperInputs(
-            m_housing_kg=rig.load.total_mass_kg, m_piston_kg=rig.load.foot_mass_kg, a_a_m2=c.a_a_m2,
-            a_b_m2=c.a_b_m2, v_mid_a_m3=c.v_mid_a_m3, v_mid_b_m3=c.v_mid_b_m3, gamma=gamma, p_atm_pa=air.p_atm_pa,
-            p_supply_pa=air.p_supply_pa, g_m_s2=rig.gravity_m_s2, t_hop_s=t_hop_s, t_air_s=t_air_s,
-            half_stroke_m=c.stroke_m / 2.0))
-        if not math.isfinite(design.e_d_j):
-            raise UsageError(f"controller {self.name}: the design for T_hop = {t_hop_s:g} s, T_air = {t_air_s:g} s "
-                             f"cannot be flown: {'; '.join(design.warnings)}")
-        self.design = design
+        design = self.design = design_for(self.name, rig, t_hop_s, t_air_s)
         p = energetic_params(rig, p_a0=design.pa0_pa, p_b0=design.pb0_pa, e_d=design.e_d_j, g=rig.gravity_m_s2,
                              lambda1=lambda1, lambda2=lambda2, k2=k2, contact_height_m=contact_height_m)
         self._setup(rig, p, dict(t_hop_s=t_hop_s, t_air_s=t_air_s, lambda1=lambda1, lambda2=lambda2, k2=k2,

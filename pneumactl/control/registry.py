@@ -57,6 +57,13 @@ def _build_hop_energetic(rig, s: dict, ref: dict, scenario=None):
                         k2=s["k2"], contact_height_m=s["contact_height"])
 
 
+def _build_hop_solenoid(rig, s: dict, ref: dict, scenario=None):
+    from .hop_solenoid import HopSolenoid
+
+    return HopSolenoid(rig, t_hop_s=s["t_hop"], t_air_s=s["t_air"], lambda2=s["lambda2"], tau_b_s=s["tau_b"],
+                       contact_height_m=s["contact_height"])
+
+
 def _build_oscillator(rig, s: dict, ref: dict, scenario=None):
     from .hop_energetic import OscillatorLaw
 
@@ -98,6 +105,16 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             non_negative("contact_height", "length"),  # the foot below this height is on the ground
         )),
         _build_hop_energetic),
+    "hop-solenoid": ControllerSpec(
+        "hop-solenoid", "energetic hopping with 3-position solenoid valves: Eq. 66 on chamber a, the switching "
+        "law of ch. IV §6 on chamber b (Eq. 63-72)", None,
+        Section((
+            positive("t_hop", "time"), positive("t_air", "time"),  # the design of ch. IV §3 (P_a0, E_d)
+            N("lambda2", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (54)
+            positive("tau_b", "time"),  # Eq. (70): the linearised pressure response of chamber b
+            non_negative("contact_height", "length"),  # the foot below this height is on the ground
+        )),
+        _build_hop_solenoid),
     "oscillator": ControllerSpec(
         "oscillator", "energetic horizontal oscillator: P_a tracks Eq. 44, x' tracks Eq. 76 for the E_d of Eq. 77 "
         "(ch. IV A1)", None,

@@ -1,0 +1,118 @@
+"""Energetic hopping with on/off 3-position solenoid valves (ch. IV §6, Eq. 63-72).
+
+The same energy targets as `hop_energetic` (P_ad(x) of Eq. 44, x_d'(x) of Eq. 50 from the design
+of ch. IV §3), met with valves that can only charge, seal or exhaust. While the foot is on the
+ground:
+- chamber a is charged while it is under-pressurised, P_a < P_ad(x) (Eq. 66), else sealed;
+- chamber b takes, of u_b in {P_b (seal), P_s (charge), P_atm (exhaust)} (Eq. 71), the first in
+  that order whose candidate V' = s s' (Eq. 68) is not positive, s' from Eq. (67) with the jerk of
+  Eq. (70) (the linearised pressure dynamics P_b' = (u_b - P_b) / tau_b); if none is, the one of
+  the least V' (the switching law of §6).
+In flight both valves are sealed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import njit
+from .base import CONTROL_SIG, check_drives, pack, part
+from .hop_energetic import (A_A, A_B, CONTACT_Y, GAMMA, LAMBDA2, M_HOUSING, P_ATM, P_S, V_MID_A, VALVE_A,
+                            desired_motion, energetic_params)
+from .measurement import P_A, P_B, X_M, XDDOT, XDOT, Y_M
+
+SOLENOID_TERMS = ("p_ad_pa", "xdot_d_m_s", "xddot_d_m_s2", "s_m_s3", "contact", "vdot_seal", "vdot_charge",
+                  "vdot_exhaust", "s_a", "s_b")
+(T_PAD, T_XDD, T_XDDD, T_S, T_CONTACT, T_VSEAL, T_VCHARGE, T_VEXHAUST, T_SA, T_SB) = range(len(SOLENOID_TERMS))
+
+
+@njit(cache=True)
+def hop_solenoid_step(meas, prm, tau_b, terms, command):
+    x, xdot, xddot, pa, pb = meas[X_M], meas[XDOT], meas[XDDOT], meas[P_A], meas[P_B]
+    p_ad, xdot_d, xddot_d, jerk_d = desired_motion(x, xdot, prm)
+    contact = meas[Y_M] <= prm[CONTACT_Y]
+    s = (xddot - xddot_d) + prm[LAMBDA2] * (xdot - xdot_d)  # Eq. (54), (67), ch. IV
+    state_a = state_b = 0.0
+    vdots = np.zeros(3)  # seal, charge, exhaust
+    if contact:
+        if pa < p_ad:  # Eq. (66), ch. IV
+            state_a = 1.0
+        v_a = prm[V_MID_A] + prm[A_A] * x
+        for k, u_b in enumerate((pb, prm[P_S], prm[P_ATM])):  # Eq. (71), ch. IV
+            jerk = (-prm[GAMMA] * pa * prm[A_A] * xdot / v_a * prm[A_A]
+                    - (u_b - pb) / tau_b * prm[A_B]) / prm[M_HOUSING]  # Eq. (70), ch. IV
+            vdots[k] = s * ((jerk - jerk_d) + prm[LAMBDA2] * (xddot - xddot_d))  # Eq. (68), ch. IV
+        if vdots[0] <= 0.0:  # the switching law of ch. IV §6: seal first, then charge, then exhaust
+            state_b = 0.0
+        elif vdots[1] <= 0.0:
+            state_b = 1.0
+        elif vdots[2] <= 0.0:
+            state_b = -1.0
+        else:
+            state_b = (0.0, 1.0, -1.0)[int(np.argmin(vdots))]
+    i_a = int(prm[VALVE_A])
+    command[i_a], command[1 - i_a] = state_a, state_b
+    terms[T_PAD], terms[T_XDD], terms[T_XDDD], terms[T_S] = p_ad, xdot_d, xddot_d, s
+    terms[T_CONTACT] = 1.0 if contact else 0.0
+    terms[T_VSEAL], terms[T_VCHARGE], terms[T_VEXHAUST] = vdots[0], vdots[1], vdots[2]
+    terms[T_SA], terms[T_SB] = state_a, state_b
+
+
+@njit(CONTROL_SIG, cache=True)
+def hop_solenoid_kernel(t, dt, meas, prm, state, terms, command):
+    hop_solenoid_step(meas, part(prm, 0), part(prm, 1)[0], terms, command)
+
+
+class HopSolenoid:
+    """The hopper of ch. IV §6 on two Numatics 3-position solenoid valves."""
+
+    name = "hop-solenoid"
+
+    def __init__(self, rig, *, t_hop_s: float, t_air_s: float, lambda2: float, tau_b_s: float,
+                 contact_height_m: float):
+        from ..errors import UsageError
+        from .hop_energetic import design_for
+
+        check_drives(self.name, rig, valves=2, plants=("hopper",))
+        if {vb.connection for vb in rig.valves} != {"3-way-a", "3-way-b"} or not all(vb.is_solenoid
+                                                                                     for vb in rig.valves):
+            raise UsageError(f"controller {self.name} cannot drive rig {rig.name}: it needs a 3-position solenoid "
+                             "valve on each chamber (3-way-a and 3-way-b)")
+        design = design_for(self.name, rig, t_hop_s, t_air_s)
+        p = energetic_params(rig, p_a0=design.pa0_pa, p_b0=design.pb0_pa, e_d=design.e_d_j, g=rig.gravity_m_s2,
+                             lambda1=math.nan, lambda2=lambda2, k2=math.nan, contact_height_m=contact_height_m,
+                             discharge=False)
+        self._prm = pack(p, np.array([tau_b_s]))
+        by_conn = {vb.connection: vb.command_field for vb in rig.valves}
+        self.term_names = SOLENOID_TERMS[:T_SA] + (by_conn["3-way-a"], by_conn["3-way-b"])
+        self.log_channels = {
+            "/controller/reference": ("p_ad_pa", "xdot_d_m_s", "xddot_d_m_s2"),
+            "/controller/command": tuple(vb.command_field for vb in rig.valves),
+            "/controller/estimate": ("s_m_s3", "contact", "vdot_seal", "vdot_charge", "vdot_exhaust"),
+        }
+        self.terms = np.zeros(len(SOLENOID_TERMS))
+        self._state = np.zeros(1)
+        self._command = np.zeros(2)
+        self.settings = dict(t_hop_s=t_hop_s, t_air_s=t_air_s, lambda2=lambda2, tau_b_s=tau_b_s,
+                             contact_height_m=contact_height_m, p_a0_pa=design.pa0_pa, p_b0_pa=design.pb0_pa,
+                             e_d_j=design.e_d_j)
+        self.t_s = 0.0
+
+    @property
+    def compiled(self) -> tuple:
+        return hop_solenoid_kernel, self._prm, self._state
+
+    def reset(self) -> None:
+        self.t_s = 0.0
+        self.terms[:] = 0.0
+
+    def step(self, meas: np.ndarray, dt_s: float) -> np.ndarray:
+        hop_solenoid_kernel(self.t_s, dt_s, np.ascontiguousarray(meas, dtype=float), self._prm, self._state,
+                            self.terms, self._command)
+        self.t_s += dt_s
+        return self._command
+
+    def describe(self) -> dict:
+        return {"controller": self.name, **self.settings}
