@@ -73,6 +73,15 @@ def _build_oscillator(rig, s: dict, ref: dict, scenario=None):
 
 _FORCE_LOOP = (positive("kappa", "area"), positive("phi", "force"))
 
+
+def _gain(name: str, equation: str):
+    """A positive gain [1/s] of the energetic laws; ``equation``: where it enters (for the reader)."""
+    return N(name, check=lambda v: v > 0, check_text="a positive")
+
+
+_HOP_DESIGN = (positive("t_hop", "time"), positive("t_air", "time"))  # the design of ch. IV §3 (P_a0, E_d)
+_CONTACT = non_negative("contact_height", "length")  # the foot below this height is on the ground
+
 CONTROLLERS: dict[str, ControllerSpec] = {
     "mrac": ControllerSpec(
         "mrac", "MRAC position loop with friction adaptation over the SMC force loop (ch. II, Eq. 11-34)",
@@ -97,32 +106,22 @@ CONTROLLERS: dict[str, ControllerSpec] = {
     "hop-energetic": ControllerSpec(
         "hop-energetic", "energetic hopping with proportional valves: P_a tracks Eq. 44, x' tracks Eq. 50 "
         "(ch. IV, Eq. 44-59)", None,
-        Section((
-            positive("t_hop", "time"), positive("t_air", "time"),  # the design of ch. IV §3 (P_a0, E_d)
-            N("lambda1", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (46)
-            N("lambda2", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (54)
-            N("k2", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (55)
-            non_negative("contact_height", "length"),  # the foot below this height is on the ground
-        )),
+        Section((*_HOP_DESIGN, _gain("lambda1", "Eq. 46"), _gain("lambda2", "Eq. 54"), _gain("k2", "Eq. 55"),
+                 _CONTACT)),
         _build_hop_energetic),
     "hop-solenoid": ControllerSpec(
         "hop-solenoid", "energetic hopping with 3-position solenoid valves: Eq. 66 on chamber a, the switching "
         "law of ch. IV §6 on chamber b (Eq. 63-72)", None,
-        Section((
-            positive("t_hop", "time"), positive("t_air", "time"),  # the design of ch. IV §3 (P_a0, E_d)
-            N("lambda2", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (54)
-            positive("tau_b", "time"),  # Eq. (70): the linearised pressure response of chamber b
-            non_negative("contact_height", "length"),  # the foot below this height is on the ground
-        )),
+        Section((*_HOP_DESIGN, _gain("lambda2", "Eq. 54"),
+                 positive("tau_b", "time"),  # Eq. (70): the linearised pressure response of chamber b
+                 _CONTACT)),
         _build_hop_solenoid),
     "oscillator": ControllerSpec(
         "oscillator", "energetic horizontal oscillator: P_a tracks Eq. 44, x' tracks Eq. 76 for the E_d of Eq. 77 "
         "(ch. IV A1)", None,
         Section((
             positive("p_a0", "pressure"), positive("x_max", "length"),  # ch. IV A1: P_a0 and the amplitude
-            N("lambda1", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (46)
-            N("lambda2", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (54)
-            N("k2", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (55)
+            _gain("lambda1", "Eq. 46"), _gain("lambda2", "Eq. 54"), _gain("k2", "Eq. 55"),
             B("charge_a_only", required=False),  # ch. IV A1: chamber a's law only for positive mass flow
         )),
         _build_oscillator),
