@@ -42,6 +42,32 @@ class Controller(Protocol):
     def describe(self) -> dict[str, float | str]: ...
 
 
+class KernelController:
+    """What a controller whose whole law is one kernel of `CONTROL_SIG` needs around it: set
+    ``_kernel``, ``_prm``, ``_state``, ``_command``, ``terms`` and ``settings`` in __init__."""
+
+    name: str
+    t_s: float = 0.0
+
+    @property
+    def compiled(self) -> tuple:
+        """(kernel, prm, state) for the simulation engine's compiled blocks."""
+        return self._kernel, self._prm, self._state
+
+    def reset(self) -> None:
+        self.t_s = 0.0
+        self.terms[:] = 0.0
+
+    def step(self, meas: np.ndarray, dt_s: float) -> np.ndarray:
+        self._kernel(self.t_s, dt_s, np.ascontiguousarray(meas, dtype=float), self._prm, self._state, self.terms,
+                     self._command)
+        self.t_s += dt_s
+        return self._command
+
+    def describe(self) -> dict:
+        return {"controller": self.name, **self.settings}
+
+
 def pack(*parts: np.ndarray) -> np.ndarray:
     """Several parameter arrays as one flat vector for a kernel: [n, start_0 ... start_n, data]."""
     n = len(parts)

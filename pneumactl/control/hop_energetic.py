@@ -18,7 +18,7 @@ import numpy as np
 from .._jit import njit
 from ..physics import kernels
 from ..physics.orifice import flow_constants
-from .base import CONTROL_SIG, check_drives, pack, part
+from .base import CONTROL_SIG, KernelController, check_drives, pack, part
 from .measurement import P_A, P_B, X_M, XDDOT, XDOT, Y_M
 
 (M_HOUSING, GAMMA, R_GAS, TEMP, A_A, A_B, V_MID_A, V_MID_B, P_ATM, P_S, G, P_A0, P_B0, E_D, LAMBDA1, LAMBDA2, K2,
@@ -160,7 +160,7 @@ def _lookup(valve):
     return np.ascontiguousarray(u[keep]), np.ascontiguousarray(a[keep])
 
 
-class HopEnergetic:
+class HopEnergetic(KernelController):
     """The controlled hopper of ch. IV §4 with two proportional valves used as 3-way."""
 
     name = "hop-energetic"
@@ -199,25 +199,9 @@ class HopEnergetic:
         self.terms = np.zeros(len(HOP_TERMS))
         self._state = np.zeros(1)
         self._command = np.zeros(2)
+        self._kernel = hop_energetic_kernel
         self.settings = settings
         self.t_s = 0.0
-
-    @property
-    def compiled(self) -> tuple:
-        return hop_energetic_kernel, self._prm, self._state
-
-    def reset(self) -> None:
-        self.t_s = 0.0
-        self.terms[:] = 0.0
-
-    def step(self, meas: np.ndarray, dt_s: float) -> np.ndarray:
-        hop_energetic_kernel(self.t_s, dt_s, np.ascontiguousarray(meas, dtype=float), self._prm, self._state,
-                             self.terms, self._command)
-        self.t_s += dt_s
-        return self._command
-
-    def describe(self) -> dict:
-        return {"controller": self.name, **self.settings}
 
 
 class OscillatorLaw(HopEnergetic):

@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from .._jit import njit
-from .base import CONTROL_SIG, check_drives, pack, part
+from .base import CONTROL_SIG, KernelController, check_drives, pack, part
 from .hop_energetic import (A_A, A_B, CONTACT_Y, GAMMA, LAMBDA2, M_HOUSING, P_ATM, P_S, V_MID_A, VALVE_A,
                             desired_motion, energetic_params)
 from .measurement import P_A, P_B, X_M, XDDOT, XDOT, Y_M
@@ -65,7 +65,7 @@ def hop_solenoid_kernel(t, dt, meas, prm, state, terms, command):
     hop_solenoid_step(meas, part(prm, 0), part(prm, 1)[0], terms, command)
 
 
-class HopSolenoid:
+class HopSolenoid(KernelController):
     """The hopper of ch. IV §6 on two Numatics 3-position solenoid valves."""
 
     name = "hop-solenoid"
@@ -95,24 +95,8 @@ class HopSolenoid:
         self.terms = np.zeros(len(SOLENOID_TERMS))
         self._state = np.zeros(1)
         self._command = np.zeros(2)
+        self._kernel = hop_solenoid_kernel
         self.settings = dict(t_hop_s=t_hop_s, t_air_s=t_air_s, lambda2=lambda2, tau_b_s=tau_b_s,
                              contact_height_m=contact_height_m, p_a0_pa=design.pa0_pa, p_b0_pa=design.pb0_pa,
                              e_d_j=design.e_d_j)
         self.t_s = 0.0
-
-    @property
-    def compiled(self) -> tuple:
-        return hop_solenoid_kernel, self._prm, self._state
-
-    def reset(self) -> None:
-        self.t_s = 0.0
-        self.terms[:] = 0.0
-
-    def step(self, meas: np.ndarray, dt_s: float) -> np.ndarray:
-        hop_solenoid_kernel(self.t_s, dt_s, np.ascontiguousarray(meas, dtype=float), self._prm, self._state,
-                            self.terms, self._command)
-        self.t_s += dt_s
-        return self._command
-
-    def describe(self) -> dict:
-        return {"controller": self.name, **self.settings}

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import njit
-from .base import CONTROL_SIG, pack, part
+from .base import CONTROL_SIG, KernelController, pack, part
 
 
 @njit(CONTROL_SIG, cache=True)
@@ -51,7 +51,7 @@ def _command_value(vb, c: dict) -> float:
     return null + o * ((v.max_voltage_v - null) if o >= 0 else (null - v.min_voltage_v))
 
 
-class OpenLoop:
+class OpenLoop(KernelController):
     """Plays the scenario's per-valve schedule; one term per valve (its command)."""
 
     name = "open-loop"
@@ -70,7 +70,7 @@ class OpenLoop:
             mine = [c for c in commands if c["valve"] in ("*", vb.name)]
             times, values, ramps = [0.0], [0.0 if vb.is_solenoid else vb.valve.null_voltage_v], [0.0]
             for c in mine:
-                if c["t_s"] <= times[-1] and len(times) > 1 and c["t_s"] < times[-1] + 1e-12:
+                if len(times) > 1 and c["t_s"] <= times[-1]:  # (the tables come in time order)
                     raise UsageError(f"[[command]]: two commands for valve {vb.name} at {c['t_s']:g} s")
                 if c["t_s"] == 0.0 and len(times) == 1:
                     values[0] = _command_value(vb, c)
@@ -87,21 +87,8 @@ class OpenLoop:
         self.terms = np.zeros(len(self.term_names))
         self._state = np.zeros(1)
         self._command = np.zeros(len(self.term_names))
+        self._kernel = open_loop_kernel
         self.t_s = 0.0
-
-    @property
-    def compiled(self) -> tuple:
-        return open_loop_kernel, self._prm, self._state
-
-    def reset(self) -> None:
-        self.t_s = 0.0
-        self.terms[:] = 0.0
-
-    def step(self, meas: np.ndarray, dt_s: float) -> np.ndarray:
-        open_loop_kernel(self.t_s, dt_s, np.ascontiguousarray(meas, dtype=float), self._prm, self._state, self.terms,
-                         self._command)
-        self.t_s += dt_s
-        return self._command
 
     def describe(self) -> dict:
         return {"controller": self.name, "schedule": {k: [list(p) for p in v] for k, v in self.schedule.items()}}

@@ -22,7 +22,7 @@ import numpy as np
 from .._jit import njit
 
 from ..physics import kernels
-from .base import (ADVANCE_SIG, N_AIR, P_ATM, P_S, POLY, R_GAS, TEMP, TRUTH_SIG, V_MIN, Plant, air_block,
+from .base import (ADVANCE_SIG, N_AIR, P_ATM, POLY, R_GAS, TEMP, TRUTH_SIG, V_MIN, Plant, air_block,
                    chamber_flow, range_fault_from, rk4_stage, rk4_update, stop_force, supply_draw)
 
 # state indices
@@ -123,7 +123,7 @@ def advance(t, s, p, cin, dt, n_sub, scratch):
 @njit(cache=True, fastmath=True)
 def friction_force(s, p):
     """The friction force [N] acting at state s."""
-    x, v = s[X], s[XDOT]
+    v = s[XDOT]
     if p[FIXED_ROD] > 0.5:
         return 0.0
     f_a = s[P_A] * p[A_A] - s[P_B] * p[A_B] - p[P_ATM] * (p[A_A] - p[A_B])

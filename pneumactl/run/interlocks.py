@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import njit
-from ..control.measurement import F_A, F_EXT, P_A, P_B, X_M, Y_M, extra_measurement_fields, MEAS_FIELDS
+from ..control.measurement import F_A, F_EXT, MEAS_FIELDS, X_M, Y_M, extra_measurement_fields
 
 RANGE_MARGIN_V = 0.25  # volts beyond a sensor's output span that mean a fault, not a reading
 

@@ -118,10 +118,6 @@ def apply_overrides(doc, overrides: list[str], path, what: str = "scenario", opt
 
 
 def load_scenario(name_or_path: str | Path, overrides: list[str] | None = None) -> Scenario:
-    import tomlkit
-
-    from ..control.registry import CONTROLLERS
-
     path = _resolve(name_or_path, "scenarios")
     doc = read_toml(path)
     applied = apply_overrides(doc, overrides or [], path)
