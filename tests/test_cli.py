@@ -71,7 +71,7 @@ def test_design_hop_warnings_go_to_stderr(runner, app, tmp_path):
     from pneumactl.rig.recipe import recipes_dir
 
     text = (recipes_dir() / "rigs" / "bimba-hopper.toml").read_text()
-    text = text.replace("dead_volume_a_cm3 = 3.0", "dead_volume_a_cm3 = 0").replace("dead_volume_b_cm3 = 3.0",
+    text = text.replace("dead_volume_a_cm3 = 8.0", "dead_volume_a_cm3 = 0").replace("dead_volume_b_cm3 = 8.0",
                                                                                      "dead_volume_b_cm3 = 0")
     path = tmp_path / "hopper.toml"
     path.write_text(text)

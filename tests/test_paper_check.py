@@ -99,3 +99,19 @@ def test_check_plots_one_png_per_scenario_in_the_papers_panels(runner, app, tmp_
     assert result.exit_code == 0, result.output
     assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == ["force-1hz.png", "step-60mm.png"]
     assert all(p.read_bytes()[:4] == b"\x89PNG" for p in (tmp_path / "figs").iterdir())
+
+
+def test_the_energetic_hoppers_meet_the_papers_periods_with_our_law(checked):
+    """ch. IV Figs. 4-6 ... 4-8 (simulated T_hop, T_air; lines 1410-1420) within the issue's 0.03 s /
+    0.04 s, hop-to-hop spread under 3 %, no bounce; Figs. 4-13 ... 4-15 (the solenoid experiments,
+    lines 1529-1539) within 15 %; Fig. 4-21's 40 mm within 10 % (line 1618)."""
+    rows = {r["id"]: r["laws"] for r in checked["rows"]}
+    for fig in ("fig4-6", "fig4-7", "fig4-8", "fig4-13", "fig4-14", "fig4-15"):
+        assert rows[f"{fig}.t_hop"]["pneumactl"]["verdict"] == "meets", fig
+        assert rows[f"{fig}.t_air"]["pneumactl"]["verdict"] == "meets", fig
+    for fig in ("fig4-6", "fig4-7", "fig4-8"):
+        assert rows[f"{fig}.spread"]["pneumactl"]["value"] < 3.0, fig
+        assert rows[f"{fig}.bounces"]["pneumactl"]["value"] == 0.0, fig
+    assert rows["fig4-21.amplitude"]["pneumactl"]["verdict"] == "meets"
+    # the paper's literal law (filtered x'', charging b at touchdown) is measured too, whatever it shows
+    assert all("paper" in rows[f"{fig}.t_hop"] for fig in ("fig4-6", "fig4-13"))

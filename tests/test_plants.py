@@ -87,7 +87,8 @@ def test_dropped_hopper_flies_ballistically_then_loses_energy_only_in_contact():
     flight = slice(0, touchdown)
     assert np.ptp(e[flight]) <= 1e-9 * abs(e[0])  # nothing is lost in the air
     assert np.all(np.diff(e) <= 1e-9 * abs(e[0]))  # and never gained
-    assert e[-1] < e[0] - 0.01 * abs(e[0])  # the ground contact took energy (Eq. 62's damper)
+    impact = (rig.load.total_mass_kg + rig.load.foot_mass_kg) * g * 0.030  # the fall's energy at touchdown
+    assert e[-1] < e[0] - 0.1 * impact  # the ground contact took a good part of it (Eq. 62's damper)
     # it bounces: in the next flight the centre of mass rises v0^2 / (2 g) above where it left the ground
     m_big, m = rig.load.total_mass_kg, rig.load.foot_mass_kg
     xd, yd = _columns(plant, rows, "xdot_m_s", "ydot_m_s")

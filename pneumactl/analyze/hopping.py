@@ -1,56 +1,111 @@
-"""The `hopping` report of a run log (ch. IV): each hop's period, flight time, apex and foot
-clearance, from the foot and housing sensors of `/rig/state` (a live log has no truth), and
-their steady values.
+"""The `hopping` and `oscillation` reports of a run log (ch. IV): each hop's period, flight time,
+apex, foot clearance, bounces, air and valve switchings, from the foot and housing sensors of
+`/rig/state` (a live log has no truth); and the horizontal oscillator's amplitude and period.
 
-A flight is the foot above `LIFT_M` for at least `MIN_FLIGHT_S`: the foot's chatter on the stiff
-ground at touchdown (a few ms, a fraction of a mm) and sensor noise (0.01 mm) are not flights.
-The hop period is the time from one lift-off to the next (T_hop of ch. IV §3), the flight time
-the time between lift-off and touchdown (T_air).
+A flight is the foot above `LIFT_M` for at least `MIN_FLIGHT_S`: sensor noise (0.01 mm) is not a
+flight. A lift-off less than `MIN_STANCE_S` after a touchdown is a bounce of that landing (the
+foot springing off the stiff ground), counted as the hop's `bounces`, not a new hop: a hop is a
+lift-off after a stance. The hop period is the time from one hop's lift-off to the next's (T_hop
+of ch. IV §3), the flight time from lift-off to the first touchdown (T_air).
+
+Air is the supply mass the plant drew (`/sim/truth` m_supply_kg): a simulated run's truth. A live
+rig has no supply flow meter, so its hops carry no air figure. The available energy of that air
+is its isothermal flow exergy at the supply, m R T ln(P_s / P_atm): the work the compressed air
+could do at most, expanding to the atmosphere at room temperature.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 LIFT_M = 0.2e-3  # the foot 0.2 mm off the ground (20x the LP-100F's noise) is in the air
-MIN_FLIGHT_S = 0.02  # shorter "flights" are the foot bouncing at touchdown
-STEADY_AFTER = 3  # the first hops build up the motion: the steady values are over the rest
+MIN_FLIGHT_S = 0.01  # shorter excursions above LIFT_M are noise
+MIN_STANCE_S = 0.03  # a lift-off sooner after a touchdown is the foot bouncing (ground spring: a few ms)
+STEADY_AFTER = 3  # the first hops (or cycles) build up the motion: the steady values are over the rest
 
 
-def flights(t: np.ndarray, y: np.ndarray) -> list[tuple[int, int]]:
-    """(lift-off index, touchdown index) of each flight."""
-    up = y > LIFT_M
-    edges = np.flatnonzero(np.diff(up.astype(np.int8)))
+def _excursions(t: np.ndarray, up: np.ndarray) -> list[tuple[int, int]]:
+    """(first index up, first index down again) of each run of `up` lasting MIN_FLIGHT_S or more."""
+    edges = np.flatnonzero(np.diff(up.astype(np.int8))) + 1
+    starts = list(edges[~up[edges - 1] & up[edges]]) if len(edges) else []
     out = []
-    i = 0
-    if up[0]:  # released in the air: the first touchdown ends a flight we did not see begin
-        i = 1
-    while i + 1 < len(edges):
-        lift, land = edges[i] + 1, edges[i + 1] + 1
-        if t[land] - t[lift] >= MIN_FLIGHT_S:
-            out.append((lift, land))
-        i += 2
+    for s in starts:
+        after = edges[edges > s]
+        if not len(after):
+            break  # still in the air at the end of the log
+        e = int(after[0])
+        if t[e] - t[s] >= MIN_FLIGHT_S:
+            out.append((int(s), e))
     return out
 
 
+def flights(t: np.ndarray, y: np.ndarray) -> list[dict]:
+    """Each hop: lift-off and first touchdown indices, and the bounces until the foot stays down
+    (a log that starts in the air begins at its first touchdown: no lift-off was seen)."""
+    up = y > LIFT_M
+    hops: list[dict] = []
+    for s, e in _excursions(t, up):
+        if hops and t[s] - t[hops[-1]["last_land"]] < MIN_STANCE_S:
+            hops[-1]["bounces"] += 1  # the foot sprang off the ground on landing
+            hops[-1]["last_land"] = e
+            continue
+        hops.append({"lift": s, "land": e, "last_land": e, "bounces": 0})
+    return hops
+
+
 def _spread(v: np.ndarray) -> float:
+    """Hop-to-hop spread: (max - min) / median."""
     return float((v.max() - v.min()) / abs(np.median(v))) if len(v) and np.median(v) != 0 else float("nan")
 
 
-def hopping_report(t: np.ndarray, x: np.ndarray, y: np.ndarray) -> dict | None:
-    """Per hop and steady values; None when the foot never left the ground."""
+def _drawn(t_truth: np.ndarray | None, m_supply: np.ndarray | None, t0: float, t1: float) -> float | None:
+    """Supply mass drawn between t0 and t1 [kg] from the plant truth; None without one."""
+    if t_truth is None or m_supply is None or len(t_truth) < 2:
+        return None
+    m0, m1 = np.interp([t0, t1], t_truth, m_supply)
+    return float(m1 - m0)
+
+
+def air_exergy_j_per_kg(air: dict | None) -> float | None:
+    """R T ln(P_s / P_atm): the isothermal flow exergy of supply air [J/kg]."""
+    if not air:
+        return None
+    try:
+        r, temp, ps, patm = (float(air[k]) for k in ("gas_constant", "temperature", "supply_pressure", "atmosphere"))
+    except (KeyError, TypeError, ValueError):
+        return None
+    return r * temp * math.log(ps / patm) if ps > patm > 0 else None
+
+
+def hopping_report(t: np.ndarray, x: np.ndarray, y: np.ndarray, *, t_truth=None, m_supply=None,
+                   switch_signals: dict[str, np.ndarray] | None = None, air: dict | None = None) -> dict | None:
+    """Per hop and steady values; None when the foot never left the ground.
+
+    ``switch_signals``: solenoid states (-1/0/+1) on the control grid of `t`, whose changes are
+    counted per hop; ``air``: the rig's air constants (gas_constant, temperature,
+    supply_pressure, atmosphere) for the available energy."""
     found = flights(t, y)
     if not found:
         return None
+    exergy = air_exergy_j_per_kg(air)
     hops = []
-    for k, (lift, land) in enumerate(found):
-        nxt = found[k + 1][0] if k + 1 < len(found) else None
-        hop = {"t_liftoff_s": float(t[lift]), "t_touchdown_s": float(t[land]),
-               "t_air_s": float(t[land] - t[lift]),
+    for k, f in enumerate(found):
+        lift, land = f["lift"], f["land"]
+        nxt = found[k + 1]["lift"] if k + 1 < len(found) else None
+        hop = {"t_liftoff_s": float(t[lift]), "t_touchdown_s": float(t[land]), "t_air_s": float(t[land] - t[lift]),
                "t_hop_s": float(t[nxt] - t[lift]) if nxt is not None else None,
-               "apex_m": float(np.max(x[lift:land + 1])), "foot_clearance_m": float(np.max(y[lift:land + 1]))}
+               "apex_m": float(np.max(x[lift:land + 1])), "foot_clearance_m": float(np.max(y[lift:land + 1])),
+               "bounces": f["bounces"], "air_g": None, "valve_switchings": None}
+        if nxt is not None:
+            drawn = _drawn(t_truth, m_supply, t[lift], t[nxt])
+            hop["air_g"] = drawn * 1e3 if drawn is not None else None
+            if switch_signals:
+                hop["valve_switchings"] = int(sum(np.count_nonzero(np.diff(s[lift:nxt + 1]))
+                                                  for s in switch_signals.values()))
         hops.append(hop)
-    out: dict = {"hops": hops, "count": len(hops)}
+    out: dict = {"hops": hops, "count": len(hops), "bounces": int(sum(h["bounces"] for h in hops))}
     steady = [h for h in hops[STEADY_AFTER:] if h["t_hop_s"] is not None]
     if steady:
         for key in ("t_hop_s", "t_air_s", "apex_m", "foot_clearance_m"):
@@ -58,4 +113,52 @@ def hopping_report(t: np.ndarray, x: np.ndarray, y: np.ndarray) -> dict | None:
             out[f"steady_{key}"] = float(np.median(v))
             out[f"steady_{key[:-2]}_spread"] = _spread(v)
         out["steady_hops"] = len(steady)
+        air_g = [h["air_g"] for h in steady if h["air_g"] is not None]
+        out["air_per_hop_g"] = float(np.median(air_g)) if air_g else None
+        out["air_per_hop_spread"] = _spread(np.array(air_g)) if air_g else None
+        out["air_energy_per_hop_j"] = (out["air_per_hop_g"] * 1e-3 * exergy
+                                       if air_g and exergy is not None else None)
+        sw = [h["valve_switchings"] for h in steady if h["valve_switchings"] is not None]
+        out["valve_switchings_per_hop"] = float(np.median(sw)) if sw else None
+    return out
+
+
+def oscillation_report(t: np.ndarray, x: np.ndarray, *, t_truth=None, m_supply=None,
+                       air: dict | None = None) -> dict | None:
+    """The horizontal oscillator (ch. IV A1): per cycle (upward crossings of the mid-position)
+    the period and the amplitude (half the peak-to-peak), steady values after the first three
+    cycles, air per cycle. None with fewer than two cycles."""
+    if len(x) < 3 or np.ptp(x) <= 0.0:
+        return None
+    mid = 0.5 * (np.max(x) + np.min(x))
+    # a crossing needs a swing of at least 5 % of the range on either side (noise at rest does not count)
+    band = 0.05 * np.ptp(x)
+    state = np.where(x > mid + band, 1, np.where(x < mid - band, -1, 0))
+    ups, last = [], 0
+    for i in np.flatnonzero(state):
+        if state[i] == 1 and last == -1:
+            ups.append(int(i))
+        last = state[i]
+    if len(ups) < 3:
+        return None
+    exergy = air_exergy_j_per_kg(air)
+    cycles = []
+    for a, b in zip(ups[:-1], ups[1:]):
+        seg = x[a:b + 1]
+        drawn = _drawn(t_truth, m_supply, t[a], t[b])
+        cycles.append({"t_start_s": float(t[a]), "period_s": float(t[b] - t[a]),
+                       "amplitude_m": float(0.5 * np.ptp(seg)), "x_max_m": float(seg.max()),
+                       "x_min_m": float(seg.min()), "air_g": drawn * 1e3 if drawn is not None else None})
+    out: dict = {"cycles": cycles, "count": len(cycles)}
+    steady = cycles[STEADY_AFTER:]
+    if steady:
+        for key in ("period_s", "amplitude_m"):
+            v = np.array([c[key] for c in steady])
+            out[f"steady_{key}"] = float(np.median(v))
+            out[f"steady_{key[:-2]}_spread"] = _spread(v)
+        out["steady_cycles"] = len(steady)
+        air_g = [c["air_g"] for c in steady if c["air_g"] is not None]
+        out["air_per_cycle_g"] = float(np.median(air_g)) if air_g else None
+        out["air_energy_per_cycle_j"] = (out["air_per_cycle_g"] * 1e-3 * exergy
+                                         if air_g and exergy is not None else None)
     return out

@@ -43,11 +43,15 @@ def payload_change_times(log: RunLog) -> list[float]:
     return sorted(times)
 
 
+# the solenoid states whose switchings the hop report counts (the ch. IV rigs' valves a and b)
+SWITCH_FIELDS = ("s_a", "s_b")
 # the fields the sections read: `analyze` decodes only these (plus t_s)
 NEEDED_COLUMNS = {
     schemas.STATE_TOPIC: ("t_s", "x_m", "f_a_n", "y_m"),
     schemas.REFERENCE_TOPIC: ("t_s", "x_d_m", "f_d_n"),
     schemas.ESTIMATE_TOPIC: ("t_s", "f_v_hat_n_s_m", "f_cpos_hat_n", "f_cneg_hat_n"),
+    schemas.COMMAND_TOPIC: SWITCH_FIELDS,
+    schemas.TRUTH_TOPIC: ("t_s", "m_supply_kg"),
 }
 
 
@@ -61,7 +65,8 @@ def report_columns(reference_quantity: str | None) -> dict[str, tuple[str, ...]]
     if reference_quantity == "force":
         return {schemas.STATE_TOPIC: ("f_a_n",), schemas.REFERENCE_TOPIC: ("t_s", "f_d_n")}
     if reference_quantity is None:  # open loop, hopping: the hop report reads the housing and the foot
-        return {schemas.STATE_TOPIC: ("t_s", "x_m", "y_m")}
+        return {schemas.STATE_TOPIC: ("t_s", "x_m", "y_m"), schemas.COMMAND_TOPIC: SWITCH_FIELDS,
+                schemas.TRUTH_TOPIC: ("t_s", "m_supply_kg")}
     return NEEDED_COLUMNS
 
 
@@ -99,12 +104,55 @@ def _hopping(ch: Channels, log: RunLog) -> dict | None:
     y = ch.col(st, "y_m")
     if len(y) < 3 or not np.any(y != 0.0):
         return None
-    return hopping_report(ch.col(st, "t_s"), ch.col(st, "x_m"), y)
+    cmd = schemas.COMMAND_TOPIC
+    switches = {f: ch.col(cmd, f) for f in SWITCH_FIELDS if ch.has(cmd, f)}
+    if switches and len(next(iter(switches.values()))) != len(y):
+        switches = {}  # (a command channel that lost messages is not on the state's grid)
+    return hopping_report(ch.col(st, "t_s"), ch.col(st, "x_m"), y, **_supply(ch), switch_signals=switches or None,
+                          air=_air(log))
+
+
+def _supply(ch: Channels) -> dict:
+    """The plant truth's supply mass (a simulated run), for the air per hop or cycle."""
+    tr = schemas.TRUTH_TOPIC
+    if ch.has(tr, "m_supply_kg") and ch.has(tr, "t_s"):
+        return {"t_truth": ch.col(tr, "t_s"), "m_supply": ch.col(tr, "m_supply_kg")}
+    return {}
+
+
+def _air(log: RunLog) -> dict | None:
+    """The rig's air constants (air.* of the run's parameters), SI."""
+    try:
+        rig = json.loads(log.metadata.get(schemas.RUN_METADATA, {}).get("parameters", "{}")).get("rig", {})
+    except (TypeError, ValueError, AttributeError):
+        return None
+    if not isinstance(rig, dict):
+        return None
+    return {k[4:]: v for k, v in rig.items() if k.startswith("air.")} or None
+
+
+def _rig_plant(log: RunLog) -> str | None:
+    try:
+        rig = json.loads(log.metadata.get(schemas.RUN_METADATA, {}).get("parameters", "{}")).get("rig", {})
+        return rig.get("rig.plant") if isinstance(rig, dict) else None
+    except (TypeError, ValueError, AttributeError):
+        return None
+
+
+def _oscillation(ch: Channels, log: RunLog) -> dict | None:
+    """Ch. IV A1: the horizontal oscillator's cycles (a run on an oscillator rig)."""
+    from .hopping import oscillation_report
+
+    st = schemas.STATE_TOPIC
+    if _rig_plant(log) != "oscillator" or not (ch.has(st, "x_m") and ch.has(st, "t_s")):
+        return None
+    return oscillation_report(ch.col(st, "t_s"), ch.col(st, "x_m"), **_supply(ch), air=_air(log))
 
 
 SECTIONS: list[tuple[str, Callable[[Channels, RunLog], dict | None]]] = [
     ("chapter2", _chapter2),
     ("hopping", _hopping),
+    ("oscillation", _oscillation),
 ]
 
 

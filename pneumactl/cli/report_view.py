@@ -49,9 +49,38 @@ def print_hopping(con, hop: dict | None) -> None:
         con.print(f"  hopping, {hop['steady_hops']} steady hops: T_hop {hop['steady_t_hop_s']:.3f} s "
                   f"(spread {hop['steady_t_hop_spread'] * 100:.1f} %), T_air {hop['steady_t_air_s']:.3f} s "
                   f"(spread {hop['steady_t_air_spread'] * 100:.1f} %), apex {hop['steady_apex_m'] * 1e3:.1f} mm, "
-                  f"foot clearance {hop['steady_foot_clearance_m'] * 1e3:.1f} mm")
-    t = table("Hops", ["lift-off [s]", "T_hop [s]", "T_air [s]", "apex [mm]", "foot clearance [mm]"])
+                  f"foot clearance {hop['steady_foot_clearance_m'] * 1e3:.1f} mm, bounces {hop['bounces']}")
+        if hop.get("air_per_hop_g") is not None:
+            energy = hop.get("air_energy_per_hop_j")
+            con.print(f"  air per hop {hop['air_per_hop_g'] * 1e3:.1f} mg"
+                      + (f" ({energy:.2f} J available)" if energy is not None else "")
+                      + (f", {hop['valve_switchings_per_hop']:.0f} valve switchings per hop"
+                         if hop.get("valve_switchings_per_hop") is not None else ""))
+    t = table("Hops", ["lift-off [s]", "T_hop [s]", "T_air [s]", "apex [mm]", "foot clearance [mm]", "bounces",
+                       "air [mg]", "switchings"])
     for h in hop["hops"]:
         t.add_row(fmt(h["t_liftoff_s"], 4), fmt(h["t_hop_s"], 3), fmt(h["t_air_s"], 3), fmt(h["apex_m"] * 1e3, 3),
-                  fmt(h["foot_clearance_m"] * 1e3, 3))
+                  fmt(h["foot_clearance_m"] * 1e3, 3), str(h["bounces"]),
+                  fmt(h["air_g"] * 1e3 if h["air_g"] is not None else None, 3),
+                  str(h["valve_switchings"]) if h["valve_switchings"] is not None else "-")
     con.print(t)
+
+
+def print_oscillation(con, osc: dict | None) -> None:
+    """Ch. IV A1: the oscillator's steady amplitude and period (after the first three cycles)."""
+    if not osc:
+        return
+    if "steady_period_s" not in osc:
+        con.print(f"  oscillation: {osc['count']} cycles, too few for steady values")
+        return
+    line = (f"  oscillation, {osc['steady_cycles']} steady cycles: amplitude {osc['steady_amplitude_m'] * 1e3:.1f} mm "
+            f"(spread {osc['steady_amplitude_spread'] * 100:.1f} %), period {osc['steady_period_s']:.3f} s "
+            f"(spread {osc['steady_period_spread'] * 100:.1f} %)")
+    if osc.get("air_per_cycle_g") is not None:
+        line += f", air per cycle {osc['air_per_cycle_g'] * 1e3:.1f} mg"
+    con.print(line)
+
+
+def print_chapter4(con, rep: dict) -> None:
+    print_hopping(con, rep.get("hopping"))
+    print_oscillation(con, rep.get("oscillation"))

@@ -10,7 +10,7 @@ import typer
 
 from ..errors import UsageError
 from .common import styled, console, handle_errors, print_json
-from .report_view import print_chapter2, print_hopping
+from .report_view import print_chapter2, print_chapter4
 
 DEFAULT_SCENARIO = {"mrac": "step-60mm", "force-smc": "force-20hz"}
 
@@ -54,8 +54,9 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     summary = {"log": str(path), "controller": controller, "scenario": sc.name, "rig": res.setup.rig.name,
                "duration_s": sc.duration_s, "samples": n, "wall_time_s": outcome.wall_s,
                "exit_status": outcome.exit_status, "reason": outcome.reason, "report": report}
-    if "hopping" in full:
-        summary["hopping"] = full["hopping"]
+    for section in ("hopping", "oscillation"):
+        if section in full:
+            summary[section] = full[section]
     if as_json:
         print_json(summary)
     else:
@@ -107,4 +108,4 @@ def _print_summary(s: dict) -> None:
               f"{s['samples']} samples in {s['wall_time_s']:.2f} s ({s['exit_status']})"))
     con.print(f"log: {s['log']}")
     print_chapter2(con, s["report"])
-    print_hopping(con, s.get("hopping"))
+    print_chapter4(con, s)

@@ -22,7 +22,8 @@ from .base import CONTROL_SIG, KernelController, check_drives, pack, part
 from .measurement import P_A, P_B, X_M, XDDOT, XDOT, Y_M
 
 (M_HOUSING, GAMMA, R_GAS, TEMP, A_A, A_B, V_MID_A, V_MID_B, P_ATM, P_S, G, P_A0, P_B0, E_D, LAMBDA1, LAMBDA2, K2,
- CONTACT_Y, CF_A, CF_B, K_HEAT, C1, C2, CR, VALVE_A, CHARGE_A_ONLY, N_PRM) = range(27)
+ CONTACT_Y, CF_A, CF_B, K_HEAT, C1, C2, CR, VALVE_A, CHARGE_A_ONLY, FOOT_LOAD_MIN, ACC_FROM_PRESSURES, B_SEAL,
+ N_PRM) = range(30)
 
 HOP_TERMS = ("p_ad_pa", "xdot_d_m_s", "xddot_d_m_s2", "s_m_s3", "contact", "mdot_a_kg_s", "mdot_b_kg_s",
              "a_a_m2", "a_b_m2", "u_a_v", "u_b_v")
@@ -51,12 +52,22 @@ def desired_motion(x, xdot, prm):
             - prm[P_ATM] * a_r * x - big_m * prm[G] * x)  # E_d - PEa - PEb - PEr - M g x
     direction = 1.0 if xdot >= 0.0 else -1.0  # sign(x'), with x' = 0 taken as rising (the start)
     k = 2.0 / big_m * rest
-    xdot_d = direction * math.sqrt(abs(k)) * (1.0 if k >= 0.0 else -1.0)  # Eq. (50), ch. IV
+    xdot_d = direction * math.sqrt(max(k, 0.0))  # Eq. (50), ch. IV; beyond the turning points (k < 0): at rest
     load = prm[P_ATM] * a_r + big_m * prm[G]
     xddot_d = (p0 * prm[A_A] * (ra - rb) + load * (rb - 1.0)) / big_m  # Eq. (51), ch. IV
     jerk = (-g * prm[A_A] ** 2 * p0 * prm[V_MID_A] ** g / v_a ** (1.0 + g)
             - g * prm[A_B] * (p0 * prm[A_A] - load) * prm[V_MID_B] ** g / v_b ** (1.0 + g)) / big_m * xdot_d  # Eq. (52)
     return p_ad, xdot_d, xddot_d, jerk
+
+
+@njit(cache=True)
+def foot_load(pa, pb, prm):
+    """The air springs' push of the foot into the ground, P_a A_a - P_b A_b - P_atm A_r (Eq. 61,
+    ch. IV, less the foot's weight). Eq. (44)-(59) hold only while the foot is on the ground (ch. IV
+    §4); charging chamber b at touchdown to speed the housing down can pull the 50 g foot off the
+    ground instead and start a second, short flight. With keep_foot_down the law stops charging b
+    while the foot carries less than FOOT_LOAD_MIN (-inf: the paper's literal law)."""
+    return pa * prm[A_A] - pb * prm[A_B] - prm[P_ATM] * (prm[A_A] - prm[A_B])
 
 
 @njit(cache=True)
@@ -74,8 +85,21 @@ def area_for_flow(mdot, p, cf, prm):
 
 
 @njit(cache=True)
+def housing_acceleration(meas, prm):
+    """x'' as the law uses it: the rig's filtered acceleration, or (ACC_FROM_PRESSURES) the
+    housing's equation of motion on the measured pressures, Eq. (60), ch. IV with the foot on the
+    ground: M x'' = P_a A_a - P_b A_b - P_atm A_r - M g - b x'. The rig's acceleration is the
+    position differentiated twice through a 30 Hz filter (ch. IV §6), some 5 ms late against the
+    2.5 ms pole of Eq. (57); the pressures are read without that lag."""
+    if prm[ACC_FROM_PRESSURES] < 0.5:
+        return meas[XDDOT]
+    return (foot_load(meas[P_A], meas[P_B], prm) - prm[B_SEAL] * meas[XDOT]) / prm[M_HOUSING] - prm[G]  # Eq. (60)
+
+
+@njit(cache=True)
 def hop_energetic_step(dt, meas, prm, lut_ua, lut_aa, lut_ub, lut_ab, terms, command):
-    x, xdot, xddot, pa, pb = meas[X_M], meas[XDOT], meas[XDDOT], meas[P_A], meas[P_B]
+    x, xdot, pa, pb = meas[X_M], meas[XDOT], meas[P_A], meas[P_B]
+    xddot = housing_acceleration(meas, prm)
     g, rt = prm[GAMMA], prm[R_GAS] * prm[TEMP]
     p_ad, xdot_d, xddot_d, jerk_d = desired_motion(x, xdot, prm)
     contact = meas[Y_M] <= prm[CONTACT_Y]
@@ -94,6 +118,8 @@ def hop_energetic_step(dt, meas, prm, lut_ua, lut_aa, lut_ub, lut_ab, terms, com
         mdot_b = -prm[M_HOUSING] * v_b / (g * rt * prm[A_B]) * (
             g * pa * va_rate * prm[A_A] / (prm[M_HOUSING] * v_a) - g * pb * vb_rate * prm[A_B] / (prm[M_HOUSING] * v_b)
             + jerk)  # Eq. (59), ch. IV
+        if mdot_b > 0.0 and foot_load(pa, pb, prm) < prm[FOOT_LOAD_MIN]:
+            mdot_b = 0.0  # pneumactl's keep-the-foot-down rule (not the paper's): see foot_load
     area_a = area_for_flow(mdot_a, pa, prm[CF_A], prm)
     area_b = area_for_flow(mdot_b, pb, prm[CF_B], prm)
     area_a = min(max(area_a, lut_aa[0]), lut_aa[-1])
@@ -131,7 +157,8 @@ def design_for(controller: str, rig, t_hop_s: float, t_air_s: float):
 
 
 def energetic_params(rig, *, p_a0, p_b0, e_d, g, lambda1, lambda2, k2, contact_height_m,
-                     charge_a_only=False, discharge=True) -> np.ndarray:
+                     charge_a_only=False, discharge=True, foot_load_min_n=-math.inf,
+                     acceleration_from_pressures=False) -> np.ndarray:
     """The energetic laws' parameter vector: the rig as the controller knows it, the design
     (P_a0, P_b0, E_d), the gains and how contact is told."""
     c, air = rig.cylinder, rig.air
@@ -149,7 +176,19 @@ def energetic_params(rig, *, p_a0, p_b0, e_d, g, lambda1, lambda2, k2, contact_h
     p[K_HEAT], p[C1], p[C2], p[CR] = air.heat_capacity_ratio, c1, c2, cr
     p[VALVE_A] = [vb.connection for vb in rig.valves].index("3-way-a")
     p[CHARGE_A_ONLY] = 1.0 if charge_a_only else 0.0
+    p[FOOT_LOAD_MIN] = foot_load_min_n
+    p[ACC_FROM_PRESSURES] = 1.0 if acceleration_from_pressures else 0.0
+    p[B_SEAL] = rig.friction.viscous_n_s_m if rig.friction.model != "none" else 0.0  # ch. IV §5: b of Eq. (60)
     return p
+
+
+def _our_changes(law: str, acceleration: str, keep_foot_down: bool) -> dict:
+    """pneumactl's two changes to the paper's law, each a setting; law = "paper" turns both off:
+    x'' from the pressures (`housing_acceleration`) and no charging of b that lifts the foot
+    (`foot_load`)."""
+    paper = law == "paper"
+    return dict(acceleration_from_pressures=not paper and acceleration == "pressures",
+                foot_load_min_n=-math.inf if paper or not keep_foot_down else 0.0)
 
 
 def _lookup(valve):
@@ -166,7 +205,8 @@ class HopEnergetic(KernelController):
     name = "hop-energetic"
 
     def __init__(self, rig, *, t_hop_s: float, t_air_s: float, lambda1: float, lambda2: float, k2: float,
-                 contact_height_m: float):
+                 contact_height_m: float, law: str = "pneumactl", acceleration: str = "pressures",
+                 keep_foot_down: bool = True):
         from ..errors import UsageError
 
         check_drives(self.name, rig, valves=2, proportional=True, plants=("hopper",))
@@ -175,9 +215,11 @@ class HopEnergetic(KernelController):
                              "chamber (3-way-a and 3-way-b)")
         design = self.design = design_for(self.name, rig, t_hop_s, t_air_s)
         p = energetic_params(rig, p_a0=design.pa0_pa, p_b0=design.pb0_pa, e_d=design.e_d_j, g=rig.gravity_m_s2,
-                             lambda1=lambda1, lambda2=lambda2, k2=k2, contact_height_m=contact_height_m)
+                             lambda1=lambda1, lambda2=lambda2, k2=k2, contact_height_m=contact_height_m,
+                             **_our_changes(law, acceleration, keep_foot_down))
         self._setup(rig, p, dict(t_hop_s=t_hop_s, t_air_s=t_air_s, lambda1=lambda1, lambda2=lambda2, k2=k2,
-                                 contact_height_m=contact_height_m, p_a0_pa=design.pa0_pa, p_b0_pa=design.pb0_pa,
+                                 contact_height_m=contact_height_m, law=law, acceleration=acceleration,
+                                 keep_foot_down=keep_foot_down, p_a0_pa=design.pa0_pa, p_b0_pa=design.pb0_pa,
                                  e_d_j=design.e_d_j))
 
     def _setup(self, rig, p: np.ndarray, settings: dict) -> None:

@@ -19,9 +19,9 @@ import numpy as np
 
 from .._jit import njit
 from .base import CONTROL_SIG, KernelController, check_drives, pack, part
-from .hop_energetic import (A_A, A_B, CONTACT_Y, GAMMA, LAMBDA2, M_HOUSING, P_ATM, P_S, V_MID_A, VALVE_A,
-                            desired_motion, energetic_params)
-from .measurement import P_A, P_B, X_M, XDDOT, XDOT, Y_M
+from .hop_energetic import (A_A, A_B, CONTACT_Y, FOOT_LOAD_MIN, GAMMA, LAMBDA2, M_HOUSING, P_ATM, P_S, V_MID_A,
+                            VALVE_A, _our_changes, desired_motion, energetic_params, foot_load, housing_acceleration)
+from .measurement import P_A, P_B, X_M, XDOT, Y_M
 
 SOLENOID_TERMS = ("p_ad_pa", "xdot_d_m_s", "xddot_d_m_s2", "s_m_s3", "contact", "vdot_seal", "vdot_charge",
                   "vdot_exhaust", "s_a", "s_b")
@@ -30,7 +30,8 @@ SOLENOID_TERMS = ("p_ad_pa", "xdot_d_m_s", "xddot_d_m_s2", "s_m_s3", "contact", 
 
 @njit(cache=True)
 def hop_solenoid_step(meas, prm, tau_b, terms, command):
-    x, xdot, xddot, pa, pb = meas[X_M], meas[XDOT], meas[XDDOT], meas[P_A], meas[P_B]
+    x, xdot, pa, pb = meas[X_M], meas[XDOT], meas[P_A], meas[P_B]
+    xddot = housing_acceleration(meas, prm)
     p_ad, xdot_d, xddot_d, jerk_d = desired_motion(x, xdot, prm)
     contact = meas[Y_M] <= prm[CONTACT_Y]
     s = (xddot - xddot_d) + prm[LAMBDA2] * (xdot - xdot_d)  # Eq. (54), (67), ch. IV
@@ -52,6 +53,8 @@ def hop_solenoid_step(meas, prm, tau_b, terms, command):
             state_b = -1.0
         else:
             state_b = (0.0, 1.0, -1.0)[int(np.argmin(vdots))]
+        if state_b > 0.0 and foot_load(pa, pb, prm) < prm[FOOT_LOAD_MIN]:
+            state_b = 0.0  # pneumactl's keep-the-foot-down rule (not the paper's): see hop_energetic.foot_load
     i_a = int(prm[VALVE_A])
     command[i_a], command[1 - i_a] = state_a, state_b
     terms[T_PAD], terms[T_XDD], terms[T_XDDD], terms[T_S] = p_ad, xdot_d, xddot_d, s
@@ -71,7 +74,8 @@ class HopSolenoid(KernelController):
     name = "hop-solenoid"
 
     def __init__(self, rig, *, t_hop_s: float, t_air_s: float, lambda2: float, tau_b_s: float,
-                 contact_height_m: float):
+                 contact_height_m: float, law: str = "pneumactl", acceleration: str = "pressures",
+                 keep_foot_down: bool = True):
         from ..errors import UsageError
         from .hop_energetic import design_for
 
@@ -83,7 +87,7 @@ class HopSolenoid(KernelController):
         design = design_for(self.name, rig, t_hop_s, t_air_s)
         p = energetic_params(rig, p_a0=design.pa0_pa, p_b0=design.pb0_pa, e_d=design.e_d_j, g=rig.gravity_m_s2,
                              lambda1=math.nan, lambda2=lambda2, k2=math.nan, contact_height_m=contact_height_m,
-                             discharge=False)
+                             discharge=False, **_our_changes(law, acceleration, keep_foot_down))
         self._prm = pack(p, np.array([tau_b_s]))
         by_conn = {vb.connection: vb.command_field for vb in rig.valves}
         self.term_names = SOLENOID_TERMS[:T_SA] + (by_conn["3-way-a"], by_conn["3-way-b"])
@@ -97,6 +101,7 @@ class HopSolenoid(KernelController):
         self._command = np.zeros(2)
         self._kernel = hop_solenoid_kernel
         self.settings = dict(t_hop_s=t_hop_s, t_air_s=t_air_s, lambda2=lambda2, tau_b_s=tau_b_s,
-                             contact_height_m=contact_height_m, p_a0_pa=design.pa0_pa, p_b0_pa=design.pb0_pa,
+                             contact_height_m=contact_height_m, law=law, acceleration=acceleration,
+                             keep_foot_down=keep_foot_down, p_a0_pa=design.pa0_pa, p_b0_pa=design.pb0_pa,
                              e_d_j=design.e_d_j)
         self.t_s = 0.0

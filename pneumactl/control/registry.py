@@ -54,14 +54,20 @@ def _build_hop_energetic(rig, s: dict, ref: dict, scenario=None):
     from .hop_energetic import HopEnergetic
 
     return HopEnergetic(rig, t_hop_s=s["t_hop"], t_air_s=s["t_air"], lambda1=s["lambda1"], lambda2=s["lambda2"],
-                        k2=s["k2"], contact_height_m=s["contact_height"])
+                        k2=s["k2"], contact_height_m=s["contact_height"], **_law_settings(s))
+
+
+def _law_settings(s: dict) -> dict:
+    """The energetic hoppers' changes to the paper's law (hop_energetic._our_changes)."""
+    return dict(law=s.get("law") or "pneumactl", acceleration=s.get("acceleration") or "pressures",
+                keep_foot_down=s.get("keep_foot_down", True))
 
 
 def _build_hop_solenoid(rig, s: dict, ref: dict, scenario=None):
     from .hop_solenoid import HopSolenoid
 
     return HopSolenoid(rig, t_hop_s=s["t_hop"], t_air_s=s["t_air"], lambda2=s["lambda2"], tau_b_s=s["tau_b"],
-                       contact_height_m=s["contact_height"])
+                       contact_height_m=s["contact_height"], **_law_settings(s))
 
 
 def _build_oscillator(rig, s: dict, ref: dict, scenario=None):
@@ -81,6 +87,9 @@ def _gain(name: str, equation: str):
 
 _HOP_DESIGN = (positive("t_hop", "time"), positive("t_air", "time"))  # the design of ch. IV §3 (P_a0, E_d)
 _CONTACT = non_negative("contact_height", "length")  # the foot below this height is on the ground
+_LAW = C("law", ["pneumactl", "paper"], required=False)  # "paper": the literal law (pneumactl paper check)
+_HOP_LAW = (_LAW, C("acceleration", ["pressures", "filtered"], required=False),  # x'' from Eq. (60) or the rig's filter
+            B("keep_foot_down", required=False))  # no charging of chamber b that lifts the foot in stance
 
 CONTROLLERS: dict[str, ControllerSpec] = {
     "mrac": ControllerSpec(
@@ -97,7 +106,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             Q("f_v_hat0", "damping"), Q("f_cpos_hat0", "force"), Q("f_cneg_hat0", "force"),
             *_FORCE_LOOP, positive("fdot_filter", "frequency"), non_negative("velocity_threshold", "velocity"),
             non_negative("rest_band", "length", required=False),  # absent: no breakaway rule at rest
-            C("law", ["pneumactl", "paper"], required=False),  # "paper": the literal law (pneumactl paper check)
+            _LAW,
         )),
         _build_mrac),
     "force-smc": ControllerSpec(
@@ -107,14 +116,14 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         "hop-energetic", "energetic hopping with proportional valves: P_a tracks Eq. 44, x' tracks Eq. 50 "
         "(ch. IV, Eq. 44-59)", None,
         Section((*_HOP_DESIGN, _gain("lambda1", "Eq. 46"), _gain("lambda2", "Eq. 54"), _gain("k2", "Eq. 55"),
-                 _CONTACT)),
+                 _CONTACT, *_HOP_LAW)),
         _build_hop_energetic),
     "hop-solenoid": ControllerSpec(
         "hop-solenoid", "energetic hopping with 3-position solenoid valves: Eq. 66 on chamber a, the switching "
         "law of ch. IV §6 on chamber b (Eq. 63-72)", None,
         Section((*_HOP_DESIGN, _gain("lambda2", "Eq. 54"),
                  positive("tau_b", "time"),  # Eq. (70): the linearised pressure response of chamber b
-                 _CONTACT)),
+                 _CONTACT, *_HOP_LAW)),
         _build_hop_solenoid),
     "oscillator": ControllerSpec(
         "oscillator", "energetic horizontal oscillator: P_a tracks Eq. 44, x' tracks Eq. 76 for the E_d of Eq. 77 "

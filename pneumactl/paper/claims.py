@@ -1,4 +1,4 @@
-"""The dissertation's chapter II results as checkable claims: what the paper says (with its line
+"""The dissertation's chapter II and IV results as checkable claims: what the paper says (with its line
 in the text), which scenario reproduces it, how our number is measured, and the tolerance.
 
 Each claim is measured twice: with the scenario's law (ours, with its documented settings:
@@ -143,6 +143,63 @@ def table_2_2_paper_rms_l_min(_res) -> float:
     return float(np.sqrt(np.mean((t.paper_calc_flow_m3_s - t.measured_flow_m3_s) ** 2))) * 60_000.0
 
 
+def _hops(res) -> dict:
+    from ..analyze.hopping import hopping_report
+
+    rep = hopping_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "x_m"),
+                         res.column("/rig/state", "y_m"))
+    if not rep or "steady_t_hop_s" not in rep:
+        raise ValueError("no steady hops")
+    return rep
+
+
+def steady_hop(key: str) -> Callable:
+    """A steady hop value (median after the first three hops) from the foot and housing sensors:
+    `t_hop_s`, `t_air_s` (s)."""
+    def measure(res) -> float:
+        return _hops(res)[f"steady_{key}"]
+    return measure
+
+
+def hop_spread_percent(res) -> float:
+    return _hops(res)["steady_t_hop_spread"] * 100.0
+
+
+def bounces_per_hop(res) -> float:
+    rep = _hops(res)
+    return rep["bounces"] / rep["count"]
+
+
+def oscillation_amplitude_mm(res) -> float:
+    from ..analyze.hopping import oscillation_report
+
+    rep = oscillation_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "x_m"))
+    if not rep or "steady_amplitude_m" not in rep:
+        raise ValueError("no steady cycles")
+    return rep["steady_amplitude_m"] * 1e3
+
+
+def _hop_claims(fig: str, case: str, line: int, scenario: str, t_hop: float, t_air: float, simulated: bool):
+    """T_hop and T_air of one hopping case. The paper's simulations (§5) against our simulation: the
+    issue's +-0.03 s on T_hop, +-0.04 s on T_air; its experiments (§6) against our simulation of
+    that rig: +-15 % (an experiment, our reading)."""
+    words = "Actual periods in simulation are" if simulated else "Actual experimental periods are"
+    hop_tol = (0.03 / t_hop, "+-0.03 s (issue 10)") if simulated else (0.15, "an experiment: +-15 % (our reading)")
+    air_tol = (0.04 / t_air, "+-0.04 s (issue 10)") if simulated else (0.15, "an experiment: +-15 % (our reading)")
+    return [
+        Claim(f"{fig}.t_hop", f"Fig. {fig[3:]}", f"{case}: steady hop period T_hop [s]",
+              f"{words} T_hop = {t_hop:g} seconds", line, scenario, t_hop, "~", *hop_tol, steady_hop("t_hop_s")),
+        Claim(f"{fig}.t_air", f"Fig. {fig[3:]}", f"{case}: steady flight time T_air [s]",
+              f"{words} T_air = {t_air:g} seconds", line, scenario, t_air, "~", *air_tol, steady_hop("t_air_s")),
+        Claim(f"{fig}.spread", f"Fig. {fig[3:]}", f"{case}: hop-to-hop spread of T_hop [%]",
+              "regular hops in the figure (no number; issue 10 asks under 3 % of the simulations)", line, scenario,
+              None, "report", 0.0, "no number claimed", hop_spread_percent),
+        Claim(f"{fig}.bounces", f"Fig. {fig[3:]}", f"{case}: foot bounces per hop",
+              "the foot leaves the ground once a hop (no number)", line, scenario, None, "report", 0.0,
+              "no number claimed", bounces_per_hop),
+    ]
+
+
 ABOUT = (0.25, "'about' in the text; read as +-25 % (our reading: the paper states no band)")
 EXACTLY = (0.15, "'exactly' in the text, read off a figure: +-15 % (our reading)")
 READ_OFF = (0.15, "a value read off the paper's figure: +-15 % (our reading)")
@@ -200,6 +257,17 @@ CLAIMS: list[Claim] = [
     Claim("fig2-10.cpos-shift", "Fig. 2-10", "shift of F_cpos with the payload, sine [N]",
           "can well accommodate the payload disturbance (no number; the paper's run is 1 Hz, our scenario 0.5 Hz)",
           326, "payload-sine-0.5hz", None, "report", 0.0, "no number claimed", estimate_at("f_cpos_hat_n", "shift")),
+    # ch. IV: the energetic hopper (law = "paper": Eq. 44-72 with the rig's filtered x'' and no keep-foot-down rule)
+    *_hop_claims("fig4-6", "Case I, designed 0.5 / 0.3 s", 1410, "hop-case-1", 0.48, 0.26, True),
+    *_hop_claims("fig4-7", "Case II, designed 0.4 / 0.2 s", 1415, "hop-case-2", 0.39, 0.18, True),
+    *_hop_claims("fig4-8", "Case III, designed 0.3 / 0.1 s", 1420, "hop-case-3", 0.3, 0.09, True),
+    *_hop_claims("fig4-13", "solenoid Case I, designed 0.35 / 0.1 s", 1529, "hop-solenoid-case-1", 0.36, 0.14, False),
+    *_hop_claims("fig4-14", "solenoid Case II, designed 0.4 / 0.2 s", 1534, "hop-solenoid-case-2", 0.46, 0.18, False),
+    *_hop_claims("fig4-15", "solenoid Case III, designed 0.45 / 0.15 s", 1539, "hop-solenoid-case-3", 0.44, 0.17,
+                 False),
+    Claim("fig4-21.amplitude", "Fig. 4-21", "oscillator amplitude [mm]",
+          "the amplitude of oscillation was set as x_max = 40 mm ... very regular", 1618, "oscillator-450kpa", 40.0,
+          "~", 0.10, "+-10 % (issue 10)", oscillation_amplitude_mm, ("pneumactl",)),
 ]
 
 

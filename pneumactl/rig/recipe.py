@@ -462,7 +462,9 @@ def _load_rig(path: Path, doc) -> Rig:
         raise RecipeError(path, "rig.polytropic_index", "expected 1 (isothermal) up to air.heat_capacity_ratio (adiabatic)")
     if not lim["x_min"] < lim["x_max"]:
         raise RecipeError(path, "limits.x_min", "expected x_min < x_max")
-    if lim["x_min"] < -cyl["stroke"] / 2 - 1e-12 or lim["x_max"] > cyl["stroke"] / 2 + 1e-12:
+    # the hopper's x is its housing over the ground, which flies above the stroke; elsewhere x is the rod's
+    if r.get("plant") != "hopper" and (lim["x_min"] < -cyl["stroke"] / 2 - 1e-12
+                                       or lim["x_max"] > cyl["stroke"] / 2 + 1e-12):
         raise RecipeError(path, "limits.x_max", "expected position limits inside the stroke (x = 0 at mid-stroke)")
 
     friction = Friction(fr["model"], fr["viscous"], fr.get("coulomb_pos", 0.0), fr.get("coulomb_neg", 0.0),
