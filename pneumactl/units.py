@@ -99,6 +99,10 @@ _UNITS = [
     Unit("kg_m3", "density", 1.0),
     Unit("m_v", "length_per_volt", 1.0),
     Unit("mm_v", "length_per_volt", 1e-3),
+    Unit("j", "energy", 1.0),
+    # a loop gain in time per length (the hop-height servo: seconds of thrust per metre of height)
+    Unit("s_m", "time_per_length", 1.0),
+    Unit("ms_mm", "time_per_length", 1.0),
 ]
 
 UNITS: dict[str, Unit] = {u.suffix: u for u in _UNITS}
@@ -124,6 +128,8 @@ SI_SUFFIX = {
     "gas_constant": "j_kg_k",
     "density": "kg_m3",
     "length_per_volt": "m_v",
+    "time_per_length": "s_m",
+    "energy": "j",
 }
 
 
@@ -162,7 +168,7 @@ _SYMBOLS = {
     "m": "m", "m2": "m²", "m3": "m³", "kg": "kg", "n": "N", "pa": "Pa", "s": "s", "hz": "Hz",
     "v": "V", "k": "K", "m_s": "m/s", "m_s2": "m/s²", "n_s_m": "N s/m", "n_m": "N/m",
     "kg_s": "kg/s", "m3_s": "m³/s", "m3_s_pa": "m³/(s Pa)", "j_kg_k": "J/(kg K)",
-    "kg_m3": "kg/m³", "m_v": "m/V", "j": "J", "w": "W", "deg": "deg", "pct": "%",
+    "kg_m3": "kg/m³", "m_v": "m/V", "s_m": "s/m", "j": "J", "w": "W", "deg": "deg", "pct": "%",
 }
 
 

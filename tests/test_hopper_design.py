@@ -72,7 +72,7 @@ def test_motion_outside_the_stroke_warns():
     inp = replace(_inputs(0.8, 0.25), half_stroke_m=0.02)
     d = design_hopper(inp)
     assert any("x(t1)" in w for w in d.warnings)
-    assert any("amplitude" in w for w in d.warnings)
+    assert any("compresses the piston" in w for w in d.warnings)  # the stance, Eq. (14) from x(t1), x'(t1)
 
 
 def test_supply_too_low_warns():

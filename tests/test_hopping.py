@@ -1,6 +1,7 @@
-"""Ch. IV hopping (issue 10, first part): the hop report's detection, and the energetic law's
-own invariants -- chamber a held on Eq. (44)'s pressure in stance (Eq. 46), both valves sealed
-in flight."""
+"""Ch. IV hopping (issue 10): the hop and oscillation reports, the energetic laws' own
+invariants -- chamber a held on Eq. (44)'s pressure in stance (Eq. 46), both valves sealed in
+flight -- the Raibert baseline's sequence and height servo, and `design hop --refine`.
+(The paper's periods themselves are checked through `paper check`: test_paper_check.)"""
 
 import numpy as np
 import pytest
@@ -71,7 +72,7 @@ def test_the_energetic_oscillator_reaches_its_40_mm_at_a_regular_period():
 
 def test_hop_solenoid_charges_a_only_when_under_pressure_seals_in_flight_and_hops():
     """ch. IV §6 on the solenoid hopper: Eq. (66) charges chamber a only below P_ad(x); in flight
-    both valves are sealed; the hopper hops (its steadiness is not yet the paper's: see issue 10)."""
+    both valves are sealed; the hopper hops."""
     res = simulate(build(load_scenario("hop-solenoid-case-2", ["scenario.duration_s=3"])))
     assert res.fault is None
     rig = res.setup.rig
@@ -88,3 +89,148 @@ def test_hop_solenoid_charges_a_only_when_under_pressure_seals_in_flight_and_hop
                          res.column("/rig/state", "y_m"))
     assert rep is not None and rep["count"] >= 5 and y.max() > 0.01
     assert [vb.command_field for vb in rig.valves] == ["s_a", "s_b"]
+
+
+def test_bounces_belong_to_their_landing_and_air_and_switchings_are_per_hop():
+    """A 25 ms, 3 mm bounce right after each touchdown is counted as that hop's bounce, not a hop;
+    the supply mass drawn and the solenoid switchings are summed from one lift-off to the next."""
+    dt, g, t_air, period = 1e-3, 9.81, 0.15, 0.4
+    t = np.arange(0.0, 3.0, dt)
+    y = np.zeros_like(t)
+    s_a = np.zeros_like(t)
+    lifts = np.arange(0.1, 2.6, period)
+    for t0 in lifts:
+        k = (t >= t0) & (t < t0 + t_air)
+        tau = t[k] - t0
+        y[k] = 0.5 * g * tau * (t_air - tau)
+        bounce = (t >= t0 + t_air + 0.004) & (t < t0 + t_air + 0.029)
+        y[bounce] = 3e-3
+        s_a[(t >= t0 + 0.25) & (t < t0 + 0.30)] = 1.0  # one charge pulse a hop: two switchings
+    m_supply = 1e-5 * t  # 10 mg/s drawn steadily
+    rep = hopping_report(t, np.zeros_like(t), y, t_truth=t, m_supply=m_supply, switch_signals={"s_a": s_a},
+                         air={"gas_constant": 287.0, "temperature": 293.0, "supply_pressure": 701325.0,
+                              "atmosphere": 101325.0})
+    assert rep["count"] == len(lifts) and rep["bounces"] == len(lifts)
+    assert rep["steady_t_hop_s"] == pytest.approx(period, abs=dt)
+    assert rep["steady_t_air_s"] == pytest.approx(t_air, abs=2 * dt)  # to the first touchdown
+    assert rep["air_per_hop_g"] == pytest.approx(1e-5 * period * 1e3, rel=0.01)
+    assert rep["valve_switchings_per_hop"] == 2
+    # the available energy of that air: m R T ln(P_s / P_atm)
+    assert rep["air_energy_per_hop_j"] == pytest.approx(1e-5 * period * 287.0 * 293.0 * np.log(701325 / 101325),
+                                                        rel=0.01)
+
+
+def test_oscillation_report_reads_amplitude_and_period():
+    from pneumactl.analyze.hopping import oscillation_report
+
+    t = np.arange(0.0, 6.0, 1e-3)
+    x = 0.04 * np.sin(2 * np.pi * t / 0.68) + np.random.default_rng(2).normal(0.0, 1e-5, len(t))
+    rep = oscillation_report(t, x)
+    assert rep["steady_amplitude_m"] == pytest.approx(0.04, rel=0.01)
+    assert rep["steady_period_s"] == pytest.approx(0.68, abs=2e-3)
+    assert rep["steady_period_spread"] < 0.01
+
+
+def test_hop_raibert_thrusts_from_the_bottom_exhausts_in_flight_and_servos_the_height():
+    """The baseline's sequence: chamber a charged only in stance after the bottom (x' >= 0), only
+    exhausted in flight, b never moved; its height loop brings the housing apex to the asked 70 mm
+    (within 10 %, the issue's band for comparing it at the energetic hopper's height)."""
+    res = simulate(build(load_scenario("hop-raibert-case-2", ["scenario.duration_s=5"])))
+    assert res.fault is None
+    rig = res.setup.rig
+    valve_a = next(vb for vb in rig.valves if vb.connection == "3-way-a")
+    valve_b = next(vb for vb in rig.valves if vb.connection == "3-way-b")
+    u_a = res.column("/controller/command", valve_a.command_field)
+    u_b = res.column("/controller/command", valve_b.command_field)
+    null = valve_a.valve.null_voltage_v
+    y, xdot = res.column("/rig/state", "y_m"), res.column("/rig/state", "xdot_m_s")
+    contact = y <= 0.5e-3
+    charging, exhausting = u_a > null, u_a < null
+    assert charging.any() and exhausting.any()
+    assert np.all(contact[charging]) and np.all(~contact[exhausting])
+    starts = np.flatnonzero(charging[1:] & ~charging[:-1]) + 1
+    assert len(starts) >= 5 and np.all(xdot[starts] >= 0.0)  # each thrust begins at the bottom of a stance
+    assert np.all(u_b == valve_b.valve.null_voltage_v)
+    rep = hopping_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "x_m"), y)
+    assert rep["steady_apex_m"] == pytest.approx(0.070, rel=0.10)
+
+
+def test_design_hop_refine_meets_the_asked_periods_and_flies(tmp_path):
+    """`design hop --refine` on Case III (0.3 / 0.1 s): within 1 % in at most 8 simulations; the
+    refined P_a0 and E_d, flown again through the scenario's own settings, give those periods."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from pneumactl.cli.main import app
+
+    runner = CliRunner()
+    result = runner.invoke(app, ["design", "hop", "--refine", "--thop", "0.3", "--tair", "0.1", "--json"])
+    assert result.exit_code == 0, result.output
+    out = json.loads(result.stdout)
+    assert out["converged"] and out["iterations"] <= 8
+    analytic = json.loads(runner.invoke(app, ["design", "hop", "--thop", "0.3", "--tair", "0.1", "--rig",
+                                              "bimba-hopper-proportional", "--json"]).stdout)
+    assert out["analytic"]["p_a0_pa"] == pytest.approx(analytic["pa0_pa"])  # it starts from Eq. (13)-(35)
+    ref = out["refined"]
+    assert abs(ref["simulated_t_hop_s"] - 0.3) <= 0.003 and abs(ref["simulated_t_air_s"] - 0.1) <= 0.001
+    again = simulate(build(load_scenario("hop-case-3", [f"controller.p_a0_pa={ref['p_a0_pa']!r}",
+                                                        f"controller.e_d_j={ref['e_d_j']!r}",
+                                                        "scenario.duration_s=3"])))
+    rep = hopping_report(again.column("/rig/state", "t_s"), again.column("/rig/state", "x_m"),
+                         again.column("/rig/state", "y_m"))
+    assert rep["steady_t_hop_s"] == pytest.approx(0.3, rel=0.01)
+    assert rep["steady_t_air_s"] == pytest.approx(0.1, rel=0.02)
+
+
+def test_design_hop_refine_refuses_what_cannot_be_built():
+    from typer.testing import CliRunner
+
+    from pneumactl.cli.main import app
+
+    result = CliRunner().invoke(app, ["design", "hop", "--refine", "--thop", "0.7", "--tair", "0.5"])
+    assert result.exit_code == 2 and "half stroke" in result.output and "Traceback" not in result.output
+
+
+def test_live_solenoid_hopper_hops_drives_its_lines_and_exhausts_on_stop(tmp_path):
+    """`pneumactl run hop-solenoid --rig bimba-hopper --scenario hop-solenoid-case-2` on the
+    simulated rig (shortened): it hops, every solenoid line is used (charge, seal, exhaust), no
+    interlock trips, and the stop leaves both chambers exhausting (the rig's safe states)."""
+    from typer.testing import CliRunner
+
+    from pneumactl.analyze.log_report import NEEDED_COLUMNS, analyze
+    from pneumactl.cli.main import app
+    from pneumactl.log.reader import read_log
+
+    out = tmp_path / "live.mcap"
+    result = CliRunner().invoke(app, ["run", "hop-solenoid", "--rig", "bimba-hopper", "--scenario",
+                                      "hop-solenoid-case-2", "--duration", "2.5", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    log = read_log(out)
+    cmd = log.channels["/controller/command"]
+    for line in ("s_a", "s_b"):
+        states = set(np.unique(cmd.rows[:, cmd.fields.index(line)]))
+        assert states <= {-1.0, 0.0, 1.0} and 1.0 in states
+    assert -1.0 in set(np.unique(cmd.rows[:, cmd.fields.index("s_b")]))
+    assert log.metadata["pneumactl.run_end"]["exit_status"] == "success"
+    assert any(e["message"] == "outputs safe: a exhaust, b exhaust" for e in log.events)
+    rep = analyze(read_log(out, columns=NEEDED_COLUMNS))
+    assert rep["hopping"]["count"] >= 4
+
+
+@pytest.mark.parametrize("case, designed_t_hop_s", [(1, 0.35), (2, 0.40), (3, 0.45)])
+def test_solenoid_hopper_neither_decays_nor_grows_and_keeps_its_designed_period(case, designed_t_hop_s):
+    """ch. IV §6 (Figs. 4-13 ... 4-15, lines 1522-1539): over 20 hops after the first three, the
+    housing's apex in the second half is that of the first within 10 % (no decay, no growth),
+    and the median hop period is within 15 % of the designed one (the issue's band; the paper's
+    experiment: 0.36 / 0.46 / 0.44 s)."""
+    res = simulate(build(load_scenario(f"hop-solenoid-case-{case}", ["scenario.duration_s=10"])))
+    assert res.fault is None
+    rep = hopping_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "x_m"),
+                         res.column("/rig/state", "y_m"))
+    steady = rep["hops"][3:]
+    assert len(steady) >= 20
+    apex = np.array([h["apex_m"] for h in steady])
+    half = len(apex) // 2
+    assert np.median(apex[half:]) == pytest.approx(np.median(apex[:half]), rel=0.10)
+    assert rep["steady_t_hop_s"] == pytest.approx(designed_t_hop_s, rel=0.15)

@@ -170,7 +170,7 @@ def test_a_simulation_whose_report_would_not_fit_memory_is_refused_before_it_sta
 
 
 @pytest.mark.parametrize("args, limit", [
-    (["design", "hop", "--thop", "0.5", "--tair", "0.3"], "half stroke"),
+    (["design", "hop", "--thop", "0.7", "--tair", "0.5"], "half stroke"),
     (["design", "hop", "--thop", "1e3", "--tair", "5e2"], "not a pressure"),
     (["design", "impedance", "--fd", "1000"], "above the supply"),
 ])

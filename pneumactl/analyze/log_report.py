@@ -282,6 +282,18 @@ def scalar_metrics(report: dict) -> dict[str, float]:
     for i, pc in enumerate(c2.get("payload_changes", [])):
         for name, s in pc["estimates"].items():
             out[f"payload_change_{i}_shift_{name}"] = s["shift"]
+    hop = report.get("hopping") or {}
+    for key in ("steady_t_hop_s", "steady_t_hop_spread", "steady_t_air_s", "steady_apex_m", "steady_foot_clearance_m",
+                "air_per_hop_g", "air_energy_per_hop_j", "valve_switchings_per_hop"):
+        if hop.get(key) is not None:
+            out[key] = hop[key]
+    if hop:
+        out["bounces"] = float(hop["bounces"])
+    osc = report.get("oscillation") or {}
+    for key in ("steady_amplitude_m", "steady_amplitude_spread", "steady_period_s", "steady_period_spread",
+                "air_per_cycle_g", "air_energy_per_cycle_j"):
+        if osc.get(key) is not None:
+            out[key] = osc[key]
     return out
 
 

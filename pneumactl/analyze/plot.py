@@ -1,6 +1,8 @@
 """Paper-style panels from run logs (cf. Figs. 2-3, 2-5 ... 2-10): position and
 reference, position error, and each adaptive estimate; or force and reference with
-the force error.  Several logs overlay in the same panels."""
+the force error; or, for the hoppers and the oscillator of ch. IV (Figs. 4-6 ... 4-11,
+4-14 ... 4-18, 4-21 ... 4-24), housing and foot, the pressures with the scheduled P_ad,
+desired and actual velocity, and the valve signals.  Several logs overlay in the same panels."""
 
 from __future__ import annotations
 
@@ -20,12 +22,54 @@ def _col(log: RunLog, topic: str, name: str):
     return c.rows[:, c.fields.index(name)]
 
 
+# what the ch. IV panels read beyond the report's columns (`analyze --plot` decodes these too)
+PLOT_COLUMNS = {
+    schemas.STATE_TOPIC: ("t_s", "x_m", "y_m", "xdot_m_s", "p_a_pa", "p_b_pa"),
+    schemas.REFERENCE_TOPIC: ("t_s", "p_ad_pa", "xdot_d_m_s"),
+    schemas.COMMAND_TOPIC: ("t_s", "u_a_v", "u_b_v", "s_a", "s_b"),
+}
+VALVE_SIGNALS = {"u_a_v": "u_a [V]", "u_b_v": "u_b [V]", "s_a": "s_a", "s_b": "s_b"}
+
+
 def _kind(log: RunLog) -> str | None:
     if _col(log, schemas.REFERENCE_TOPIC, "x_d_m") is not None and _col(log, schemas.STATE_TOPIC, "x_m") is not None:
         return "position"
     if _col(log, schemas.REFERENCE_TOPIC, "f_d_n") is not None and _col(log, schemas.STATE_TOPIC, "f_a_n") is not None:
         return "force"
+    if _col(log, schemas.STATE_TOPIC, "x_m") is not None and (
+            _col(log, schemas.STATE_TOPIC, "y_m") is not None or _col(log, schemas.REFERENCE_TOPIC, "p_ad_pa") is not None):
+        return "energetic"  # a hopper (foot sensor) or the oscillator (scheduled pressure)
     return None
+
+
+def _energetic(log: RunLog, ax_of: dict, label: str) -> None:
+    """Figs. 4-6 ... 4-11 (4-14 ... 4-18, 4-21 ... 4-24): x and y, P_a with P_ad and P_b,
+    x' with x'_d, the valve signals."""
+    st, ref, cmd = schemas.STATE_TOPIC, schemas.REFERENCE_TOPIC, schemas.COMMAND_TOPIC
+    t = _col(log, st, "t_s")
+    x, y = _col(log, st, "x_m"), _col(log, st, "y_m")
+    ax = ax_of["energetic", "x"]
+    ax.plot(t, x * 1e3, lw=1.0, label=f"x housing ({label})")
+    if y is not None:
+        ax.plot(t, y * 1e3, lw=1.0, label=f"y foot ({label})")
+    pa, pb, p_ad = _col(log, st, "p_a_pa"), _col(log, st, "p_b_pa"), _col(log, ref, "p_ad_pa")
+    ax = ax_of["energetic", "p"]
+    for name, v, style in (("P_a", pa, "-"), ("P_ad", p_ad, "k--"), ("P_b", pb, "-")):
+        if v is not None:
+            k = min(len(t), len(v))
+            ax.plot(t[:k], v[:k] / 1e5, style, lw=0.9 if style == "-" else 0.7, label=f"{name} ({label})")
+    xd, xd_d = _col(log, st, "xdot_m_s"), _col(log, ref, "xdot_d_m_s")
+    ax = ax_of["energetic", "v"]
+    for name, v, style in (("x'", xd, "-"), ("x'_d", xd_d, "k--")):
+        if v is not None:
+            k = min(len(t), len(v))
+            ax.plot(t[:k], v[:k], style, lw=0.9 if style == "-" else 0.7, label=f"{name} ({label})")
+    ct = _col(log, cmd, "t_s")
+    ax = ax_of["energetic", "u"]
+    for name, text in VALVE_SIGNALS.items():
+        v = _col(log, cmd, name)
+        if v is not None and ct is not None:
+            ax.step(ct, v, where="post", lw=0.8, label=f"{text} ({label})")
 
 
 def plot_logs(logs: list[RunLog], path: str | Path) -> Path:
@@ -45,10 +89,13 @@ def plot_logs(logs: list[RunLog], path: str | Path) -> Path:
         panels += [("position", "x"), ("position", "error")] + [("position", e) for e in estimates]
     if "force" in kinds:
         panels += [("force", "f"), ("force", "error")]
+    if "energetic" in kinds:
+        panels += [("energetic", "x"), ("energetic", "p"), ("energetic", "v"), ("energetic", "u")]
     if not panels:
         from ..errors import BadInputFile
 
-        raise BadInputFile("--plot: no log holds a position or force reference with its response")
+        raise BadInputFile("--plot: no log holds a position or force reference with its response, or a hopper's "
+                           "or oscillator's motion")
     n = len(panels)
     fig, axes = plt.subplots(n, 1, figsize=(8, 2.0 + 1.6 * n), sharex=True, squeeze=False)
     ax_of = {panel: ax for panel, ax in zip(panels, axes[:, 0])}
@@ -58,7 +105,9 @@ def plot_logs(logs: list[RunLog], path: str | Path) -> Path:
         if kind is None or t is None:
             continue
         label = Path(log.path).name
-        if kind == "position":
+        if kind == "energetic":
+            _energetic(log, ax_of, label)
+        elif kind == "position":
             ref, x = _col(log, schemas.REFERENCE_TOPIC, "x_d_m"), _col(log, schemas.STATE_TOPIC, "x_m")
             k = min(len(ref), len(x), len(t))
             ax_of["position", "x"].plot(t[:k], x[:k] * 1e3, lw=1.0, label=f"x ({label})")
@@ -78,11 +127,13 @@ def plot_logs(logs: list[RunLog], path: str | Path) -> Path:
             ax_of["force", "error"].plot(t[:k], f_a[:k] - f_d[:k], lw=0.8, label=label)
             drawn_reference.add("f")
     labels = {("position", "x"): "position [mm]", ("position", "error"): "error x_d - x [mm]",
-              ("force", "f"): "actuator force [N]", ("force", "error"): "F_a - F_d [N]"}
+              ("force", "f"): "actuator force [N]", ("force", "error"): "F_a - F_d [N]",
+              ("energetic", "x"): "position [mm]", ("energetic", "p"): "pressure [bar abs]",
+              ("energetic", "v"): "velocity [m/s]", ("energetic", "u"): "valve signal"}
     for panel, ax in ax_of.items():
         ax.set_ylabel(labels.get(panel) or ESTIMATE_LABELS[panel[1]], fontsize=8 if panel[1] in ESTIMATE_LABELS else None)
         ax.grid(alpha=0.3)
-        if panel[1] in ("x", "f"):
+        if panel[1] in ("x", "f") or panel[0] == "energetic":
             ax.legend(fontsize=7, loc="best")
     axes[-1, 0].set_xlabel("time [s]")
     run = logs[0].metadata.get(schemas.RUN_METADATA, {})

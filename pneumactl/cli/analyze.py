@@ -23,7 +23,13 @@ def analyze(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap...", he
 
     if plot is not None:
         writable_file(plot, "--plot")
-    runs = [read_log(p, columns=NEEDED_COLUMNS) for p in logs]
+    columns = NEEDED_COLUMNS
+    if plot is not None:  # the panels also draw pressures, velocities and valve signals
+        from ..analyze.plot import PLOT_COLUMNS
+
+        columns = {t: tuple(dict.fromkeys(NEEDED_COLUMNS.get(t, ()) + PLOT_COLUMNS.get(t, ())))
+                   for t in set(NEEDED_COLUMNS) | set(PLOT_COLUMNS)}
+    runs = [read_log(p, columns=columns) for p in logs]
     reports = [analyze_log(r) for r in runs]
     written = None
     if plot is not None:

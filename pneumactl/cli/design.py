@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import math
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
 from ..errors import UsageError
-from .common import new_app, styled, console, fmt, handle_errors, print_json, table, warn_lines
+from .common import ProgressBar, console, fmt, handle_errors, new_app, print_json, styled, table, warn_lines
 
 app = new_app(help="Design calculators: hopper (ch. IV §3), oscillator (ch. IV A1), impedance (ch. III A2).",
                   no_args_is_help=True)
@@ -45,14 +45,21 @@ def _results_table(title: str, rows: list[tuple[str, float, str, str]]):
 @handle_errors
 def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping period T_hop [s] (default: Case II of ch. IV §5-6).")] = 0.4,
         tair: Annotated[float, typer.Option("--tair", help="Desired flight time T_air [s] (default: Case II).")] = 0.2,
-        rig: Annotated[str, typer.Option(help="Hopper rig name or recipe path.")] = "bimba-hopper",
+        rig: Annotated[Optional[str], typer.Option(help="Hopper rig name or recipe path (default bimba-hopper; with --refine the controller's: bimba-hopper-proportional for hop-energetic).")] = None,
+        refine: Annotated[bool, typer.Option("--refine", help="Correct P_a0 and E_d by simulating the hopper until its steady T_hop and T_air are within --tolerance of the asked ones.")] = False,
+        controller: Annotated[str, typer.Option(help="With --refine: the controller that flies it (hop-energetic or hop-solenoid).")] = "hop-energetic",
+        tolerance: Annotated[float, typer.Option(help="With --refine: the relative miss of T_hop and T_air accepted.")] = 0.01,
+        max_iterations: Annotated[int, typer.Option(help="With --refine: simulations at most.")] = 8,
         as_json: JSON_OPT = False):
     """Hopper parameters from a desired hop period and flight time (ch. IV, Eq. 15-35)."""
     from ..design.hopper import HopperInputs, design_hopper
     from ..rig.recipe import load_rig
 
     _require_finite(thop=thop, tair=tair)
-    r = load_rig(rig)
+    if refine:
+        _refine(thop, tair, rig, controller, tolerance, max_iterations, as_json)
+        return
+    r = load_rig(rig or "bimba-hopper")
     if r.load.foot_mass_kg is None:
         raise UsageError(f"rig {r.name} has no load.foot_mass: it is not a hopper")
     c = r.cylinder
@@ -88,6 +95,60 @@ def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping
     if not d.warnings:
         con.print(styled(("feasible:", "green"), " pressures within atmosphere..supply, motion within the stroke"))
     _end_infeasible(d.warnings)
+
+
+def _refine(thop: float, tair: float, rig: str | None, controller: str, tolerance: float, max_iterations: int,
+            as_json: bool) -> None:
+    from ..design.refine import TEMPLATES, refine_hop, refined_json
+    from ..rig.recipe import load_rig
+
+    if controller not in TEMPLATES:
+        raise UsageError(f"--controller {controller}: refine flies {' or '.join(TEMPLATES)}")
+    if not (math.isfinite(tolerance) and 0.0 < tolerance < 0.5):
+        raise UsageError("--tolerance must be a fraction between 0 and 0.5 (0.01: 1 %)")
+    if not 1 <= max_iterations <= 50:
+        raise UsageError("--max-iterations must be 1 ... 50")
+    if not 0.0 < tair < thop:
+        raise UsageError(f"--tair ({tair:g} s) must be positive and shorter than --thop ({thop:g} s)")
+    r = load_rig(rig or {"hop-energetic": "bimba-hopper-proportional", "hop-solenoid": "bimba-hopper"}[controller])
+    con = console(stderr=as_json)
+    bar = ProgressBar("refine", max_iterations)
+    rows = []
+
+    def show(step) -> None:
+        e_hop, e_air = step.error(thop, tair)
+        rows.append(step)
+        con.print(f"  iteration {step.iteration}: P_a0 {step.p_a0_pa / 1e3:.2f} kPa, E_d {step.e_d_j:.4f} J -> "
+                  f"T_hop {step.t_hop_s:.4f} s ({e_hop * 100:+.2f} %), T_air {step.t_air_s:.4f} s ({e_air * 100:+.2f} %)")
+        bar.update(step.iteration, f"T_hop {e_hop * 100:+.1f} %, T_air {e_air * 100:+.1f} %")
+
+    try:
+        result = refine_hop(controller, r, thop, tair, tolerance=tolerance, max_iterations=max_iterations,
+                            progress=show)
+    finally:
+        bar.stop()
+    out = refined_json(result)
+    if as_json:
+        print_json(out)
+    else:
+        a, b = out["analytic"], out["refined"]
+        t = table(f"Refined hopper design for T_hop = {thop:g} s, T_air = {tair:g} s on {r.name}, flown by {controller}",
+                  ["quantity", "analytic (Eq. 13-35)", "refined", "unit"])
+        t.add_row("P_a0", fmt(a["p_a0_pa"] / 1e3), fmt(b["p_a0_pa"] / 1e3), "kPa abs")
+        t.add_row("P_b0", fmt(a["p_b0_pa"] / 1e3), fmt(b["p_b0_pa"] / 1e3), "kPa abs")
+        t.add_row("E_d", fmt(a["e_d_j"]), fmt(b["e_d_j"]), "J")
+        t.add_row("simulated T_hop", fmt(a["simulated_t_hop_s"], 4), fmt(b["simulated_t_hop_s"], 4), "s")
+        t.add_row("simulated T_air", fmt(a["simulated_t_air_s"], 4), fmt(b["simulated_t_air_s"], 4), "s")
+        con.print(t)
+        con.print(f"fly it: --set controller.p_a0_kpa={b['p_a0_pa'] / 1e3:.3f} --set controller.e_d_j={b['e_d_j']:.5f}")
+    if not out["converged"]:
+        typer.echo(f"pneumactl: error: not within {tolerance * 100:g} % after {out['iterations']} simulations "
+                   f"(best: T_hop {_pct_err(out, 't_hop_error')}, T_air {_pct_err(out, 't_air_error')})", err=True)
+        raise typer.Exit(1)
+
+
+def _pct_err(out: dict, key: str) -> str:
+    return f"{out['refined'][key] * 100:+.2f} %"
 
 
 @app.command("oscillator")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
@@ -15,6 +15,11 @@ app = new_app(help="List scenarios; regenerate the sample logs.", no_args_is_hel
 # long enough to show what the figure shows (the payload runs change the mass at 10 s)
 CHAPTER_II = {"force-1hz": 2.0, "force-20hz": 0.5, "step-20mm": 6.0, "step-60mm": 6.0, "sine-0.5hz": 4.0,
               "sine-1hz": 3.0, "payload-step-60mm": 16.0, "payload-sine-0.5hz": 14.0}
+# chapter IV: a few hops past the first three (the steady ones), a few cycles of the oscillator
+CHAPTER_IV = {"hop-case-1": 3.5, "hop-case-2": 3.0, "hop-case-3": 2.5, "hop-solenoid-case-1": 3.0,
+              "hop-solenoid-case-2": 3.0, "hop-solenoid-case-3": 3.5, "hop-raibert-case-2": 4.0,
+              "oscillator-450kpa": 5.0}
+SAMPLES = {**CHAPTER_II, **CHAPTER_IV}
 
 
 @app.command("list")
@@ -36,13 +41,20 @@ def list_scenarios(as_json: Annotated[bool, typer.Option("--json", help="One JSO
 
 @app.command("samples")
 @handle_errors
-def samples(out_dir: Annotated[Path, typer.Argument(help="Where to write the logs.")] = Path("sample_logs")):
-    """Regenerate one short log per chapter II scenario (the shipped sample_logs/)."""
+def samples(out_dir: Annotated[Path, typer.Argument(help="Where to write the logs.")] = Path("sample_logs"),
+            only: Annotated[Optional[list[str]], typer.Option("--only", help="Just this scenario's sample; repeatable.")] = None):
+    """Regenerate one short log per chapter II and IV scenario (the shipped sample_logs/)."""
+    from ..errors import UsageError
     from ..sim.run import run_simulation
     from ..sim.scenario import load_scenario
 
+    unknown = sorted(set(only or ()) - set(SAMPLES))
+    if unknown:
+        raise UsageError(f"--only {unknown[0]}: no sample log is made from it (they are: {', '.join(SAMPLES)})")
     con = console(stderr=True)
-    for name, duration_s in CHAPTER_II.items():
+    for name, duration_s in SAMPLES.items():
+        if only and name not in only:
+            continue
         sc = load_scenario(name, [f"scenario.duration_s={duration_s}"])
         path = out_dir / f"{sc.controller}-{name}.mcap"
         outcome = run_simulation(sc, None, path, keep=False)

@@ -156,6 +156,18 @@ def design_for(controller: str, rig, t_hop_s: float, t_air_s: float):
     return design
 
 
+def flown_design(controller: str, rig, t_hop_s: float, t_air_s: float, p_a0_pa: float | None = None,
+                 e_d_j: float | None = None) -> tuple[float, float, float]:
+    """(P_a0, P_b0, E_d) the law flies: the design of ch. IV §3 for (T_hop, T_air), or a refined
+    P_a0 and E_d in its place (`pneumactl design hop --refine`), P_b0 then from Eq. (8)."""
+    from ..physics.energy import equilibrium_pb0
+
+    design = design_for(controller, rig, t_hop_s, t_air_s)
+    p_a0 = design.pa0_pa if p_a0_pa is None else p_a0_pa
+    p_b0 = design.pb0_pa if p_a0_pa is None else equilibrium_pb0(p_a0, design.inputs.oscillator())  # Eq. (8)
+    return p_a0, p_b0, design.e_d_j if e_d_j is None else e_d_j
+
+
 def energetic_params(rig, *, p_a0, p_b0, e_d, g, lambda1, lambda2, k2, contact_height_m,
                      charge_a_only=False, discharge=True, foot_load_min_n=-math.inf,
                      acceleration_from_pressures=False) -> np.ndarray:
@@ -206,21 +218,20 @@ class HopEnergetic(KernelController):
 
     def __init__(self, rig, *, t_hop_s: float, t_air_s: float, lambda1: float, lambda2: float, k2: float,
                  contact_height_m: float, law: str = "pneumactl", acceleration: str = "pressures",
-                 keep_foot_down: bool = True):
+                 keep_foot_down: bool = True, p_a0_pa: float | None = None, e_d_j: float | None = None):
         from ..errors import UsageError
 
         check_drives(self.name, rig, valves=2, proportional=True, plants=("hopper",))
         if {vb.connection for vb in rig.valves} != {"3-way-a", "3-way-b"}:
             raise UsageError(f"controller {self.name} cannot drive rig {rig.name}: it needs one 3-way valve per "
                              "chamber (3-way-a and 3-way-b)")
-        design = self.design = design_for(self.name, rig, t_hop_s, t_air_s)
-        p = energetic_params(rig, p_a0=design.pa0_pa, p_b0=design.pb0_pa, e_d=design.e_d_j, g=rig.gravity_m_s2,
+        p_a0, p_b0, e_d = flown_design(self.name, rig, t_hop_s, t_air_s, p_a0_pa, e_d_j)
+        p = energetic_params(rig, p_a0=p_a0, p_b0=p_b0, e_d=e_d, g=rig.gravity_m_s2,
                              lambda1=lambda1, lambda2=lambda2, k2=k2, contact_height_m=contact_height_m,
                              **_our_changes(law, acceleration, keep_foot_down))
         self._setup(rig, p, dict(t_hop_s=t_hop_s, t_air_s=t_air_s, lambda1=lambda1, lambda2=lambda2, k2=k2,
                                  contact_height_m=contact_height_m, law=law, acceleration=acceleration,
-                                 keep_foot_down=keep_foot_down, p_a0_pa=design.pa0_pa, p_b0_pa=design.pb0_pa,
-                                 e_d_j=design.e_d_j))
+                                 keep_foot_down=keep_foot_down, p_a0_pa=p_a0, p_b0_pa=p_b0, e_d_j=e_d))
 
     def _setup(self, rig, p: np.ndarray, settings: dict) -> None:
         """Lookups, terms and log channels around a parameter vector (`energetic_params`)."""

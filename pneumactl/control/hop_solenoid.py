@@ -75,17 +75,17 @@ class HopSolenoid(KernelController):
 
     def __init__(self, rig, *, t_hop_s: float, t_air_s: float, lambda2: float, tau_b_s: float,
                  contact_height_m: float, law: str = "pneumactl", acceleration: str = "pressures",
-                 keep_foot_down: bool = True):
+                 keep_foot_down: bool = True, p_a0_pa: float | None = None, e_d_j: float | None = None):
         from ..errors import UsageError
-        from .hop_energetic import design_for
+        from .hop_energetic import flown_design
 
         check_drives(self.name, rig, valves=2, plants=("hopper",))
         if {vb.connection for vb in rig.valves} != {"3-way-a", "3-way-b"} or not all(vb.is_solenoid
                                                                                      for vb in rig.valves):
             raise UsageError(f"controller {self.name} cannot drive rig {rig.name}: it needs a 3-position solenoid "
                              "valve on each chamber (3-way-a and 3-way-b)")
-        design = design_for(self.name, rig, t_hop_s, t_air_s)
-        p = energetic_params(rig, p_a0=design.pa0_pa, p_b0=design.pb0_pa, e_d=design.e_d_j, g=rig.gravity_m_s2,
+        p_a0, p_b0, e_d = flown_design(self.name, rig, t_hop_s, t_air_s, p_a0_pa, e_d_j)
+        p = energetic_params(rig, p_a0=p_a0, p_b0=p_b0, e_d=e_d, g=rig.gravity_m_s2,
                              lambda1=math.nan, lambda2=lambda2, k2=math.nan, contact_height_m=contact_height_m,
                              discharge=False, **_our_changes(law, acceleration, keep_foot_down))
         self._prm = pack(p, np.array([tau_b_s]))
@@ -102,6 +102,5 @@ class HopSolenoid(KernelController):
         self._kernel = hop_solenoid_kernel
         self.settings = dict(t_hop_s=t_hop_s, t_air_s=t_air_s, lambda2=lambda2, tau_b_s=tau_b_s,
                              contact_height_m=contact_height_m, law=law, acceleration=acceleration,
-                             keep_foot_down=keep_foot_down, p_a0_pa=design.pa0_pa, p_b0_pa=design.pb0_pa,
-                             e_d_j=design.e_d_j)
+                             keep_foot_down=keep_foot_down, p_a0_pa=p_a0, p_b0_pa=p_b0, e_d_j=e_d)
         self.t_s = 0.0

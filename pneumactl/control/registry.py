@@ -60,14 +60,23 @@ def _build_hop_energetic(rig, s: dict, ref: dict, scenario=None):
 def _law_settings(s: dict) -> dict:
     """The energetic hoppers' changes to the paper's law (hop_energetic._our_changes)."""
     return dict(law=s.get("law") or "pneumactl", acceleration=s.get("acceleration") or "pressures",
-                keep_foot_down=s.get("keep_foot_down", True))
+                keep_foot_down=s.get("keep_foot_down", True), p_a0_pa=s.get("p_a0"), e_d_j=s.get("e_d"))
 
 
 def _build_hop_solenoid(rig, s: dict, ref: dict, scenario=None):
     from .hop_solenoid import HopSolenoid
 
     return HopSolenoid(rig, t_hop_s=s["t_hop"], t_air_s=s["t_air"], lambda2=s["lambda2"], tau_b_s=s["tau_b"],
-                       contact_height_m=s["contact_height"], **_law_settings(s))
+                       contact_height_m=s["contact_height"],
+                       **_law_settings(s))
+
+
+def _build_hop_raibert(rig, s: dict, ref: dict, scenario=None):
+    from .hop_raibert import HopRaibert
+
+    return HopRaibert(rig, apex_m=s["apex"], k_height_s_m=s["k_height"], t_thrust0_s=s["t_thrust0"],
+                      t_thrust_max_s=s["t_thrust_max"], p_vent_pa=s["p_vent"], contact_height_m=s["contact_height"],
+                      thrust_opening=s.get("thrust_opening", 1.0))
 
 
 def _build_oscillator(rig, s: dict, ref: dict, scenario=None):
@@ -85,7 +94,9 @@ def _gain(name: str, equation: str):
     return N(name, check=lambda v: v > 0, check_text="a positive")
 
 
-_HOP_DESIGN = (positive("t_hop", "time"), positive("t_air", "time"))  # the design of ch. IV §3 (P_a0, E_d)
+_HOP_DESIGN = (positive("t_hop", "time"), positive("t_air", "time"),  # the design of ch. IV §3 (P_a0, E_d) ...
+               positive("p_a0", "pressure", required=False),  # ... or refined values in its place
+               positive("e_d", "energy", required=False))  # (`pneumactl design hop --refine`)
 _CONTACT = non_negative("contact_height", "length")  # the foot below this height is on the ground
 _LAW = C("law", ["pneumactl", "paper"], required=False)  # "paper": the literal law (pneumactl paper check)
 _HOP_LAW = (_LAW, C("acceleration", ["pressures", "filtered"], required=False),  # x'' from Eq. (60) or the rig's filter
@@ -125,6 +136,18 @@ CONTROLLERS: dict[str, ControllerSpec] = {
                  positive("tau_b", "time"),  # Eq. (70): the linearised pressure response of chamber b
                  _CONTACT, *_HOP_LAW)),
         _build_hop_solenoid),
+    "hop-raibert": ControllerSpec(
+        "hop-raibert", "Raibert-style baseline: chamber a charged for a servoed thrust time from the bottom of the "
+        "stance, exhausted in flight (no energy model)", None,
+        Section((
+            Q("apex", "length"),  # the desired housing apex (the hop height the servo holds)
+            positive("k_height", "time_per_length"),  # thrust time per metre of apex error
+            non_negative("t_thrust0", "time"), positive("t_thrust_max", "time"),
+            positive("p_vent", "pressure"),  # chamber a is exhausted down to this in flight
+            N("thrust_opening", required=False, check=lambda v: 0 < v <= 1, check_text="a fraction 0 < f <= 1 of"),
+            _CONTACT,
+        )),
+        _build_hop_raibert),
     "oscillator": ControllerSpec(
         "oscillator", "energetic horizontal oscillator: P_a tracks Eq. 44, x' tracks Eq. 76 for the E_d of Eq. 77 "
         "(ch. IV A1)", None,

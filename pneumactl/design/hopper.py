@@ -108,7 +108,6 @@ def design_hopper(inp: HopperInputs) -> HopperDesign:
     x_t1 = (M + m) * g / (M * w2)  # Eq. (27), ch. IV
     xdot_t1 = inp.t_air_s * g / 2.0  # Eq. (29), ch. IV
     h = g * inp.t_air_s**2 / 8.0  # Eq. (30), ch. IV
-    amplitude = x_t1 + h  # Eq. (32), ch. IV
     osc = inp.oscillator()
     pa0 = pa0_for_stiffness(k_stiff, osc)  # Eq. (15), ch. IV
     pb0 = equilibrium_pb0(pa0, osc)  # Eq. (8), ch. IV
@@ -138,7 +137,12 @@ def design_hopper(inp: HopperInputs) -> HopperDesign:
     if x_t1 > inp.half_stroke_m:
         warnings.append(f"x(t1) = {x_t1 * 1e3:.1f} mm is outside the half stroke ({inp.half_stroke_m * 1e3:.1f} mm): "
                         "choose a stiffer design (shorter T_hop - T_air) or a longer cylinder")
-    if amplitude > inp.half_stroke_m:
-        warnings.append(f"expected amplitude {amplitude * 1e3:.1f} mm (Eq. 32) exceeds the half stroke "
-                        f"({inp.half_stroke_m * 1e3:.1f} mm): shorten T_air, choose a stiffer design, or use a longer cylinder")
+    # the piston's travel: in flight the housing rises above the stroke with its foot (Eq. 32's x_max is
+    # the housing's apex, not a stroke), in stance it compresses to the bottom of the harmonic motion of
+    # Eq. (14) that leaves x(t1) at x'(t1): sqrt(x(t1)^2 + (x'(t1) / w)^2), w = pi / T2 (Eq. 26)
+    depth = math.hypot(x_t1, xdot_t1 / math.sqrt(w2))
+    if depth > inp.half_stroke_m:
+        warnings.append(f"the stance compresses the piston {depth * 1e3:.1f} mm (Eq. 14 from x(t1), x'(t1)), beyond "
+                        f"the half stroke ({inp.half_stroke_m * 1e3:.1f} mm): shorten T_air, choose a stiffer design, "
+                        "or use a longer cylinder")
     return HopperDesign(inp, t2, t1, k_stiff, x_t1, xdot_t1, h, pa0, pb0, e_d, warnings)
