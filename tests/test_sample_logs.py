@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from pneumactl.cli.scenarios import CHAPTER_IV, SAMPLES as DURATIONS
+from pneumactl.cli.scenarios import CHAPTER_III, CHAPTER_IV, SAMPLES as DURATIONS
 from pneumactl.log import schemas
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
@@ -46,3 +46,12 @@ def test_chapter4_samples_report_their_hops_or_cycles(name):
         assert rep["oscillation"]["count"] >= 5 and rep["oscillation"]["air_per_cycle_g"] > 0
     else:
         assert rep["hopping"]["count"] >= 5 and rep["hopping"]["air_per_hop_g"] > 0
+
+
+@pytest.mark.parametrize("name", list(CHAPTER_III))
+def test_chapter3_samples_report_their_contact_and_passivity(name):
+    from pneumactl.analyze.log_report import NEEDED_COLUMNS, analyze
+    from pneumactl.log.reader import read_log
+
+    rep = analyze(read_log(SAMPLES / f"{_controller(name)}-{name}.mcap", columns=NEEDED_COLUMNS))
+    assert rep["contact"]["count"] == 1 and rep["passivity"]["two_port_above_bound"]

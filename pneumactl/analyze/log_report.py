@@ -50,9 +50,10 @@ NEEDED_COLUMNS = {
     schemas.STATE_TOPIC: ("t_s", "x_m", "f_a_n", "y_m"),
     schemas.REFERENCE_TOPIC: ("t_s", "x_d_m", "f_d_n"),
     schemas.ESTIMATE_TOPIC: ("t_s", "f_v_hat_n_s_m", "f_cpos_hat_n", "f_cneg_hat_n"),
-    schemas.COMMAND_TOPIC: SWITCH_FIELDS,
+    schemas.COMMAND_TOPIC: ("t_s", *SWITCH_FIELDS, "x_v_v", "u_main_v"),
     schemas.TRUTH_TOPIC: ("t_s", "m_supply_kg"),
 }
+NEEDED_COLUMNS[schemas.STATE_TOPIC] += ("f_ext_n",)  # the contact report
 
 
 def report_columns(reference_quantity: str | None) -> dict[str, tuple[str, ...]]:
@@ -65,7 +66,8 @@ def report_columns(reference_quantity: str | None) -> dict[str, tuple[str, ...]]
     if reference_quantity == "force":
         return {schemas.STATE_TOPIC: ("f_a_n",), schemas.REFERENCE_TOPIC: ("t_s", "f_d_n")}
     if reference_quantity is None:  # open loop, hopping: the hop report reads the housing and the foot
-        return {schemas.STATE_TOPIC: ("t_s", "x_m", "y_m"), schemas.COMMAND_TOPIC: SWITCH_FIELDS,
+        return {schemas.STATE_TOPIC: ("t_s", "x_m", "y_m", "f_ext_n", "f_a_n"),
+                schemas.COMMAND_TOPIC: ("t_s", *SWITCH_FIELDS, "x_v_v", "u_main_v"),
                 schemas.TRUTH_TOPIC: ("t_s", "m_supply_kg")}
     return NEEDED_COLUMNS
 
@@ -149,10 +151,69 @@ def _oscillation(ch: Channels, log: RunLog) -> dict | None:
     return oscillation_report(ch.col(st, "t_s"), ch.col(st, "x_m"), **_supply(ch), air=_air(log))
 
 
+def _run_parameters(log: RunLog) -> dict:
+    try:
+        p = json.loads(log.metadata.get(schemas.RUN_METADATA, {}).get("parameters", "{}"))
+    except (TypeError, ValueError, AttributeError):
+        return {}
+    return p if isinstance(p, dict) else {}
+
+
+def _spool_offset(ch: Channels, log: RunLog) -> np.ndarray | None:
+    """x_v: the passive-force law's own, or an open-loop 4-way valve's command less its closed voltage."""
+    cmd = schemas.COMMAND_TOPIC
+    if ch.has(cmd, "x_v_v"):
+        return ch.col(cmd, "x_v_v")
+    rig = _run_parameters(log).get("rig", {})
+    if ch.has(cmd, "u_main_v") and rig.get("valve[0].connection") == "4-way" and "valve[1].name" not in rig:
+        return ch.col(cmd, "u_main_v") - float(rig.get("valve[0].safe_voltage", 5.0))
+    return None
+
+
+def _contact(ch: Channels, log: RunLog) -> dict | None:
+    """Ch. III: contacts from the load cell (a rig without one has none)."""
+    from .contact import contact_report
+
+    st, cmd = schemas.STATE_TOPIC, schemas.COMMAND_TOPIC
+    if not (ch.has(st, "f_ext_n") and ch.has(st, "t_s")):
+        return None
+    t = ch.col(st, "t_s")
+    x_v = _spool_offset(ch, log)
+    t_cmd = ch.col(cmd, "t_s") if ch.has(cmd, "t_s") else t
+    return contact_report(t, ch.col(st, "f_ext_n"), ch.col(st, "x_m") if ch.has(st, "x_m") else None,
+                          t_cmd[:len(x_v)] if x_v is not None else None, x_v)
+
+
+def _passivity(ch: Channels, log: RunLog) -> dict | None:
+    """Ch. III Lemmas 1-3: the supply-rate integral of a 4-way valve run (passive-force, or an
+    open-loop valve for the contrast of Lemma 2)."""
+    from .contact import passivity_report
+
+    st = schemas.STATE_TOPIC
+    params = _run_parameters(log)
+    controller = params.get("controller", {}) if isinstance(params.get("controller"), dict) else {}
+    if controller.get("controller") not in ("passive-force", "open-loop") or not ch.has(st, "f_a_n"):
+        return None
+    x_v = _spool_offset(ch, log)
+    if x_v is None:
+        return None
+    t, f_a = ch.col(st, "t_s"), ch.col(st, "f_a_n")
+    n = min(len(t), len(f_a), len(x_v))
+    if n < 3:
+        return None
+    if controller.get("controller") == "passive-force":
+        f_d = float(controller.get("f_d_n", 0.0)) + float(controller.get("coulomb_compensation_n", 0.0))
+        return passivity_report(t[:n], x_v[:n], f_a[:n], k0=float(controller["k0"]),
+                                k1=float(controller["k1_n_s_v"]), f_d=f_d)
+    return passivity_report(t[:n], x_v[:n], f_a[:n])
+
+
 SECTIONS: list[tuple[str, Callable[[Channels, RunLog], dict | None]]] = [
     ("chapter2", _chapter2),
     ("hopping", _hopping),
     ("oscillation", _oscillation),
+    ("contact", _contact),
+    ("passivity", _passivity),
 ]
 
 

@@ -86,7 +86,8 @@ def chapter2_report(ch: Channels, payload_changes_s: list[float] | None = None,
                 out["tracking"]["period_s"] = period
             else:
                 notes.append("tracking: the log holds less than one period of the reference after the first")
-    if ch.has(ref, "f_d_n") and ch.has(st, "f_a_n") and not ch.has(ref, "x_d_m"):
+    if (ch.has(ref, "f_d_n") and ch.has(st, "f_a_n") and not ch.has(ref, "x_d_m")
+            and np.ptp(ch.col(ref, "f_d_n")) > 0):  # (a constant F_d is a set-point: the contact report's)
         t, f_d, f_a = ch.col(ref, "t_s"), ch.col(ref, "f_d_n"), ch.col(st, "f_a_n")
         n = min(len(t), len(f_a))
         period = _period_s(t[:n], f_d[:n]) if n >= MIN_SAMPLES else math.nan

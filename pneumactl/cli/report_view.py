@@ -81,6 +81,38 @@ def print_oscillation(con, osc: dict | None) -> None:
     con.print(line)
 
 
+def print_contact(con, c: dict | None) -> None:
+    """Ch. III: each contact from the load cell, and the valve command's decay after the impact."""
+    if not c:
+        return
+    t = table("Contacts (load cell)", ["contact [s]", "approach [m/s]", "peak [N]", "final [N]", "settling [s]",
+                                       "bounces"])
+    for k in c["contacts"]:
+        t.add_row(fmt(k["t_contact_s"], 4), fmt(k["approach_velocity_m_s"], 3), fmt(k["peak_force_n"], 4),
+                  fmt(k["final_force_n"], 4), fmt(k["settling_time_s"], 3, missing="never"), str(k["bounces"]))
+    con.print(t)
+    if "command_decay_time_s" in c:
+        decay = c["command_decay_time_s"]
+        con.print("  valve command after the impact: " + (f"its swing decayed to 10 % in {decay:.3f} s" if decay is not None
+                                                          else "still swinging at the end of the log"))
+
+
+def print_passivity(con, p: dict | None) -> None:
+    """Ch. III Lemmas 1-3: the supply-rate integral and its bound."""
+    if not p:
+        return
+    line = (f"  passivity: int -x_v F_a dt ends at {p['supply_integral_final']:.4g} V N s, minimum "
+            f"{p['supply_integral_min']:.4g} at {p['t_min_s']:.3f} s")
+    if "two_port_bound" in p:
+        line += (f"; two-port supply (Eq. 41) minimum {p['two_port_integral_min']:.4g} against its bound "
+                 f"{p['two_port_bound']:.4g}: {'above' if p['two_port_above_bound'] else 'BELOW'}")
+    con.print(line)
+    if p.get("note"):
+        con.print(f"  ({p['note']})")
+
+
 def print_chapter4(con, rep: dict) -> None:
     print_hopping(con, rep.get("hopping"))
     print_oscillation(con, rep.get("oscillation"))
+    print_contact(con, rep.get("contact"))
+    print_passivity(con, rep.get("passivity"))

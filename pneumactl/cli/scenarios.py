@@ -19,7 +19,9 @@ CHAPTER_II = {"force-1hz": 2.0, "force-20hz": 0.5, "step-20mm": 6.0, "step-60mm"
 CHAPTER_IV = {"hop-case-1": 3.5, "hop-case-2": 3.0, "hop-case-3": 2.5, "hop-solenoid-case-1": 3.0,
               "hop-solenoid-case-2": 3.0, "hop-solenoid-case-3": 3.5, "hop-raibert-case-2": 4.0,
               "oscillator-450kpa": 5.0}
-SAMPLES = {**CHAPTER_II, **CHAPTER_IV}
+# chapter III: the approach, the impact and the force held
+CHAPTER_III = {"impact-40n": 1.5, "impact-40n-damped": 1.5}
+SAMPLES = {**CHAPTER_II, **CHAPTER_III, **CHAPTER_IV}
 
 
 @app.command("list")
@@ -43,7 +45,7 @@ def list_scenarios(as_json: Annotated[bool, typer.Option("--json", help="One JSO
 @handle_errors
 def samples(out_dir: Annotated[Path, typer.Argument(help="Where to write the logs.")] = Path("sample_logs"),
             only: Annotated[Optional[list[str]], typer.Option("--only", help="Just this scenario's sample; repeatable.")] = None):
-    """Regenerate one short log per chapter II and IV scenario (the shipped sample_logs/)."""
+    """Regenerate one short log per chapter II, III and IV scenario (the shipped sample_logs/)."""
     from ..errors import UsageError
     from ..sim.run import run_simulation
     from ..sim.scenario import load_scenario

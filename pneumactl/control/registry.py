@@ -79,6 +79,12 @@ def _build_hop_raibert(rig, s: dict, ref: dict, scenario=None):
                       thrust_opening=s.get("thrust_opening", 1.0))
 
 
+def _build_passive_force(rig, s: dict, ref: dict, scenario=None):
+    from .passive_force import PassiveForce
+
+    return PassiveForce(rig, k0=s["k0"], k_d=s["k_d"], f_d_n=s["f_d"], coulomb_compensation_n=s["coulomb_compensation"])
+
+
 def _build_oscillator(rig, s: dict, ref: dict, scenario=None):
     from .hop_energetic import OscillatorLaw
 
@@ -148,6 +154,16 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             _CONTACT,
         )),
         _build_hop_raibert),
+    "passive-force": ControllerSpec(
+        "passive-force", "passivity-based impact and force control: x_v' = -k0 (F_a - F_d) - k_d x_v, F_a from the "
+        "pressures (ch. III, Eq. 23, 39, 42)", None,
+        Section((
+            N("k0", check=lambda v: v > 0, check_text="a positive"),  # [V/(N s)], Eq. (39)
+            N("k_d", check=lambda v: v >= 0, check_text="a non-negative"),  # [1/s], Eq. (42); 0: the Fig. 3-8 law
+            Q("f_d", "force"),  # the desired contact force
+            Q("coulomb_compensation", "force"),  # ch. III §4: "a constant coulomb friction compensation"
+        )),
+        _build_passive_force),
     "oscillator": ControllerSpec(
         "oscillator", "energetic horizontal oscillator: P_a tracks Eq. 44, x' tracks Eq. 76 for the E_d of Eq. 77 "
         "(ch. IV A1)", None,

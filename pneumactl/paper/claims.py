@@ -170,6 +170,27 @@ def bounces_per_hop(res) -> float:
     return rep["bounces"] / rep["count"]
 
 
+def _contact(res) -> dict:
+    from ..analyze.contact import contact_report
+
+    rep = contact_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "f_ext_n"),
+                         res.column("/rig/state", "x_m"), res.column("/controller/command", "t_s"),
+                         res.column("/controller/command", "x_v_v"))
+    if not rep:
+        raise ValueError("no contact")
+    return rep
+
+
+def contact_value(key: str) -> Callable:
+    """The first contact's `final_force_n`, `approach_velocity_m_s`, `bounces` ..., or the
+    command's `command_decay_time_s` (NaN: still swinging at the end of the log)."""
+    def measure(res) -> float:
+        rep = _contact(res)
+        v = rep[key] if key in rep else rep["contacts"][0][key]
+        return math.nan if v is None else float(v)
+    return measure
+
+
 def oscillation_amplitude_mm(res) -> float:
     from ..analyze.hopping import oscillation_report
 
@@ -257,6 +278,23 @@ CLAIMS: list[Claim] = [
     Claim("fig2-10.cpos-shift", "Fig. 2-10", "shift of F_cpos with the payload, sine [N]",
           "can well accommodate the payload disturbance (no number; the paper's run is 1 Hz, our scenario 0.5 Hz)",
           326, "payload-sine-0.5hz", None, "report", 0.0, "no number claimed", estimate_at("f_cpos_hat_n", "shift")),
+    # ch. III: passive impact and force control (law: Eq. 42 as printed; no pneumactl variant)
+    Claim("fig3-9.final-force", "Fig. 3-9", "final contact force [N]", "the desired contact force is 40 N", 856,
+          "impact-40n-damped", 40.0, "~", 0.10, "+-10 % (issue 9)", contact_value("final_force_n"), ("pneumactl",)),
+    Claim("fig3-9.approach", "Fig. 3-9", "approach velocity [m/s]", "the approach velocity is appreciable at 0.15 m/s",
+          856, "impact-40n-damped", 0.15, "~", *ABOUT, contact_value("approach_velocity_m_s"), ("pneumactl",)),
+    Claim("fig3-9.bounces", "Fig. 3-9", "separations from the wall after the impact",
+          "the passive system can suppress the impact force (no number)", 856, "impact-40n-damped", None, "report",
+          0.0, "no number claimed", contact_value("bounces"), ("pneumactl",)),
+    Claim("fig3-9.decay", "Fig. 3-9", "valve command decay after the impact [s]",
+          "the dissipative term can almost eliminate the valve oscillations after contact", 854, "impact-40n-damped",
+          None, "report", 0.0, "no number claimed", contact_value("command_decay_time_s"), ("pneumactl",)),
+    Claim("fig3-8.swing-left", "Fig. 3-8", "valve command swing left at the end, k_d = 0 (last 0.25 s / first 50 ms)",
+          "the valve control voltage ... oscillates for quite a long period of time after the impact", 843,
+          "impact-40n", None, "report", 0.0, "no number claimed", contact_value("command_swing_left"), ("pneumactl",)),
+    Claim("fig3-9.swing-left", "Fig. 3-9", "valve command swing left at the end, with k_d (last 0.25 s / first 50 ms)",
+          "the dissipative term can almost eliminate the valve oscillations after contact", 854, "impact-40n-damped",
+          None, "report", 0.0, "no number claimed", contact_value("command_swing_left"), ("pneumactl",)),
     # ch. IV: the energetic hopper (law = "paper": Eq. 44-72 with the rig's filtered x'' and no keep-foot-down rule)
     *_hop_claims("fig4-6", "Case I, designed 0.5 / 0.3 s", 1410, "hop-case-1", 0.48, 0.26, True),
     *_hop_claims("fig4-7", "Case II, designed 0.4 / 0.2 s", 1415, "hop-case-2", 0.39, 0.18, True),

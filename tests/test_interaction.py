@@ -1,0 +1,97 @@
+"""Ch. III interaction control (issue 9, first part): the passive impact and force controller
+of Eq. (39)/(42) against an unknown stiff wall, the contact and passivity reports, and the
+open-loop valve of Lemma 2 for contrast."""
+
+import numpy as np
+import pytest
+
+from pneumactl.analyze.contact import contact_report, passivity_report
+from pneumactl.sim.engine import build, simulate
+from pneumactl.sim.scenario import load_scenario
+
+
+def _run(name, *overrides):
+    res = simulate(build(load_scenario(name, list(overrides))))
+    assert res.fault is None
+    return res
+
+
+def _contact(res):
+    return contact_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "f_ext_n"),
+                          res.column("/rig/state", "x_m"), res.column("/controller/command", "t_s"),
+                          res.column("/controller/command", "x_v_v"))
+
+
+def test_the_spool_follows_eq42_on_the_pressure_force():
+    """x_v(k+1) = x_v(k) + dt (-k0 (F_a - F_d - F_c) - k_d x_v(k)) sample by sample, inside the
+    spool's ends, with F_a the pressures' force (Eq. 11): the law is the paper's Eq. (42)."""
+    res = _run("impact-40n-damped", "scenario.duration_s=0.4")
+    s = res.setup.controller.settings
+    f_a = res.column("/rig/state", "f_a_n")
+    x_v = res.column("/controller/command", "x_v_v")
+    dt = 1e-3
+    predicted = x_v[:-1] + dt * (-s["k0"] * (f_a[1:] - s["f_d_n"] - s["coulomb_compensation_n"]) - s["k_d"] * x_v[:-1])
+    inside = np.abs(predicted) < 4.99
+    assert inside.sum() > 300
+    assert np.allclose(x_v[1:][inside], predicted[inside], atol=1e-9)
+    u = res.column("/controller/command", "u_main_v")
+    assert np.allclose(u, 5.0 + x_v)  # the command is the null plus the spool offset
+
+
+def test_damped_impact_holds_40_n_and_its_command_settles_far_faster_than_without_kd():
+    """ch. III §4 (Figs. 3-8, 3-9, lines 841-861): F_d = 40 N; approach about 0.15 m/s; with k_d the
+    final contact force is 40 N within 10 % and the valve command's swing decays at least 3x
+    faster than with Eq. (39) alone, whose command is still swinging after 1.5 s."""
+    damped, plain = _contact(_run("impact-40n-damped")), _contact(_run("impact-40n"))
+    c = damped["contacts"][0]
+    assert c["final_force_n"] == pytest.approx(40.0, rel=0.10)
+    assert c["approach_velocity_m_s"] == pytest.approx(0.15, rel=0.35)
+    assert damped["command_decay_time_s"] is not None
+    after_contact = 1.5 - plain["contacts"][0]["t_contact_s"]
+    assert plain["command_decay_time_s"] is None or plain["command_decay_time_s"] >= 3 * damped["command_decay_time_s"]
+    assert after_contact >= 3 * damped["command_decay_time_s"]
+    assert damped["count"] == 1 and c["settling_time_s"] is not None
+
+
+def test_the_two_port_supply_stays_above_its_bound_through_the_impact():
+    """Eq. (41): with the weighted storage V = V1 + alpha V2 (alpha = 2 k1 / k0, delta = k1), the
+    integral of the two-port supply never falls below -V(0) through approach, impact and hold."""
+    res = _run("impact-40n-damped")
+    s = res.setup.controller.settings
+    rep = passivity_report(res.column("/rig/state", "t_s"), res.column("/controller/command", "x_v_v"),
+                           res.column("/rig/state", "f_a_n"), k0=s["k0"], k1=s["k1_n_s_v"],
+                           f_d=s["f_d_n"] + s["coulomb_compensation_n"])
+    assert rep["two_port_above_bound"]
+    assert rep["two_port_integral_min"] >= rep["two_port_bound"]
+    assert rep["paper_delta"] < 0 < rep["delta"]  # k0 > k1 fails with x_v in volts; the weighting restores it
+
+
+def test_an_open_loop_valve_is_not_passive_its_supply_integral_falls_without_bound():
+    """Lemma 2 (line 691): a valve held open (x_v = const) into the wall keeps F_a up (rising to
+    the stall force), so int -x_v F_a dt falls at least linearly, past any bound, for as long as
+    it is held."""
+    res = _run("wall-push", "command.1.opening=0.1")  # never back to the null
+    t = res.column("/rig/state", "t_s")
+    x_v = res.column("/controller/command", "u_main_v") - 5.0
+    rep = passivity_report(t, x_v, res.column("/rig/state", "f_a_n"))
+    s = np.interp([0.75, 1.0, 1.25, 1.5], rep["trace_t_s"], rep["trace_supply_integral"])
+    assert np.all(np.diff(s) < 0)  # still falling at the end
+    rates = np.diff(s) / 0.25
+    assert np.all(rates[1:] <= 0.9 * rates[0])  # and not slowing down: at least linear in time, unbounded
+
+
+def test_contact_report_counts_bounces_and_settles_on_a_known_force():
+    """A synthetic contact: two 3 ms separations after first touch, then 40 N with a decaying ripple."""
+    t = np.arange(0.0, 1.0, 1e-3)
+    f = np.where(t >= 0.1, 40.0 + 20.0 * np.exp(-(t - 0.1) / 0.03) * np.cos(60 * (t - 0.1)), 0.0)
+    f[(t >= 0.104) & (t < 0.107)] = 0.0
+    f[(t >= 0.112) & (t < 0.115)] = 0.0
+    x = np.where(t < 0.1, 0.15 * (t - 0.1), 0.0)
+    rep = contact_report(t, f, x)
+    c = rep["contacts"][0]
+    assert rep["count"] == 1 and c["bounces"] == 2
+    assert c["t_contact_s"] == pytest.approx(0.1, abs=1e-3)
+    assert c["approach_velocity_m_s"] == pytest.approx(0.15, rel=0.01)
+    assert c["final_force_n"] == pytest.approx(40.0, abs=0.01)
+    # the ripple 20 exp(-t/0.03) is under 5 % of 40 N after 0.03 ln(10) = 69 ms
+    assert c["settling_time_s"] == pytest.approx(0.069, abs=0.01)
