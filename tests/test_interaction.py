@@ -95,3 +95,80 @@ def test_contact_report_counts_bounces_and_settles_on_a_known_force():
     assert c["final_force_n"] == pytest.approx(40.0, abs=0.01)
     # the ripple 20 exp(-t/0.03) is under 5 % of 40 N after 0.03 ln(10) = 69 ms
     assert c["settling_time_s"] == pytest.approx(0.069, abs=0.01)
+
+
+def test_pressure_smc_tracks_a_10_hz_pressure():
+    """ch. III A1/A3 (Fig. 3-13, line 970): chamber a through its 3-way valve follows a 10 Hz set-point
+    within 10 % in amplitude and 30 deg in phase (the issue's bands); chamber b holds its set-point."""
+    from pneumactl.analyze.contact import pressure_tracking_report
+
+    res = _run("pressure-10hz")
+    rep = pressure_tracking_report(res.column("/controller/reference", "t_s"),
+                                   {"a": (res.column("/controller/reference", "p_ad_pa"), res.column("/rig/state", "p_a_pa")),
+                                    "b": (res.column("/controller/reference", "p_bd_pa"), res.column("/rig/state", "p_b_pa"))})
+    assert rep["a"]["amplitude_ratio"] == pytest.approx(1.0, abs=0.10)
+    assert rep["a"]["phase_lag_deg"] < 30.0
+    assert rep["b"]["rms_error_pa"] < 5e3
+
+
+def test_impedance_set_points_keep_the_pressure_sum_and_make_f_d():
+    """Eq. (55)-(57): P_ad + P_bd = P_sum and P_ad A_a - P_bd A_b - P_atm A_r = F_d, sample by sample."""
+    res = _run("impedance-sine-1.5hz", "scenario.duration_s=0.5")
+    c, atm = res.setup.rig.cylinder, res.setup.rig.air.p_atm_pa
+    p_ad, p_bd = res.column("/controller/reference", "p_ad_pa"), res.column("/controller/reference", "p_bd_pa")
+    f_d = res.column("/controller/reference", "f_d_n")
+    assert np.allclose(p_ad + p_bd, 400e3)
+    assert np.allclose(p_ad * c.a_a_m2 - p_bd * c.a_b_m2 - atm * c.a_r_m2, f_d, atol=1e-6)
+
+
+def test_impedance_tracks_a_1_5_hz_sine_in_free_space():
+    """ch. III A3 B (Fig. 3-14, line 981): +-50 mm at 1.5 Hz, the error after the first period under
+    5 mm (the issue's band)."""
+    from pneumactl.analyze import metrics
+
+    res = _run("impedance-sine-1.5hz")
+    m = metrics.tracking_error(res.column("/rig/state", "t_s"), res.column("/controller/reference", "x_d_m"),
+                               res.column("/rig/state", "x_m"), after_s=1 / 1.5)
+    assert m.max_error_m < 5e-3
+
+
+def test_impedance_contact_force_rises_with_the_target_inertia():
+    """ch. III A3 C (Figs. 3-15 ... 3-17, line 992): the peak contact force rises with m (paper
+    17 / 23 / 44 N); with m = 2 kg it is within 35 % of 44 N and the final force within 20 % of
+    k (60 - 55.6 mm), the paper's explanation of why it is not zero. (m = 0.5 and 1 kg miss those
+    bands on this plant: see docs/fidelity.md, where paper check reports all three.)"""
+    reps = {}
+    for m in ("0.5", "1", "2"):
+        res = _run(f"impedance-contact-m{m}")
+        reps[m] = contact_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "f_ext_n"),
+                                 res.column("/rig/state", "x_m"))["contacts"][0]
+    peaks = [reps[m]["peak_force_n"] for m in ("0.5", "1", "2")]
+    assert peaks[0] < peaks[1] < peaks[2]
+    assert peaks[2] == pytest.approx(44.0, rel=0.35)
+    assert reps["2"]["final_force_n"] == pytest.approx(3200 * 0.0044, rel=0.20)
+    for m in reps.values():
+        assert m["approach_velocity_m_s"] == pytest.approx(0.030, rel=0.40)  # the 30 mm/s ramp (m = 2 kg comes in at 40)
+
+
+def test_live_impedance_contact_trips_nothing_and_a_contact_force_interlock_guards_it(tmp_path):
+    """`pneumactl run impedance --rig festo-slt20-3way --scenario impedance-contact-m1` on the
+    simulated rig (shortened past the contact) trips no interlock and reports the contact; the
+    same run with the rig's contact-force limit set below the contact force is stopped by it."""
+    from pathlib import Path
+
+    from typer.testing import CliRunner
+
+    from pneumactl.cli.main import app
+    from pneumactl.rig.recipe import recipes_dir
+
+    runner = CliRunner()
+    args = ["run", "impedance", "--scenario", "impedance-contact-m1", "--duration", "2.3"]
+    ok = runner.invoke(app, [*args, "--rig", "festo-slt20-3way", "-o", str(tmp_path / "ok.mcap")])
+    assert ok.exit_code == 0, ok.output
+    assert "Contacts (load cell)" in ok.output
+    text = Path(recipes_dir() / "rigs" / "festo-slt20-3way.toml").read_text()
+    assert "f_max_n = 100" in text and "f_contact_max_n" not in text
+    low = tmp_path / "low-limit.toml"  # the contact limit below the contact's 20 N, the actuator's left at 100 N
+    low.write_text(text.replace("f_max_n = 100", "f_max_n = 100\nf_contact_max_n = 10"))
+    tripped = runner.invoke(app, [*args, "--rig", str(low), "-o", str(tmp_path / "trip.mcap")])
+    assert tripped.exit_code == 1 and "interlock: contact force" in tripped.output

@@ -49,9 +49,14 @@ def test_chapter4_samples_report_their_hops_or_cycles(name):
 
 
 @pytest.mark.parametrize("name", list(CHAPTER_III))
-def test_chapter3_samples_report_their_contact_and_passivity(name):
+def test_chapter3_samples_report_their_contact_passivity_and_pressures(name):
     from pneumactl.analyze.log_report import NEEDED_COLUMNS, analyze
     from pneumactl.log.reader import read_log
 
     rep = analyze(read_log(SAMPLES / f"{_controller(name)}-{name}.mcap", columns=NEEDED_COLUMNS))
-    assert rep["contact"]["count"] == 1 and rep["passivity"]["two_port_above_bound"]
+    if name.startswith("impact"):
+        assert rep["contact"]["count"] == 1 and rep["passivity"]["two_port_above_bound"]
+    elif name.startswith("impedance-contact"):
+        assert rep["contact"]["count"] == 1 and set(rep["pressure_tracking"]) == {"a", "b"}
+    else:  # free space: no contact; the pressure loops' report
+        assert "contact" not in rep and rep["pressure_tracking"]["a"]["rms_error_pa"] < 20e3

@@ -15,7 +15,6 @@ positive has no bound (Lemma 3's k0 > k1 is not met in the units x_v is measured
 
 from __future__ import annotations
 
-
 import numpy as np
 
 CONTACT_N = 2.0  # the load cell above 2 N (some 20x its noise) is in contact
@@ -140,4 +139,27 @@ def passivity_report(t: np.ndarray, x_v: np.ndarray, f_a: np.ndarray, *, k0: flo
                 "trace_two_port_integral": [float(v) for v in s2[::10]]})
     if f_d == 0.0:
         out["above_bound"] = bool(s.min() >= -v0 / delta)
+    return out
+
+
+def pressure_tracking_report(t: np.ndarray, chambers: dict[str, tuple[np.ndarray, np.ndarray]],
+                             settle_s: float = 0.2, periodic: bool = True) -> dict:
+    """Per chamber (name -> (P_d, P)): rms error after `settle_s`, and for a periodic set-point
+    (`periodic`: a scenario's sine, not the impedance law's set-points) its amplitude ratio and
+    phase lag at the set-point's period (ch. III A3, Fig. 3-13)."""
+    from . import metrics
+    from .report import _period_s
+
+    out = {}
+    for name, (p_d, p) in chambers.items():
+        n = min(len(t), len(p_d), len(p))
+        tt, pd_, pp = t[:n], p_d[:n], p[:n]
+        late = tt >= tt[0] + settle_s
+        row: dict = {"rms_error_pa": float(np.sqrt(np.mean((pp[late] - pd_[late]) ** 2))) if late.any() else None}
+        period = _period_s(tt, pd_) if periodic and np.ptp(pd_) > 0 else float("nan")
+        if np.isfinite(period) and period > 0 and tt[-1] - (tt[0] + settle_s) >= period:
+            fr = metrics.frequency_response(tt, pd_, pp, 1.0 / period, after_s=tt[0] + settle_s)
+            row.update({"frequency_hz": 1.0 / period, "amplitude_ratio": fr.amplitude_ratio,
+                        "phase_lag_deg": fr.phase_lag_deg})
+        out[name] = row
     return out

@@ -47,8 +47,8 @@ def payload_change_times(log: RunLog) -> list[float]:
 SWITCH_FIELDS = ("s_a", "s_b")
 # the fields the sections read: `analyze` decodes only these (plus t_s)
 NEEDED_COLUMNS = {
-    schemas.STATE_TOPIC: ("t_s", "x_m", "f_a_n", "y_m"),
-    schemas.REFERENCE_TOPIC: ("t_s", "x_d_m", "f_d_n"),
+    schemas.STATE_TOPIC: ("t_s", "x_m", "f_a_n", "y_m", "p_a_pa", "p_b_pa"),
+    schemas.REFERENCE_TOPIC: ("t_s", "x_d_m", "f_d_n", "p_ad_pa", "p_bd_pa"),
     schemas.ESTIMATE_TOPIC: ("t_s", "f_v_hat_n_s_m", "f_cpos_hat_n", "f_cneg_hat_n"),
     schemas.COMMAND_TOPIC: ("t_s", *SWITCH_FIELDS, "x_v_v", "u_main_v"),
     schemas.TRUTH_TOPIC: ("t_s", "m_supply_kg"),
@@ -56,13 +56,18 @@ NEEDED_COLUMNS = {
 NEEDED_COLUMNS[schemas.STATE_TOPIC] += ("f_ext_n",)  # the contact report
 
 
-def report_columns(reference_quantity: str | None) -> dict[str, tuple[str, ...]]:
+def report_columns(reference_quantity: str | None, load_cell: bool = False) -> dict[str, tuple[str, ...]]:
     """The columns the report of a run whose controller tracks this quantity reads: a position
     loop's report never looks at forces, a force loop's never at positions or estimates (what
-    keeps reading back an hour-long run small)."""
+    keeps reading back an hour-long run small); on a rig with a load cell (`load_cell`) the
+    contact report's too."""
     if reference_quantity == "position":  # one t_s for all: every channel shares the control grid
-        return {schemas.STATE_TOPIC: ("x_m",), schemas.REFERENCE_TOPIC: ("t_s", "x_d_m"),
-                schemas.ESTIMATE_TOPIC: NEEDED_COLUMNS[schemas.ESTIMATE_TOPIC][1:]}
+        return {schemas.STATE_TOPIC: ("x_m", *(("t_s", "f_ext_n") if load_cell else ())),
+                schemas.REFERENCE_TOPIC: ("t_s", "x_d_m"),
+                schemas.ESTIMATE_TOPIC: NEEDED_COLUMNS[schemas.ESTIMATE_TOPIC][1:],
+                **({schemas.COMMAND_TOPIC: ("t_s",)} if load_cell else {})}
+    if reference_quantity == "pressure":  # the pressure loops' report
+        return {schemas.STATE_TOPIC: ("t_s", "p_a_pa", "p_b_pa"), schemas.REFERENCE_TOPIC: ("t_s", "p_ad_pa", "p_bd_pa")}
     if reference_quantity == "force":
         return {schemas.STATE_TOPIC: ("f_a_n",), schemas.REFERENCE_TOPIC: ("t_s", "f_d_n")}
     if reference_quantity is None:  # open loop, hopping: the hop report reads the housing and the foot
@@ -208,12 +213,27 @@ def _passivity(ch: Channels, log: RunLog) -> dict | None:
     return passivity_report(t[:n], x_v[:n], f_a[:n])
 
 
+def _pressure_tracking(ch: Channels, log: RunLog) -> dict | None:
+    """Ch. III A1: each chamber's pressure against its set-point (the pressure loops' runs)."""
+    from .contact import pressure_tracking_report
+
+    st, ref = schemas.STATE_TOPIC, schemas.REFERENCE_TOPIC
+    pairs = {c: (ch.col(ref, f"p_{c}d_pa"), ch.col(st, f"p_{c}_pa")) for c in ("a", "b")
+             if ch.has(ref, f"p_{c}d_pa") and ch.has(st, f"p_{c}_pa")}
+    if not pairs or not ch.has(ref, "t_s") or "p_bd_pa" not in (ch.data.get(ref, ((),))[0]):
+        return None  # (the energetic hoppers log a P_ad of chamber a only: theirs is the hop report)
+    controller = _run_parameters(log).get("controller", {})
+    periodic = isinstance(controller, dict) and controller.get("controller") == "pressure-smc"
+    return pressure_tracking_report(ch.col(ref, "t_s"), pairs, periodic=periodic)
+
+
 SECTIONS: list[tuple[str, Callable[[Channels, RunLog], dict | None]]] = [
     ("chapter2", _chapter2),
     ("hopping", _hopping),
     ("oscillation", _oscillation),
     ("contact", _contact),
     ("passivity", _passivity),
+    ("pressure_tracking", _pressure_tracking),
 ]
 
 

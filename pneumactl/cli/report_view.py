@@ -111,8 +111,21 @@ def print_passivity(con, p: dict | None) -> None:
         con.print(f"  ({p['note']})")
 
 
+def print_pressure_tracking(con, p: dict | None) -> None:
+    if not p:
+        return
+    for name, row in p.items():
+        line = f"  chamber {name} pressure: rms error {row['rms_error_pa'] / 1e3:.2f} kPa" if row["rms_error_pa"] is not None \
+            else f"  chamber {name} pressure:"
+        if "amplitude_ratio" in row:
+            line += (f", at {row['frequency_hz']:g} Hz amplitude ratio {row['amplitude_ratio']:.3f}, "
+                     f"lag {row['phase_lag_deg']:.1f} deg")
+        con.print(line)
+
+
 def print_chapter4(con, rep: dict) -> None:
     print_hopping(con, rep.get("hopping"))
     print_oscillation(con, rep.get("oscillation"))
     print_contact(con, rep.get("contact"))
     print_passivity(con, rep.get("passivity"))
+    print_pressure_tracking(con, rep.get("pressure_tracking"))

@@ -20,7 +20,8 @@ CHAPTER_IV = {"hop-case-1": 3.5, "hop-case-2": 3.0, "hop-case-3": 2.5, "hop-sole
               "hop-solenoid-case-2": 3.0, "hop-solenoid-case-3": 3.5, "hop-raibert-case-2": 4.0,
               "oscillator-450kpa": 5.0}
 # chapter III: the approach, the impact and the force held
-CHAPTER_III = {"impact-40n": 1.5, "impact-40n-damped": 1.5}
+CHAPTER_III = {"impact-40n": 1.5, "impact-40n-damped": 1.5, "pressure-10hz": 0.6, "impedance-sine-1.5hz": 1.5,
+               "impedance-contact-m0.5": 2.6, "impedance-contact-m1": 2.6, "impedance-contact-m2": 2.6}
 SAMPLES = {**CHAPTER_II, **CHAPTER_III, **CHAPTER_IV}
 
 

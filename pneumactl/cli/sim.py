@@ -15,7 +15,7 @@ from .report_view import print_chapter2, print_chapter4
 DEFAULT_SCENARIO = {"mrac": "step-60mm", "force-smc": "force-20hz"}
 
 
-def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, passive-force, hop-energetic, hop-solenoid, hop-raibert, oscillator.")],
+def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, passive-force, pressure-smc, impedance, hop-energetic, hop-solenoid, hop-raibert, oscillator.")],
         rig: Annotated[Optional[str], typer.Option(help="Rig name or recipe path (default: the scenario's rig).")] = None,
         scenario: Annotated[Optional[str], typer.Option(help="Scenario name or path (pneumactl scenarios list).")] = None,
         output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Log file, or a folder for the default name (default runs/<time>-<controller>-<scenario>.mcap).")] = None,
@@ -47,14 +47,15 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
         progress.stop()
     res = outcome.result
     # from the log just written: only what this controller's report reads, without log times
-    log = read_log(path, columns=report_columns(spec.reference_quantity), log_times=False)
+    load_cell = any(sn.measures == "f_ext" for sn in res.setup.rig.sensors.values())
+    log = read_log(path, columns=report_columns(spec.reference_quantity, load_cell), log_times=False)
     full = analyze(log)
     report = full.get("chapter2", {})
     n = res.samples
     summary = {"log": str(path), "controller": controller, "scenario": sc.name, "rig": res.setup.rig.name,
                "duration_s": sc.duration_s, "samples": n, "wall_time_s": outcome.wall_s,
                "exit_status": outcome.exit_status, "reason": outcome.reason, "report": report}
-    for section in ("hopping", "oscillation", "contact", "passivity"):
+    for section in ("hopping", "oscillation", "contact", "passivity", "pressure_tracking"):
         if section in full:
             summary[section] = full[section]
     if as_json:

@@ -85,6 +85,20 @@ def _build_passive_force(rig, s: dict, ref: dict, scenario=None):
     return PassiveForce(rig, k0=s["k0"], k_d=s["k_d"], f_d_n=s["f_d"], coulomb_compensation_n=s["coulomb_compensation"])
 
 
+def _build_pressure_smc(rig, s: dict, ref: dict, scenario=None):
+    from .pressure_smc import PressureSMC
+
+    return PressureSMC(rig, lambda_=s["lambda"], k_robust=s["k_robust"], phi_pa=s["phi"], p_b_d_pa=s["p_b_d"], ref=ref,
+                       law=s.get("law") or "pneumactl")
+
+
+def _build_impedance(rig, s: dict, ref: dict, scenario=None):
+    from .impedance import Impedance
+
+    return Impedance(rig, m_kg=s["m"], b_n_s_m=s["b"], k_n_m=s["k"], p_sum_pa=s["p_sum"], lambda_=s["lambda"],
+                     k_robust=s["k_robust"], phi_pa=s["phi"], ref=ref, law=s.get("law") or "pneumactl")
+
+
 def _build_oscillator(rig, s: dict, ref: dict, scenario=None):
     from .hop_energetic import OscillatorLaw
 
@@ -105,6 +119,9 @@ _HOP_DESIGN = (positive("t_hop", "time"), positive("t_air", "time"),  # the desi
                positive("e_d", "energy", required=False))  # (`pneumactl design hop --refine`)
 _CONTACT = non_negative("contact_height", "length")  # the foot below this height is on the ground
 _LAW = C("law", ["pneumactl", "paper"], required=False)  # "paper": the literal law (pneumactl paper check)
+# ch. III A1's pressure loops: lambda of Eq. (45) [1/s], K of Eq. (49) [kg/s], the boundary layer phi of sat(s/phi)
+_PRESSURE_LOOP = (N("lambda", check=lambda v: v > 0, check_text="a positive"), non_negative("k_robust", "mass_flow"),
+                  positive("phi", "pressure"))
 _HOP_LAW = (_LAW, C("acceleration", ["pressures", "filtered"], required=False),  # x'' from Eq. (60) or the rig's filter
             B("keep_foot_down", required=False))  # no charging of chamber b that lifts the foot in stance
 
@@ -164,6 +181,17 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             Q("coulomb_compensation", "force"),  # ch. III §4: "a constant coulomb friction compensation"
         )),
         _build_passive_force),
+    "pressure-smc": ControllerSpec(
+        "pressure-smc", "sliding-mode pressure tracking of each chamber through its own 3-way valve: chamber a on "
+        "the reference, b held (ch. III A1, Eq. 43-50)", "pressure",
+        Section((*_PRESSURE_LOOP, positive("p_b_d", "pressure"), _LAW)),
+        _build_pressure_smc),
+    "impedance": ControllerSpec(
+        "impedance", "impedance control without a load cell over the pressure loops: F_d of Eq. 53, set-points of "
+        "Eq. 57 at a constant P_sum (ch. III A2, Eq. 51-57)", "position",
+        Section((positive("m", "mass"), non_negative("b", "damping"), non_negative("k", "stiffness"),
+                 positive("p_sum", "pressure"), *_PRESSURE_LOOP, _LAW)),
+        _build_impedance),
     "oscillator": ControllerSpec(
         "oscillator", "energetic horizontal oscillator: P_a tracks Eq. 44, x' tracks Eq. 76 for the E_d of Eq. 77 "
         "(ch. IV A1)", None,

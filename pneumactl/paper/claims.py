@@ -191,6 +191,32 @@ def contact_value(key: str) -> Callable:
     return measure
 
 
+def impedance_contact(key: str, wall_error_m: float = 0.0, k_n_m: float = 0.0) -> Callable:
+    """The impedance contact's `peak_force_n`, or (key "final/expected") its final force over
+    k (x_d,end - x_wall), the paper's explanation of why it is not zero."""
+    def measure(res) -> float:
+        from ..analyze.contact import contact_report
+
+        rep = contact_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "f_ext_n"),
+                             res.column("/rig/state", "x_m"))
+        if not rep:
+            raise ValueError("no contact")
+        c = rep["contacts"][0]
+        return c["final_force_n"] / (k_n_m * wall_error_m) if key == "final/expected" else c[key]
+    return measure
+
+
+def pressure_response(what: str) -> Callable:
+    def measure(res) -> float:
+        from ..analyze.contact import pressure_tracking_report
+
+        rep = pressure_tracking_report(res.column("/controller/reference", "t_s"),
+                                       {"a": (res.column("/controller/reference", "p_ad_pa"),
+                                              res.column("/rig/state", "p_a_pa"))})["a"]
+        return rep[what]
+    return measure
+
+
 def oscillation_amplitude_mm(res) -> float:
     from ..analyze.hopping import oscillation_report
 
@@ -295,6 +321,30 @@ CLAIMS: list[Claim] = [
     Claim("fig3-9.swing-left", "Fig. 3-9", "valve command swing left at the end, with k_d (last 0.25 s / first 50 ms)",
           "the dissipative term can almost eliminate the valve oscillations after contact", 854, "impact-40n-damped",
           None, "report", 0.0, "no number claimed", contact_value("command_swing_left"), ("pneumactl",)),
+    # ch. III A1-A3: pressure sliding-mode and impedance control (law "paper": sgn(s) in Eq. 49)
+    Claim("fig3-13.ratio", "Fig. 3-13", "chamber-a pressure amplitude ratio at 10 Hz",
+          "closed-loop pressure tracking on one side of the actuator at 10 Hz (no number)", 970, "pressure-10hz",
+          None, "report", 0.0, "no number claimed; issue 9 asks within 10 %", pressure_response("amplitude_ratio")),
+    Claim("fig3-13.lag", "Fig. 3-13", "chamber-a pressure phase lag at 10 Hz [deg]",
+          "closed-loop pressure tracking on one side of the actuator at 10 Hz (no number)", 970, "pressure-10hz",
+          None, "report", 0.0, "no number claimed; issue 9 asks under 30 deg", pressure_response("phase_lag_deg")),
+    Claim("fig3-14.error", "Fig. 3-14", "max position error after the first period, 1.5 Hz, +-50 mm [mm]",
+          "tracking a 1.5 Hz sinusoidal motion of +-50 mm (no number)", 981, "impedance-sine-1.5hz", None, "report",
+          0.0, "no number claimed; issue 9 asks under 5 mm", tracking_max_mm(1.5), ("pneumactl",)),
+    Claim("fig3-15.peak", "Fig. 3-15", "peak contact force, m = 0.5 kg [N]", "17 N for m = 0.5 kg", 992,
+          "impedance-contact-m0.5", 17.0, "~", 0.35, "+-35 % (issue 9)", impedance_contact("peak_force_n"),
+          ("pneumactl",)),
+    Claim("fig3-16.peak", "Fig. 3-16", "peak contact force, m = 1 kg [N]", "23 N for m = 1 kg", 992,
+          "impedance-contact-m1", 23.0, "~", 0.35, "+-35 % (issue 9)", impedance_contact("peak_force_n"),
+          ("pneumactl",)),
+    Claim("fig3-17.peak", "Fig. 3-17", "peak contact force, m = 2 kg [N]", "44 N for m = 2 kg", 992,
+          "impedance-contact-m2", 44.0, "~", 0.35, "+-35 % (issue 9)", impedance_contact("peak_force_n"),
+          ("pneumactl",)),
+    *[Claim(f"{fig}.final", f"Fig. {fig[3:]}", f"final force / k (60 - 55.6 mm), m = {m:g} kg",
+            "The final steady state contact force is not zero because there is error between the actual wall "
+            "position and estimated one", 992, f"impedance-contact-m{m:g}", 1.0, "~", 0.20, "+-20 % (issue 9)",
+            impedance_contact("final/expected", 0.0044, k), ("pneumactl",))
+      for fig, m, k in (("fig3-15", 0.5, 800.0), ("fig3-16", 1.0, 1600.0), ("fig3-17", 2.0, 3200.0))],
     # ch. IV: the energetic hopper (law = "paper": Eq. 44-72 with the rig's filtered x'' and no keep-foot-down rule)
     *_hop_claims("fig4-6", "Case I, designed 0.5 / 0.3 s", 1410, "hop-case-1", 0.48, 0.26, True),
     *_hop_claims("fig4-7", "Case II, designed 0.4 / 0.2 s", 1415, "hop-case-2", 0.39, 0.18, True),

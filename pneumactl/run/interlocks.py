@@ -71,10 +71,11 @@ def _limits(rig, measures: set[str]) -> list[tuple[int, float, float, str]]:
     f_max = np.inf if lim.f_max_n is None else float(lim.f_max_n)
     if {"p_a", "p_b"} <= measures:
         out.append((F_A, -f_max, f_max, "actuator force"))
+    f_contact = f_max if lim.f_contact_max_n is None else float(lim.f_contact_max_n)
     if "f_ext" in measures:
-        out.append((F_EXT, -f_max, f_max, "contact force"))
+        out.append((F_EXT, -f_contact, f_contact, "contact force"))
     if "f_z" in measures:
-        out.append((fields.index("f_z_n"), -f_max, f_max, "z contact force"))
+        out.append((fields.index("f_z_n"), -f_contact, f_contact, "z contact force"))
     return out
 
 

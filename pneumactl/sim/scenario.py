@@ -16,10 +16,12 @@ _BASE = {
         within("duration", "time", 1e-3, 86400.0, "1 ms ... 24 h"), I("seed", check=lambda v: v >= 0, check_text="a non-negative"),
     )),
     "reference": Section((
-        C("quantity", ["position", "force"]), C("kind", ["constant", "square", "sine"]),
+        C("quantity", ["position", "force", "pressure"]), C("kind", ["constant", "square", "sine", "ramp"]),
         Q("offset", dimension_from="quantity"), Q("amplitude", dimension_from="quantity"),
         non_negative("frequency", "frequency"),
-    ), dimension_map={"position": "length", "force": "force"}),
+        # a ramp's speed: per second in the quantity's unit (mm_s for a position)
+        Q("rate", "velocity", required=False),
+    ), dimension_map={"position": "length", "force": "force", "pressure": "pressure"}),
     "plant": Section((
         B("fixed_rod"), B("sensor_noise"), B("friction"), B("valve_saturation"),
         within("substep_rate", "frequency", 1.0, 1e6, "1 Hz ... 1 MHz"),
@@ -147,7 +149,9 @@ def _scenario(path: Path, doc) -> Scenario:
     sc, ref, plant = _values(entries, "scenario"), _values(entries, "reference"), _values(entries, "plant")
     if spec.reference_quantity is not None and ref["quantity"] != spec.reference_quantity:
         raise RecipeError(path, "reference.quantity", f"controller {controller} tracks a {spec.reference_quantity}")
-    if ref and ref["kind"] != "constant" and ref["frequency"] <= 0:
+    if ref and ref["kind"] == "ramp" and not ref.get("rate"):
+        raise RecipeError(path, "reference.rate", "a ramp reference needs a non-zero rate (rate_mm_s for a position)")
+    if ref and ref["kind"] not in ("constant", "ramp") and ref["frequency"] <= 0:
         raise RecipeError(path, "reference.frequency", f"a {ref['kind']} reference needs a positive frequency")
     n_events = sum(1 for e in entries if e.key.startswith("event[") and e.key.endswith("].t"))
     events = tuple(sorted((PayloadChange(v["t"], v["payload_mass"])
@@ -210,6 +214,14 @@ def check_fits_rig(sc: Scenario, rig) -> None:
         ref = {"quantity": "position", "kind": "constant", "offset": sc.initial_position_m or 0.0, "amplitude": 0.0}
     reach = abs(ref["amplitude"]) if ref["kind"] != "constant" else 0.0
     low, high = ref["offset"] - reach, ref["offset"] + reach
+    if ref["kind"] == "ramp":  # from the offset by the amplitude, one way
+        low, high = sorted((ref["offset"], ref["offset"] + ref["amplitude"]))
+    if ref["quantity"] == "pressure":
+        if low < rig.air.p_atm_pa or high > rig.air.p_supply_pa:
+            raise UsageError(f"scenario {sc.name}: the pressure reference spans {low / 1e3:g} ... {high / 1e3:g} kPa abs, "
+                             f"outside what rig {rig.name}'s valves can make ({rig.air.p_atm_pa / 1e3:g} ... "
+                             f"{rig.air.p_supply_pa / 1e3:g} kPa abs)")
+        return
     if ref["quantity"] == "position":
         if low < lim.x_min_m or high > lim.x_max_m:
             raise UsageError(f"scenario {sc.name}: the position reference spans {low * 1e3:g} ... {high * 1e3:g} mm, "

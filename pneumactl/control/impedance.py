@@ -1,0 +1,87 @@
+"""Impedance control without a load cell (ch. III A2, Eq. 51-57), over the chamber pressure
+loops of ch. III A1 (`control.pressure_smc`).
+
+The desired actuation force makes the cylinder's equation of motion (Eq. 51) the target
+impedance m (x'' - x_d'') + b (x' - x_d') + k (x - x_d) = F_e (Eq. 52):
+
+    F_d = (M~ - m) x'' + (B~ - b) x' - k (x - x_d) + m x_d'' + b x_d' + F_f~      Eq. (53)
+
+with x'' the rig's low-bandwidth (filtered) acceleration, M~, B~ the rig's mass and viscous
+friction, F_f~ its Coulomb friction in the direction of x_d' (of x' when x_d is at rest and the
+slide moves faster than 5 mm/s; none at rest: the paper does not say which way F_f~ acts). At a
+constant pressure sum P_sum (Eq. 55, the actuator's open-loop compliance), the chamber set-points
+are
+    P_ad = (F_d + P_sum A_b + P_atm A_r) / (A_a + A_b),  P_bd = P_sum - P_ad       Eq. (57)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._jit import njit
+from .base import CONTROL_SIG, KernelController, check_drives, pack, part
+from .measurement import P_A, P_B, X_M, XDDOT, XDOT
+from .pressure_smc import N_STATE, PRESSURE_TERMS, lookups, smc_params, track_pressures
+from .references import evaluate, reference_params
+
+(M_T, B_T, K_T, M_EST, B_EST, FC_EST, P_SUM, A_AA, A_BB, A_R, P_ATM_, N_IMP) = range(12)
+IMPEDANCE_TERMS = ("x_d_m", "xdot_d_m_s", "f_d_n") + PRESSURE_TERMS
+REST_SPEED_M_S = 0.005
+
+
+@njit(CONTROL_SIG, cache=True)
+def impedance_kernel(t, dt, meas, prm, state, terms, command):
+    imp, ref = part(prm, 5), part(prm, 6)
+    r = np.zeros(3)
+    evaluate(ref, t, r)
+    x, xdot, xddot = meas[X_M], meas[XDOT], meas[XDDOT]
+    # F_f~ in the direction of x_d'; with x_d at rest, of x' beyond 5 mm/s (at rest the measured x' is noise, and
+    # a Coulomb term flipping on it makes the force chatter against the wall)
+    direction = r[1] if r[1] != 0.0 else (xdot if abs(xdot) > REST_SPEED_M_S else 0.0)
+    f_f = imp[FC_EST] * (1.0 if direction > 0.0 else -1.0 if direction < 0.0 else 0.0)
+    f_d = ((imp[M_EST] - imp[M_T]) * xddot + (imp[B_EST] - imp[B_T]) * xdot - imp[K_T] * (x - r[0])
+           + imp[M_T] * r[2] + imp[B_T] * r[1] + f_f)  # Eq. (53), ch. III
+    p_ad = (f_d + imp[P_SUM] * imp[A_BB] + imp[P_ATM_] * imp[A_R]) / (imp[A_AA] + imp[A_BB])  # Eq. (57)
+    p_bd = imp[P_SUM] - p_ad  # Eq. (55), (57)
+    track_pressures(dt, x, xdot, meas[P_A], meas[P_B], p_ad, p_bd, part(prm, 0), part(prm, 1), part(prm, 2),
+                    part(prm, 3), part(prm, 4), state, command, terms[3:])
+    terms[0], terms[1], terms[2] = r[0], r[1], f_d
+
+
+class Impedance(KernelController):
+    """Target m, b, k at a constant pressure sum, each chamber through its own 3-way valve."""
+
+    name = "impedance"
+
+    def __init__(self, rig, *, m_kg: float, b_n_s_m: float, k_n_m: float, p_sum_pa: float, lambda_: float,
+                 k_robust: float, phi_pa: float, ref: dict, law: str = "pneumactl"):
+        check_drives(self.name, rig, valves=2, proportional=True)
+        smc = smc_params(rig, lambda_=lambda_, k_robust=k_robust, phi_pa=phi_pa, law=law)
+        c, fr = rig.cylinder, rig.friction
+        imp = np.zeros(N_IMP)
+        imp[M_T], imp[B_T], imp[K_T] = m_kg, b_n_s_m, k_n_m
+        imp[M_EST] = rig.load.total_mass_kg  # M~ of Eq. (53): the rig's moving mass
+        imp[B_EST] = fr.viscous_n_s_m if fr.model != "none" else 0.0  # B~
+        imp[FC_EST] = 0.5 * (fr.coulomb_pos_n + fr.coulomb_neg_n) if fr.model != "none" else 0.0  # F_f~
+        imp[P_SUM], imp[A_AA], imp[A_BB], imp[A_R], imp[P_ATM_] = p_sum_pa, c.a_a_m2, c.a_b_m2, c.a_r_m2, rig.air.p_atm_pa
+        self._prm = pack(smc, *lookups(rig), imp, reference_params(ref["kind"], ref["offset"], ref["amplitude"],
+                                                                   ref["frequency"], ref.get("rate") or 0.0))
+        by_conn = {vb.connection: vb.command_field for vb in rig.valves}
+        self.term_names = IMPEDANCE_TERMS + (by_conn["3-way-a"], by_conn["3-way-b"])
+        self.log_channels = {
+            "/controller/reference": ("x_d_m", "xdot_d_m_s", "f_d_n", "p_ad_pa", "p_bd_pa"),
+            "/controller/command": (*(vb.command_field for vb in rig.valves), "mdot_a_kg_s", "mdot_b_kg_s"),
+            "/controller/estimate": ("s_a_pa", "s_b_pa"),
+        }
+        self.terms = np.zeros(len(self.term_names))
+        self._state = np.zeros(N_STATE)
+        self._command = np.zeros(2)
+        self._kernel = impedance_kernel
+        self.settings = dict(m_kg=m_kg, b_n_s_m=b_n_s_m, k_n_m=k_n_m, p_sum_pa=p_sum_pa, lambda_=lambda_,
+                             k_robust=k_robust, phi_pa=phi_pa, law=law, m_estimate_kg=float(imp[M_EST]),
+                             b_estimate_n_s_m=float(imp[B_EST]), coulomb_estimate_n=float(imp[FC_EST]))
+        self.t_s = 0.0
+
+    def reset(self) -> None:
+        super().reset()
+        self._state[:] = 0.0
