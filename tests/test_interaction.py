@@ -172,3 +172,27 @@ def test_live_impedance_contact_trips_nothing_and_a_contact_force_interlock_guar
     low.write_text(text.replace("f_max_n = 100", "f_max_n = 100\nf_contact_max_n = 10"))
     tripped = runner.invoke(app, [*args, "--rig", str(low), "-o", str(tmp_path / "trip.mcap")])
     assert tripped.exit_code == 1 and "interlock: contact force" in tripped.output
+
+
+@pytest.mark.parametrize("stiffness", [1e4, 1e5, 1e6])
+@pytest.mark.parametrize("offset_mm", [-5.0, 0.0, 5.0])
+def test_sigmoid_contact_presses_with_b_times_the_final_velocity(stiffness, offset_mm):
+    """ch. II A2 (Eq. 37-38, Fig. 2-14, lines 472-489): at rest against the wall F_e = b x_d', so the
+    contact force is b C4 = 90 N within 10 % for walls of 1e4 ... 1e6 N/m up to 5 mm from where the
+    controller expects them -- except a soft wall beyond the estimate: at 1e4 N/m the slide sinks
+    9 mm in, |x - x_c| reaches 14 mm and Eq. (37) has left its flat part (measured 104 N). In every
+    case the force is b x_d'(x) at the slide's final position within 5 % (the paper's relation)."""
+    import math
+
+    res = _run("contact-sigmoid-90n", f"environment.wall_stiffness_n_m={stiffness}",
+               f"environment.wall_position_mm={40 + offset_mm}")
+    rep = contact_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "f_ext_n"),
+                         res.column("/rig/state", "x_m"))
+    assert rep["count"] == 1
+    final = rep["contacts"][0]["final_force_n"]
+    x_end = float(np.median(res.column("/sim/truth", "x_m")[-100:]))
+    s = res.setup.controller.settings
+    xdot_d = s["c1_m_s"] / (1 + math.exp(-(abs(x_end - s["x_contact_m"]) - s["c2_m"]) / s["c3_m"])) + s["c4_m_s"]
+    assert final == pytest.approx(s["b_n_s_m"] * xdot_d, rel=0.05)  # Eq. (37)-(38): F_e = b x_d'
+    if not (stiffness == 1e4 and offset_mm > 0):
+        assert final == pytest.approx(90.0, rel=0.10)

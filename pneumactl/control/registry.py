@@ -99,6 +99,13 @@ def _build_impedance(rig, s: dict, ref: dict, scenario=None):
                      k_robust=s["k_robust"], phi_pa=s["phi"], ref=ref, law=s.get("law") or "pneumactl")
 
 
+def _build_sigmoid_contact(rig, s: dict, ref: dict, scenario=None):
+    from .sigmoid_contact import SigmoidContact
+
+    return SigmoidContact(rig, c1_m_s=s["c1"], c2_m=s["c2"], c3_m=s["c3"], c4_m_s=s["c4"], b_n_s_m=s["b"],
+                          x_contact_m=s["x_contact"], kappa_m2=s["kappa"], phi_n=s["phi"])
+
+
 def _build_oscillator(rig, s: dict, ref: dict, scenario=None):
     from .hop_energetic import OscillatorLaw
 
@@ -192,6 +199,12 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         Section((positive("m", "mass"), non_negative("b", "damping"), non_negative("k", "stiffness"),
                  positive("p_sum", "pressure"), *_PRESSURE_LOOP, _LAW)),
         _build_impedance),
+    "sigmoid-contact": ControllerSpec(
+        "sigmoid-contact", "contact without force feedback: a sigmoid velocity toward the estimated contact (Eq. 37), "
+        "F_d of Eq. 38 over the ch. II force loop; the wall gets b C4 (ch. II A2)", None,
+        Section((positive("c1", "velocity"), positive("c2", "length"), positive("c3", "length"),
+                 positive("c4", "velocity"), positive("b", "damping"), Q("x_contact", "length"), *_FORCE_LOOP)),
+        _build_sigmoid_contact),
     "oscillator": ControllerSpec(
         "oscillator", "energetic horizontal oscillator: P_a tracks Eq. 44, x' tracks Eq. 76 for the E_d of Eq. 77 "
         "(ch. IV A1)", None,

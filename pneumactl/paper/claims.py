@@ -191,8 +191,8 @@ def contact_value(key: str) -> Callable:
     return measure
 
 
-def impedance_contact(key: str, wall_error_m: float = 0.0, k_n_m: float = 0.0) -> Callable:
-    """The impedance contact's `peak_force_n`, or (key "final/expected") its final force over
+def contact_force(key: str, wall_error_m: float = 0.0, k_n_m: float = 0.0) -> Callable:
+    """The first load-cell contact's `peak_force_n` or `final_force_n`, or (key "final/expected") its final force over
     k (x_d,end - x_wall), the paper's explanation of why it is not zero."""
     def measure(res) -> float:
         from ..analyze.contact import contact_report
@@ -304,6 +304,10 @@ CLAIMS: list[Claim] = [
     Claim("fig2-10.cpos-shift", "Fig. 2-10", "shift of F_cpos with the payload, sine [N]",
           "can well accommodate the payload disturbance (no number; the paper's run is 1 Hz, our scenario 0.5 Hz)",
           326, "payload-sine-0.5hz", None, "report", 0.0, "no number claimed", estimate_at("f_cpos_hat_n", "shift")),
+    # ch. II A2: contact without force feedback (no pneumactl variant of Eq. 37-38)
+    Claim("fig2-14.final-force", "Fig. 2-14", "final contact force, 1e5 N/m wall where expected [N]",
+          "Contact task with 90 N desired contact force", 494, "contact-sigmoid-90n", 90.0, "~", 0.10,
+          "+-10 % (issue 9)", contact_force("final_force_n"), ("pneumactl",)),
     # ch. III: passive impact and force control (law: Eq. 42 as printed; no pneumactl variant)
     Claim("fig3-9.final-force", "Fig. 3-9", "final contact force [N]", "the desired contact force is 40 N", 856,
           "impact-40n-damped", 40.0, "~", 0.10, "+-10 % (issue 9)", contact_value("final_force_n"), ("pneumactl",)),
@@ -332,18 +336,18 @@ CLAIMS: list[Claim] = [
           "tracking a 1.5 Hz sinusoidal motion of +-50 mm (no number)", 981, "impedance-sine-1.5hz", None, "report",
           0.0, "no number claimed; issue 9 asks under 5 mm", tracking_max_mm(1.5), ("pneumactl",)),
     Claim("fig3-15.peak", "Fig. 3-15", "peak contact force, m = 0.5 kg [N]", "17 N for m = 0.5 kg", 992,
-          "impedance-contact-m0.5", 17.0, "~", 0.35, "+-35 % (issue 9)", impedance_contact("peak_force_n"),
+          "impedance-contact-m0.5", 17.0, "~", 0.35, "+-35 % (issue 9)", contact_force("peak_force_n"),
           ("pneumactl",)),
     Claim("fig3-16.peak", "Fig. 3-16", "peak contact force, m = 1 kg [N]", "23 N for m = 1 kg", 992,
-          "impedance-contact-m1", 23.0, "~", 0.35, "+-35 % (issue 9)", impedance_contact("peak_force_n"),
+          "impedance-contact-m1", 23.0, "~", 0.35, "+-35 % (issue 9)", contact_force("peak_force_n"),
           ("pneumactl",)),
     Claim("fig3-17.peak", "Fig. 3-17", "peak contact force, m = 2 kg [N]", "44 N for m = 2 kg", 992,
-          "impedance-contact-m2", 44.0, "~", 0.35, "+-35 % (issue 9)", impedance_contact("peak_force_n"),
+          "impedance-contact-m2", 44.0, "~", 0.35, "+-35 % (issue 9)", contact_force("peak_force_n"),
           ("pneumactl",)),
     *[Claim(f"{fig}.final", f"Fig. {fig[3:]}", f"final force / k (60 - 55.6 mm), m = {m:g} kg",
             "The final steady state contact force is not zero because there is error between the actual wall "
             "position and estimated one", 992, f"impedance-contact-m{m:g}", 1.0, "~", 0.20, "+-20 % (issue 9)",
-            impedance_contact("final/expected", 0.0044, k), ("pneumactl",))
+            contact_force("final/expected", 0.0044, k), ("pneumactl",))
       for fig, m, k in (("fig3-15", 0.5, 800.0), ("fig3-16", 1.0, 1600.0), ("fig3-17", 2.0, 3200.0))],
     # ch. IV: the energetic hopper (law = "paper": Eq. 44-72 with the rig's filtered x'' and no keep-foot-down rule)
     *_hop_claims("fig4-6", "Case I, designed 0.5 / 0.3 s", 1410, "hop-case-1", 0.48, 0.26, True),
