@@ -196,3 +196,22 @@ def test_sigmoid_contact_presses_with_b_times_the_final_velocity(stiffness, offs
     assert final == pytest.approx(s["b_n_s_m"] * xdot_d, rel=0.05)  # Eq. (37)-(38): F_e = b x_d'
     if not (stiffness == 1e4 and offset_mm > 0):
         assert final == pytest.approx(90.0, rel=0.10)
+
+
+def test_analyze_plots_the_contact_panels(tmp_path):
+    """`analyze --plot` on a contact run draws the paper's panels (force, position, velocity,
+    pressures, valve command: Figs. 3-8, 3-9) and says where."""
+    import matplotlib.image
+
+    from typer.testing import CliRunner
+
+    from conftest import REPO
+    from pneumactl.cli.main import app
+
+    log = REPO / "sample_logs" / "passive-force-impact-40n-damped.mcap"
+    out = tmp_path / "impact.png"
+    result = CliRunner().invoke(app, ["analyze", str(log), "--plot", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "wrote plot:" in result.output and out.is_file()
+    height, width = matplotlib.image.imread(out).shape[:2]
+    assert height > 1.2 * width  # five stacked panels

@@ -2,7 +2,9 @@
 reference, position error, and each adaptive estimate; or force and reference with
 the force error; or, for the hoppers and the oscillator of ch. IV (Figs. 4-6 ... 4-11,
 4-14 ... 4-18, 4-21 ... 4-24), housing and foot, the pressures with the scheduled P_ad,
-desired and actual velocity, and the valve signals.  Several logs overlay in the same panels."""
+desired and actual velocity, and the valve signals; or, for a run that met a wall (Figs. 2-14,
+3-8, 3-9, 3-15 ... 3-17), the contact and actuator forces, position, velocity, pressures and the
+valve command.  Several logs overlay in the same panels."""
 
 from __future__ import annotations
 
@@ -24,14 +26,18 @@ def _col(log: RunLog, topic: str, name: str):
 
 # what the ch. IV panels read beyond the report's columns (`analyze --plot` decodes these too)
 PLOT_COLUMNS = {
-    schemas.STATE_TOPIC: ("t_s", "x_m", "y_m", "xdot_m_s", "p_a_pa", "p_b_pa"),
-    schemas.REFERENCE_TOPIC: ("t_s", "p_ad_pa", "xdot_d_m_s"),
-    schemas.COMMAND_TOPIC: ("t_s", "u_a_v", "u_b_v", "s_a", "s_b"),
+    schemas.STATE_TOPIC: ("t_s", "x_m", "y_m", "xdot_m_s", "p_a_pa", "p_b_pa", "f_ext_n", "f_a_n"),
+    schemas.REFERENCE_TOPIC: ("t_s", "p_ad_pa", "p_bd_pa", "xdot_d_m_s", "x_d_m", "f_d_n"),
+    schemas.COMMAND_TOPIC: ("t_s", "u_a_v", "u_b_v", "s_a", "s_b", "u_main_v"),
 }
-VALVE_SIGNALS = {"u_a_v": "u_a [V]", "u_b_v": "u_b [V]", "s_a": "s_a", "s_b": "s_b"}
+VALVE_SIGNALS = {"u_a_v": "u_a [V]", "u_b_v": "u_b [V]", "s_a": "s_a", "s_b": "s_b", "u_main_v": "u [V]"}
+CONTACT_N = 2.0  # as the contact report: a load cell above 2 N is in contact
 
 
 def _kind(log: RunLog) -> str | None:
+    f_ext = _col(log, schemas.STATE_TOPIC, "f_ext_n")
+    if f_ext is not None and len(f_ext) and abs(f_ext).max() > CONTACT_N:
+        return "contact"  # ch. III (and ch. II A2): a run that met its environment
     if _col(log, schemas.REFERENCE_TOPIC, "x_d_m") is not None and _col(log, schemas.STATE_TOPIC, "x_m") is not None:
         return "position"
     if _col(log, schemas.REFERENCE_TOPIC, "f_d_n") is not None and _col(log, schemas.STATE_TOPIC, "f_a_n") is not None:
@@ -40,6 +46,32 @@ def _kind(log: RunLog) -> str | None:
             _col(log, schemas.STATE_TOPIC, "y_m") is not None or _col(log, schemas.REFERENCE_TOPIC, "p_ad_pa") is not None):
         return "energetic"  # a hopper (foot sensor) or the oscillator (scheduled pressure)
     return None
+
+
+def _contact(log: RunLog, ax_of: dict, label: str) -> None:
+    """Figs. 2-14, 3-8, 3-9, 3-15 ... 3-17: the contact force with the actuator's (and F_d), the
+    position (and x_d), the velocity (and x_d'), the pressures (and their set-points), the valves."""
+    st, ref, cmd = schemas.STATE_TOPIC, schemas.REFERENCE_TOPIC, schemas.COMMAND_TOPIC
+    t = _col(log, st, "t_s")
+
+    def draw(panel, series):
+        for name, v, style, scale in series:
+            if v is not None:
+                k = min(len(t), len(v))
+                ax_of["contact", panel].plot(t[:k], v[:k] * scale, style, lw=0.9 if style == "-" else 0.7,
+                                             label=f"{name} ({label})")
+
+    draw("f", (("F_ext load cell", _col(log, st, "f_ext_n"), "-", 1.0), ("F_a", _col(log, st, "f_a_n"), "-", 1.0),
+               ("F_d", _col(log, ref, "f_d_n"), "k--", 1.0)))
+    draw("x", (("x", _col(log, st, "x_m"), "-", 1e3), ("x_d", _col(log, ref, "x_d_m"), "k--", 1e3)))
+    draw("v", (("x'", _col(log, st, "xdot_m_s"), "-", 1.0), ("x'_d", _col(log, ref, "xdot_d_m_s"), "k--", 1.0)))
+    draw("p", (("P_a", _col(log, st, "p_a_pa"), "-", 1e-5), ("P_b", _col(log, st, "p_b_pa"), "-", 1e-5),
+               ("P_ad", _col(log, ref, "p_ad_pa"), "k--", 1e-5), ("P_bd", _col(log, ref, "p_bd_pa"), "k:", 1e-5)))
+    ct = _col(log, cmd, "t_s")
+    for name, text in VALVE_SIGNALS.items():
+        v = _col(log, cmd, name)
+        if v is not None and ct is not None:
+            ax_of["contact", "u"].step(ct, v, where="post", lw=0.8, label=f"{text} ({label})")
 
 
 def _energetic(log: RunLog, ax_of: dict, label: str) -> None:
@@ -91,6 +123,8 @@ def plot_logs(logs: list[RunLog], path: str | Path) -> Path:
         panels += [("force", "f"), ("force", "error")]
     if "energetic" in kinds:
         panels += [("energetic", "x"), ("energetic", "p"), ("energetic", "v"), ("energetic", "u")]
+    if "contact" in kinds:
+        panels += [("contact", "f"), ("contact", "x"), ("contact", "v"), ("contact", "p"), ("contact", "u")]
     if not panels:
         from ..errors import BadInputFile
 
@@ -107,6 +141,8 @@ def plot_logs(logs: list[RunLog], path: str | Path) -> Path:
         label = Path(log.path).name
         if kind == "energetic":
             _energetic(log, ax_of, label)
+        elif kind == "contact":
+            _contact(log, ax_of, label)
         elif kind == "position":
             ref, x = _col(log, schemas.REFERENCE_TOPIC, "x_d_m"), _col(log, schemas.STATE_TOPIC, "x_m")
             k = min(len(ref), len(x), len(t))
@@ -129,11 +165,13 @@ def plot_logs(logs: list[RunLog], path: str | Path) -> Path:
     labels = {("position", "x"): "position [mm]", ("position", "error"): "error x_d - x [mm]",
               ("force", "f"): "actuator force [N]", ("force", "error"): "F_a - F_d [N]",
               ("energetic", "x"): "position [mm]", ("energetic", "p"): "pressure [bar abs]",
-              ("energetic", "v"): "velocity [m/s]", ("energetic", "u"): "valve signal"}
+              ("energetic", "v"): "velocity [m/s]", ("energetic", "u"): "valve signal",
+              ("contact", "f"): "force [N]", ("contact", "x"): "position [mm]", ("contact", "v"): "velocity [m/s]",
+              ("contact", "p"): "pressure [bar abs]", ("contact", "u"): "valve command [V]"}
     for panel, ax in ax_of.items():
         ax.set_ylabel(labels.get(panel) or ESTIMATE_LABELS[panel[1]], fontsize=8 if panel[1] in ESTIMATE_LABELS else None)
         ax.grid(alpha=0.3)
-        if panel[1] in ("x", "f") or panel[0] == "energetic":
+        if panel[1] in ("x", "f") or panel[0] in ("energetic", "contact"):
             ax.legend(fontsize=7, loc="best")
     axes[-1, 0].set_xlabel("time [s]")
     run = logs[0].metadata.get(schemas.RUN_METADATA, {})
