@@ -60,6 +60,16 @@ def _spread(v: np.ndarray) -> float:
     return float((v.max() - v.min()) / abs(np.median(v))) if len(v) and np.median(v) != 0 else float("nan")
 
 
+def _steady(rows: list[dict], keys: tuple[str, ...]) -> dict:
+    """steady_<key> (the median) and steady_<key less its unit>_spread of each key over rows."""
+    out = {}
+    for key in keys:
+        v = np.array([r[key] for r in rows])
+        out[f"steady_{key}"] = float(np.median(v))
+        out[f"steady_{key[:-2]}_spread"] = _spread(v)
+    return out
+
+
 def _drawn(t_truth: np.ndarray | None, m_supply: np.ndarray | None, t0: float, t1: float) -> float | None:
     """Supply mass drawn between t0 and t1 [kg] from the plant truth; None without one."""
     if t_truth is None or m_supply is None or len(t_truth) < 2:
@@ -108,10 +118,7 @@ def hopping_report(t: np.ndarray, x: np.ndarray, y: np.ndarray, *, t_truth=None,
     out: dict = {"hops": hops, "count": len(hops), "bounces": int(sum(h["bounces"] for h in hops))}
     steady = [h for h in hops[STEADY_AFTER:] if h["t_hop_s"] is not None]
     if steady:
-        for key in ("t_hop_s", "t_air_s", "apex_m", "foot_clearance_m"):
-            v = np.array([h[key] for h in steady])
-            out[f"steady_{key}"] = float(np.median(v))
-            out[f"steady_{key[:-2]}_spread"] = _spread(v)
+        out.update(_steady(steady, ("t_hop_s", "t_air_s", "apex_m", "foot_clearance_m")))
         out["steady_hops"] = len(steady)
         air_g = [h["air_g"] for h in steady if h["air_g"] is not None]
         out["air_per_hop_g"] = float(np.median(air_g)) if air_g else None
@@ -152,10 +159,7 @@ def oscillation_report(t: np.ndarray, x: np.ndarray, *, t_truth=None, m_supply=N
     out: dict = {"cycles": cycles, "count": len(cycles)}
     steady = cycles[STEADY_AFTER:]
     if steady:
-        for key in ("period_s", "amplitude_m"):
-            v = np.array([c[key] for c in steady])
-            out[f"steady_{key}"] = float(np.median(v))
-            out[f"steady_{key[:-2]}_spread"] = _spread(v)
+        out.update(_steady(steady, ("period_s", "amplitude_m")))
         out["steady_cycles"] = len(steady)
         air_g = [c["air_g"] for c in steady if c["air_g"] is not None]
         out["air_per_cycle_g"] = float(np.median(air_g)) if air_g else None

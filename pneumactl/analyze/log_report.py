@@ -129,21 +129,15 @@ def _supply(ch: Channels) -> dict:
 
 def _air(log: RunLog) -> dict | None:
     """The rig's air constants (air.* of the run's parameters), SI."""
-    try:
-        rig = json.loads(log.metadata.get(schemas.RUN_METADATA, {}).get("parameters", "{}")).get("rig", {})
-    except (TypeError, ValueError, AttributeError):
-        return None
+    rig = _run_parameters(log).get("rig", {})
     if not isinstance(rig, dict):
         return None
     return {k[4:]: v for k, v in rig.items() if k.startswith("air.")} or None
 
 
 def _rig_plant(log: RunLog) -> str | None:
-    try:
-        rig = json.loads(log.metadata.get(schemas.RUN_METADATA, {}).get("parameters", "{}")).get("rig", {})
-        return rig.get("rig.plant") if isinstance(rig, dict) else None
-    except (TypeError, ValueError, AttributeError):
-        return None
+    rig = _run_parameters(log).get("rig", {})
+    return rig.get("rig.plant") if isinstance(rig, dict) else None
 
 
 def _oscillation(ch: Channels, log: RunLog) -> dict | None:

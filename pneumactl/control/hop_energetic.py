@@ -20,6 +20,7 @@ from ..physics import kernels
 from ..physics.orifice import flow_constants
 from .base import CONTROL_SIG, KernelController, check_drives, pack, part
 from .measurement import P_A, P_B, X_M, XDDOT, XDOT, Y_M
+from .smc_force import area_lookup
 
 (M_HOUSING, GAMMA, R_GAS, TEMP, A_A, A_B, V_MID_A, V_MID_B, P_ATM, P_S, G, P_A0, P_B0, E_D, LAMBDA1, LAMBDA2, K2,
  CONTACT_Y, CF_A, CF_B, K_HEAT, C1, C2, CR, VALVE_A, CHARGE_A_ONLY, FOOT_LOAD_MIN, ACC_FROM_PRESSURES, B_SEAL,
@@ -194,21 +195,13 @@ def energetic_params(rig, *, p_a0, p_b0, e_d, g, lambda1, lambda2, k2, contact_h
     return p
 
 
-def _our_changes(law: str, acceleration: str, keep_foot_down: bool) -> dict:
+def law_changes(law: str, acceleration: str, keep_foot_down: bool) -> dict:
     """pneumactl's two changes to the paper's law, each a setting; law = "paper" turns both off:
     x'' from the pressures (`housing_acceleration`) and no charging of b that lifts the foot
     (`foot_load`)."""
     paper = law == "paper"
     return dict(acceleration_from_pressures=not paper and acceleration == "pressures",
                 foot_load_min_n=-math.inf if paper or not keep_foot_down else 0.0)
-
-
-def _lookup(valve):
-    """A valve's voltage <-> area table with a strictly increasing area axis (ch. II A1's lookup)."""
-    u = np.linspace(valve.min_voltage_v, valve.max_voltage_v, 2001)
-    a = np.asarray(valve.area(u), dtype=float)
-    keep = np.concatenate(([True], np.diff(a) > 0))
-    return np.ascontiguousarray(u[keep]), np.ascontiguousarray(a[keep])
 
 
 class HopEnergetic(KernelController):
@@ -228,7 +221,7 @@ class HopEnergetic(KernelController):
         p_a0, p_b0, e_d = flown_design(self.name, rig, t_hop_s, t_air_s, p_a0_pa, e_d_j)
         p = energetic_params(rig, p_a0=p_a0, p_b0=p_b0, e_d=e_d, g=rig.gravity_m_s2,
                              lambda1=lambda1, lambda2=lambda2, k2=k2, contact_height_m=contact_height_m,
-                             **_our_changes(law, acceleration, keep_foot_down))
+                             **law_changes(law, acceleration, keep_foot_down))
         self._setup(rig, p, dict(t_hop_s=t_hop_s, t_air_s=t_air_s, lambda1=lambda1, lambda2=lambda2, k2=k2,
                                  contact_height_m=contact_height_m, law=law, acceleration=acceleration,
                                  keep_foot_down=keep_foot_down, p_a0_pa=p_a0, p_b0_pa=p_b0, e_d_j=e_d))
@@ -237,8 +230,8 @@ class HopEnergetic(KernelController):
         """Lookups, terms and log channels around a parameter vector (`energetic_params`)."""
         self.params = p
         valves = {vb.connection: vb.valve for vb in rig.valves}
-        ua, aa = _lookup(valves["3-way-a"])
-        ub, ab = _lookup(valves["3-way-b"])
+        ua, aa = area_lookup(valves["3-way-a"])
+        ub, ab = area_lookup(valves["3-way-b"])
         self._prm = pack(p, ua, aa, ub, ab)
         # the valve commands are named after the recipe's valves: u_<valve>_v (chamber a's, then b's)
         by_conn = {vb.connection: vb.command_field for vb in rig.valves}

@@ -20,7 +20,7 @@ import numpy as np
 from .._jit import njit
 from .base import CONTROL_SIG, KernelController, check_drives, pack, part
 from .hop_energetic import (A_A, A_B, CONTACT_Y, FOOT_LOAD_MIN, GAMMA, LAMBDA2, M_HOUSING, P_ATM, P_S, V_MID_A,
-                            VALVE_A, _our_changes, desired_motion, energetic_params, foot_load, housing_acceleration)
+                            VALVE_A, law_changes, desired_motion, energetic_params, foot_load, housing_acceleration)
 from .measurement import P_A, P_B, X_M, XDOT, Y_M
 
 SOLENOID_TERMS = ("p_ad_pa", "xdot_d_m_s", "xddot_d_m_s2", "s_m_s3", "contact", "vdot_seal", "vdot_charge",
@@ -87,7 +87,7 @@ class HopSolenoid(KernelController):
         p_a0, p_b0, e_d = flown_design(self.name, rig, t_hop_s, t_air_s, p_a0_pa, e_d_j)
         p = energetic_params(rig, p_a0=p_a0, p_b0=p_b0, e_d=e_d, g=rig.gravity_m_s2,
                              lambda1=math.nan, lambda2=lambda2, k2=math.nan, contact_height_m=contact_height_m,
-                             discharge=False, **_our_changes(law, acceleration, keep_foot_down))
+                             discharge=False, **law_changes(law, acceleration, keep_foot_down))
         self._prm = pack(p, np.array([tau_b_s]))
         by_conn = {vb.connection: vb.command_field for vb in rig.valves}
         self.term_names = SOLENOID_TERMS[:T_SA] + (by_conn["3-way-a"], by_conn["3-way-b"])

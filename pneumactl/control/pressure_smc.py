@@ -20,9 +20,10 @@ import numpy as np
 from .._jit import njit
 from ..physics.orifice import flow_constants
 from .base import CONTROL_SIG, KernelController, check_drives, pack, part
-from .hop_energetic import _lookup, area_for_flow
+from .hop_energetic import area_for_flow
 from .measurement import P_A, P_B, X_M, XDOT
 from .references import evaluate, reference_params
+from .smc_force import area_lookup
 
 # the parameter block area_for_flow reads (hop_energetic's layout: only these slots are used)
 from .hop_energetic import C1, C2, CR, K_HEAT, N_PRM as N_FLOW, P_ATM, P_S, TEMP
@@ -113,7 +114,7 @@ def smc_params(rig, *, lambda_: float, k_robust: float, phi_pa: float, law: str)
 
 def lookups(rig) -> tuple[np.ndarray, ...]:
     valves = {vb.connection: vb.valve for vb in rig.valves}
-    return (*_lookup(valves["3-way-a"]), *_lookup(valves["3-way-b"]))
+    return (*area_lookup(valves["3-way-a"]), *area_lookup(valves["3-way-b"]))
 
 
 class PressureSMC(KernelController):

@@ -83,7 +83,11 @@ def force_loop_params(rig, kappa_m2: float, phi_n: float) -> np.ndarray:
 
 def valve_lookup(rig) -> tuple[np.ndarray, np.ndarray]:
     """The voltage <-> area table of the rig's first valve (ch. II A1's lookup)."""
-    valve = rig.valves[0].valve
+    return area_lookup(rig.valves[0].valve)
+
+
+def area_lookup(valve) -> tuple[np.ndarray, np.ndarray]:
+    """A valve's voltage <-> area table with a strictly increasing area axis (ch. II A1's lookup)."""
     u = np.linspace(valve.min_voltage_v, valve.max_voltage_v, 2001)
     a = np.asarray(valve.area(u), dtype=float)
     # a strictly increasing area axis for the inverse (flat ends and the closed band collapse)
