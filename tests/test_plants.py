@@ -270,3 +270,56 @@ def test_the_z_load_cell_reads_the_hands_push():
     assert truth.min() < -5.0  # the hand pressed down on the tool
     err = measured[1:] - truth[1:]
     assert np.sqrt(np.mean(err**2)) <= 1.2 * math.hypot(noise_n, cell.lsb_v * abs(cell.si_per_volt) / math.sqrt(12))
+
+
+def test_the_arms_work_surface_holds_the_tool_except_over_its_hole():
+    """ch. II A3 (Fig. 2-16): pressed down, the tool stops on the surface (sinking only F/k into it)
+    away from the hole, goes below the surface only over the hole, and the Z load cell between rod
+    and tool carries the hand's push and the surface's together."""
+    from conftest import REPO
+
+    text = (REPO / "recipes" / "scenarios" / "hand-guide.toml").read_text()
+    start, end = text.index("[[hand_point]]"), text.index("[[command]]")
+    path_and_surface = "".join(
+        f"[[hand_point]]\nt_s = {t}\nx_mm = {x}\nz_mm = {z}\n\n" for t, x, z in ((0, 0, 0), (0.5, 0, -20), (1.5, 15, -20),
+                                                                               (2.5, 30, -20)))
+    path_and_surface += ("[work_surface]\nz_mm = -5\nstiffness_n_m = 1.0e5\ndamping_n_s_m = 100\n\n"
+                         "[[hole]]\nx_min_mm = 10\nx_max_mm = 20\ndepth_mm = 15\n\n")
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as d:
+        sc_path = Path(d) / "peg.toml"
+        sc_path.write_text(text[:start] + path_and_surface + text[end:])
+        res = simulate(build(load_scenario(str(sc_path))))
+    assert res.fault is None
+    plant, rows = res.setup.plant, res.data["/sim/truth"]
+    x, z, f_z, s_z, h = (rows[:, plant.truth_index(n)] for n in ("x_m", "z_m", "f_z_n", "f_surface_z_n", "t_s"))
+    away = (x < 10e-3 - 5e-3) | (x > 20e-3 + 5e-3)
+    assert np.all(z[away] >= -5e-3 - s_z[away] / 1e5 - 1e-4)  # on the surface, sunk only F/k into it
+    assert s_z[away].max() > 5.0  # it was pressed on
+    assert z[(x >= 10e-3) & (x <= 20e-3)].min() < -5e-3 - 2e-3  # over the hole the peg went in
+    from pneumactl.plant.arm import hand_force
+
+    zdot = rows[::50, plant.truth_index("zdot_m_s")]
+    xdot = rows[::50, plant.truth_index("xdot_m_s")]
+    hz_full = np.array([hand_force(t, xi, zi, vx, vz, plant.p)[1]
+                        for t, xi, zi, vx, vz in zip(h[::50], x[::50], z[::50], xdot, zdot)])
+    assert np.allclose(f_z[::50], hz_full + s_z[::50], atol=1e-9)  # the load cell: hand + surface
+
+
+def test_a_holes_walls_hold_the_peg_in_x_below_the_surface():
+    """The surface force law itself: in the hole and below the surface top, a peg 1 mm past the
+    hole's edge is pushed back by k * 1 mm; above the surface there is no wall."""
+    from pneumactl.plant import arm
+    from pneumactl.rig.recipe import load_rig as _load
+
+    plant = arm.build(_load("festo-2dof-arm"), 1, {"surface": (0.0, 1e5, 0.0, ((0.010, 0.020, 0.015),))})
+    fx, fz = arm.surface_force(0.021, -0.005, 0.0, 0.0, plant.p)
+    assert fx == pytest.approx(-1e5 * 0.001) and fz == 0.0  # against the wall at 20 mm, above the hole's bottom
+    fx, fz = arm.surface_force(0.009, -0.005, 0.0, 0.0, plant.p)
+    assert fx == pytest.approx(1e5 * 0.001)  # the other wall
+    fx, fz = arm.surface_force(0.030, -0.001, 0.0, 0.0, plant.p)
+    assert fx == 0.0 and fz == pytest.approx(1e5 * 0.001)  # off the hole: the surface pushes up, no wall
+    fx, fz = arm.surface_force(0.015, -0.016, 0.0, 0.0, plant.p)
+    assert fx == 0.0 and fz == pytest.approx(1e5 * 0.001)  # at the bottom of the hole

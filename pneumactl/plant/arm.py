@@ -10,7 +10,8 @@ scenario moves along a path ([[hand_point]] tables, straight lines between them)
     F_hand = k_h (p_hand(t) - p_tool) + b_h (p_hand'(t) - p_tool')     (x and z components)
 
 X takes F_hand,x; the load cell measures F_hand,z, the force the operator pushes the tool with
-along Z (`f_z_n`, + up), which the Z axis carries.
+along Z (`f_z_n`, + up), which the Z axis carries. A scenario's [work_surface] and [[hole]]
+tables put a surface under the tool (`surface_force`): the load cell then carries its push too.
 """
 
 from __future__ import annotations
@@ -31,11 +32,13 @@ N_STATE = 9
 (MASS, G_AXIS, A_A, A_B, V_MID_A, V_MID_B, LO, HI, MODEL, F_V, F_CPOS, F_CNEG, F_STRIBECK, V_STRIBECK, V_STICK,
  STOP_K, STOP_B, N_AXIS) = range(18)
 AX_X, AX_Z = N_AIR, N_AIR + N_AXIS
-(HAND_K, HAND_B, F_EXTERNAL, N_POINTS, PATH) = range(AX_Z + N_AXIS, AX_Z + N_AXIS + 5)
+(HAND_K, HAND_B, F_EXTERNAL, SURF_ON, SURF_Z, SURF_K, SURF_B, N_HOLES, N_POINTS, PATH) = range(
+    AX_Z + N_AXIS, AX_Z + N_AXIS + 10)  # the hand's path, then the holes (x_min, x_max, depth each), follow PATH
+HOLE_MARGIN_M = 5e-3  # below the surface, the tool within this of a hole's edge is in that hole (against its wall)
 TAU_STICK_S = 1e-3
 
 TRUTH_FIELDS = ("t_s", "x_m", "xdot_m_s", "p_a_pa", "p_b_pa", "z_m", "zdot_m_s", "p_c_pa", "p_d_pa", "f_hand_x_n",
-                "f_z_n", "m_supply_kg")
+                "f_z_n", "m_supply_kg", "f_surface_x_n", "f_surface_z_n")
 
 
 @njit(cache=True, fastmath=True)
@@ -64,6 +67,28 @@ def hand_force(t, x, z, xdot, zdot, p):
     return p[HAND_K] * (hx - x) + p[HAND_B] * (hvx - xdot), p[HAND_K] * (hz - z) + p[HAND_B] * (hvz - zdot)
 
 
+@njit(cache=True, fastmath=True)
+def surface_force(x, z, xdot, zdot, p):
+    """(F_x, F_z) of the work surface on the tool tip: a stiff spring-damper that only pushes, at
+    the surface's height, or at a hole's bottom over a hole; below the surface inside a hole its
+    walls hold the tool in x (the peg-in-hole task of Fig. 2-16)."""
+    if p[SURF_ON] < 0.5:
+        return 0.0, 0.0
+    k, b, top = p[SURF_K], p[SURF_B], p[SURF_Z]
+    level, fx = top, 0.0
+    h0 = PATH + 3 * int(p[N_POINTS])
+    for i in range(int(p[N_HOLES])):
+        lo, hi, depth = p[h0 + 3 * i], p[h0 + 3 * i + 1], p[h0 + 3 * i + 2]
+        if lo <= x <= hi:
+            level = top - depth
+        elif z < top and lo - HOLE_MARGIN_M < x < hi + HOLE_MARGIN_M:  # in the hole, pressed on its wall
+            level = top - depth
+            wall = lo if x < lo else hi
+            fx = max(k * (wall - x) - b * xdot, 0.0) if x < lo else min(k * (wall - x) - b * xdot, 0.0)
+    fz = max(k * (level - z) - b * zdot, 0.0) if z < level else 0.0
+    return fx, fz
+
+
 # (parameter block, position, velocity, chamber a, chamber b) of each axis, X then Z
 AXES = ((AX_X, X, XDOT, P_A, P_B), (AX_Z, Z, ZDOT, P_C, P_D))
 
@@ -72,6 +97,8 @@ AXES = ((AX_X, X, XDOT, P_A, P_B), (AX_Z, Z, ZDOT, P_C, P_D))
 def _derivatives(t, s, p, cin, out):
     """Each axis: Eq. (3), (5), (17), ch. II with its stops, friction and the hand's force."""
     fx, fz = hand_force(t, s[X], s[Z], s[XDOT], s[ZDOT], p)
+    sx, sz = surface_force(s[X], s[Z], s[XDOT], s[ZDOT], p)
+    fx, fz = fx + sx, fz + sz  # the tool carries the hand's force and the surface's (it has no mass of its own)
     supply = 0.0
     r_t = p[POLY] * p[R_GAS] * p[TEMP]
     for k, (o, ix, iv, ipa, ipb) in enumerate(AXES):
@@ -119,8 +146,11 @@ def truth(t, s, p, cin, out):
     out[0] = t
     out[1], out[2], out[3], out[4] = s[X], s[XDOT], s[P_A], s[P_B]
     out[5], out[6], out[7], out[8] = s[Z], s[ZDOT], s[P_C], s[P_D]
-    out[9], out[10] = hand_force(t, s[X], s[Z], s[XDOT], s[ZDOT], p)
+    hx, hz = hand_force(t, s[X], s[Z], s[XDOT], s[ZDOT], p)
+    sx, sz = surface_force(s[X], s[Z], s[XDOT], s[ZDOT], p)
+    out[9], out[10] = hx, hz + sz  # the load cell between the Z rod and the tool: all the tool's vertical load
     out[11] = s[M_SUPPLY]
+    out[12], out[13] = sx, sz
 
 
 def _axis_block(p, o, *, mass, g, cyl, friction, stops, use_friction):
@@ -145,7 +175,9 @@ def build(rig, substeps: int, options: dict) -> Plant:
     z_axis = rig.axis_z
     use = options.get("friction", True) and rig.friction.model != "none"
     n_hand = len(options["hand"][2]) if options.get("hand") else 0
-    p = np.zeros(PATH + 3 * n_hand)
+    surface = options.get("surface")  # (z, stiffness, damping, ((x_min, x_max, depth), ...)) or None
+    holes = surface[3] if surface else ()
+    p = np.zeros(PATH + 3 * n_hand + 3 * len(holes))
     p[:N_AIR] = air_block(rig, plant_polytropic_index(rig, options))
     fr = rig.friction
     model = {"stribeck": 1.0, "stribeck-asymmetric": 2.0}.get(fr.model, 0.0)
@@ -161,7 +193,13 @@ def build(rig, substeps: int, options: dict) -> Plant:
         k_h, b_h, points = options["hand"]
         p[HAND_K], p[HAND_B], p[N_POINTS] = k_h, b_h, n_hand
         pts = np.array(points, dtype=float)
-        p[PATH:PATH + n_hand], p[PATH + n_hand:PATH + 2 * n_hand], p[PATH + 2 * n_hand:] = pts[:, 0], pts[:, 1], pts[:, 2]
+        p[PATH:PATH + n_hand], p[PATH + n_hand:PATH + 2 * n_hand] = pts[:, 0], pts[:, 1]
+        p[PATH + 2 * n_hand:PATH + 3 * n_hand] = pts[:, 2]
+    if surface:
+        p[SURF_ON], p[SURF_Z], p[SURF_K], p[SURF_B], p[N_HOLES] = 1.0, surface[0], surface[1], surface[2], len(holes)
+        h0 = PATH + 3 * n_hand
+        for i, hole in enumerate(holes):
+            p[h0 + 3 * i:h0 + 3 * i + 3] = hole
     x0, z0 = float(options.get("x0_m", 0.0)), float(options.get("z0_m", 0.0))
     s = np.zeros(N_STATE)
     s[X], s[Z] = x0, z0

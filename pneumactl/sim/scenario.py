@@ -45,6 +45,12 @@ _BASE = {
     ), required=False),
     "hand_point": Section((non_negative("t", "time"), Q("x", "length"), Q("z", "length")), required=False,
                           many="array"),
+    "work_surface": Section((  # a surface under a 2-DOF rig's tool (ch. II A3, Fig. 2-16), with [[hole]]s in it
+        Q("z", "length"), within("stiffness", "stiffness", 1e3, 1e6, "1e3 ... 1e6 N/m"),
+        non_negative("damping", "damping"),
+    ), required=False),
+    "hole": Section((Q("x_min", "length"), Q("x_max", "length"), positive("depth", "length")), required=False,
+                    many="array"),
     "command": Section((  # the open-loop controller's schedule, per valve ("*": every valve)
         S("valve"), non_negative("t", "time"),
         N("opening", required=False, check=lambda v: -1.0 <= v <= 1.0, check_text="a -1 ... 1"),
@@ -201,6 +207,17 @@ def _plant_options(path, entries, plant: dict) -> dict:
         if not points:
             raise RecipeError(path, "[[hand_point]]", "missing: the hand follows a path of [[hand_point]] tables")
         opts["hand"] = (hand["stiffness"], hand["damping"], tuple((v["t"], v["x"], v["z"]) for v in points))
+    surface = _values(entries, "work_surface")
+    n = sum(1 for e in entries if e.key.startswith("hole[") and e.key.endswith("].depth"))
+    holes = [_values(entries, f"hole[{i}]") for i in range(n)]
+    if holes and not surface:
+        raise RecipeError(path, "[[hole]]", "holes need the [work_surface] they are in")
+    for i, h in enumerate(holes):
+        if not h["x_min"] < h["x_max"]:
+            raise RecipeError(path, f"hole[{i}].x_min", "expected x_min < x_max")
+    if surface:
+        opts["surface"] = (surface["z"], surface["stiffness"], surface["damping"],
+                           tuple((h["x_min"], h["x_max"], h["depth"]) for h in holes))
     return opts
 
 
