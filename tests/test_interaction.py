@@ -215,3 +215,35 @@ def test_analyze_plots_the_contact_panels(tmp_path):
     assert "wrote plot:" in result.output and out.is_file()
     height, width = matplotlib.image.imread(out).shape[:2]
     assert height > 1.2 * width  # five stacked panels
+
+
+def test_teach_mode_cancels_x_friction_and_doubles_the_load_cell_on_z():
+    """ch. II A3 (line 506): in teach mode Z's force set-point is twice the load cell (plus the Z
+    slide's weight) sample by sample; X follows the hand with its friction cancelled, so the hand
+    pulls far less than it must on the same path with the valves closed (hand-guide's sealed X);
+    and the peg goes down into both holes of the work surface."""
+    res = _run("teach-peg")
+    s = res.setup.controller.settings
+    f_z = res.column("/rig/state", "f_z_n")
+    f_dz = res.column("/controller/reference", "f_dz_n")
+    assert np.allclose(f_dz, s["z_gain"] * f_z + s["z_weight_n"])
+    plant, rows = res.setup.plant, res.data["/sim/truth"]
+    x, z = rows[:, plant.truth_index("x_m")], rows[:, plant.truth_index("z_m")]
+    assert z[x < -20e-3].min() < -15e-3 and z[x > 20e-3].min() < -15e-3  # into each hole (surface at -10 mm)
+    free = (rows[:, 0] > 0.2) & (rows[:, 0] < 0.9)  # moving along X in free space
+    hand_teach = np.abs(rows[free, plant.truth_index("f_hand_x_n")]).mean()
+    import tempfile
+    from pathlib import Path
+
+    from conftest import REPO
+
+    text = (REPO / "recipes" / "scenarios" / "teach-peg.toml").read_text()
+    a, b = text.index("[controller]"), text.index("[plant]")
+    text = (text[:a] + text[b:]).replace('controller = "teach"', 'controller = "open-loop"')
+    text += '\n[[command]]\nvalve = "*"\nt_s = 0\nopening = 0\n'  # both valves held closed
+    with tempfile.TemporaryDirectory() as d:
+        (Path(d) / "closed.toml").write_text(text)
+        closed = _run(str(Path(d) / "closed.toml"))
+    rows_c = closed.data["/sim/truth"]
+    hand_closed = np.abs(rows_c[free, closed.setup.plant.truth_index("f_hand_x_n")]).mean()
+    assert hand_teach < 0.5 * hand_closed

@@ -16,7 +16,7 @@ from .sim import DEFAULT_SCENARIO
 MAX_RUN_S = 86400.0
 
 
-def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, sigmoid-contact, passive-force, pressure-smc, impedance, hop-energetic, hop-solenoid, hop-raibert, oscillator.")],
+def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, teach, sigmoid-contact, passive-force, pressure-smc, impedance, hop-energetic, hop-solenoid, hop-raibert, oscillator.")],
         rig: Annotated[Optional[str], typer.Option(help="Rig name or recipe path (default: the scenario's rig).")] = None,
         driver: Annotated[str, typer.Option(help="sim (the embedded simulated rig), recipe (the recipe's [daq] drivers), nidaqmx, uldaq or labjack.")] = "sim",
         scenario: Annotated[Optional[str], typer.Option(help="Scenario: reference and gains (pneumactl scenarios list).")] = None,

@@ -22,7 +22,8 @@ CHAPTER_IV = {"hop-case-1": 3.5, "hop-case-2": 3.0, "hop-case-3": 2.5, "hop-sole
 # chapter III: the approach, the impact and the force held
 CHAPTER_III = {"impact-40n": 1.5, "impact-40n-damped": 1.5, "pressure-10hz": 0.6, "impedance-sine-1.5hz": 1.5,
                "impedance-contact-m0.5": 2.6, "impedance-contact-m1": 2.6, "impedance-contact-m2": 2.6}
-CHAPTER_II_ADDENDA = {"contact-sigmoid-90n": 2.0}  # ch. II A2: the approach and the contact
+CHAPTER_II_ADDENDA = {"contact-sigmoid-90n": 2.0,  # ch. II A2: the approach and the contact
+                      "teach-peg": 7.0}  # ch. II A3: the whole taught task (the recording playback will replay)
 SAMPLES = {**CHAPTER_II, **CHAPTER_II_ADDENDA, **CHAPTER_III, **CHAPTER_IV}
 
 

@@ -15,7 +15,7 @@ from .report_view import print_chapter2, print_chapter4
 DEFAULT_SCENARIO = {"mrac": "step-60mm", "force-smc": "force-20hz"}
 
 
-def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, sigmoid-contact, passive-force, pressure-smc, impedance, hop-energetic, hop-solenoid, hop-raibert, oscillator.")],
+def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, teach, sigmoid-contact, passive-force, pressure-smc, impedance, hop-energetic, hop-solenoid, hop-raibert, oscillator.")],
         rig: Annotated[Optional[str], typer.Option(help="Rig name or recipe path (default: the scenario's rig).")] = None,
         scenario: Annotated[Optional[str], typer.Option(help="Scenario name or path (pneumactl scenarios list).")] = None,
         output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Log file, or a folder for the default name (default runs/<time>-<controller>-<scenario>.mcap).")] = None,

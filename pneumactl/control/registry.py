@@ -106,6 +106,12 @@ def _build_sigmoid_contact(rig, s: dict, ref: dict, scenario=None):
                           x_contact_m=s["x_contact"], kappa_m2=s["kappa"], phi_n=s["phi"])
 
 
+def _build_teach(rig, s: dict, ref: dict, scenario=None):
+    from .teach import Teach
+
+    return Teach(rig, kappa_m2=s["kappa"], phi_n=s["phi"], z_gain=s.get("z_gain", 2.0))
+
+
 def _build_oscillator(rig, s: dict, ref: dict, scenario=None):
     from .hop_energetic import OscillatorLaw
 
@@ -205,6 +211,11 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         Section((positive("c1", "velocity"), positive("c2", "length"), positive("c3", "length"),
                  positive("c4", "velocity"), positive("b", "damping"), Q("x_contact", "length"), *_FORCE_LOOP)),
         _build_sigmoid_contact),
+    "teach": ControllerSpec(
+        "teach", "teach mode on the 2-DOF arm: X cancels its friction and follows the hand, Z's force is twice the "
+        "load cell (ch. II A3); the run's log is the recording", None,
+        Section((*_FORCE_LOOP, N("z_gain", required=False, check=lambda v: v >= 0, check_text="a non-negative"))),
+        _build_teach),
     "oscillator": ControllerSpec(
         "oscillator", "energetic horizontal oscillator: P_a tracks Eq. 44, x' tracks Eq. 76 for the E_d of Eq. 77 "
         "(ch. IV A1)", None,
