@@ -9,7 +9,7 @@ import typer
 
 from ..errors import EXIT_DATA_LOSS, BadInputFile, UsageError
 from .common import new_app, styled, writable_file, console, fmt, handle_errors, print_json, table
-from .report_view import print_chapter2, print_chapter4
+from .report_view import print_chapter2, print_sections
 
 
 def analyze(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap...", help="One run log, or several to compare.")],
@@ -80,7 +80,7 @@ def _print_report(rep: dict) -> None:
     for e in g["events"]:
         con.print(f"  event {e['t_s']:.3f} s: {e['message']}")
     print_chapter2(con, rep.get("chapter2", {}))
-    print_chapter4(con, rep)
+    print_sections(con, rep)
 
 
 # how a comparison metric is shown: its SI suffix -> (unit as printed, factor from SI);

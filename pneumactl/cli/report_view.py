@@ -123,7 +123,8 @@ def print_pressure_tracking(con, p: dict | None) -> None:
         con.print(line)
 
 
-def print_chapter4(con, rep: dict) -> None:
+def print_sections(con, rep: dict) -> None:
+    """The sections of chapters III and IV beside chapter II's: hops, cycles, contacts, passivity, pressures."""
     print_hopping(con, rep.get("hopping"))
     print_oscillation(con, rep.get("oscillation"))
     print_contact(con, rep.get("contact"))

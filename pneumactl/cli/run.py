@@ -9,7 +9,7 @@ import typer
 
 from ..errors import UsageError
 from .common import styled, console, handle_errors, print_json
-from .report_view import print_chapter2, print_chapter4
+from .report_view import print_chapter2, print_sections
 from .sim import DEFAULT_SCENARIO
 
 
@@ -83,7 +83,7 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
                       f"max {lp['period_error_max_s'] * 1e6:.0f} us; late {lp['late_fraction'] * 100:.2f} %")
         con.print(f"log: {path}")
         print_chapter2(con, report.get("chapter2", {}))
-        print_chapter4(con, report)
+        print_sections(con, report)
     if outcome.exit_code:
         if outcome.exit_status == "fail":
             typer.echo(f"pneumactl: error: {outcome.reason}; outputs were put safe", err=True)

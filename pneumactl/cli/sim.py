@@ -10,7 +10,7 @@ import typer
 
 from ..errors import UsageError
 from .common import styled, console, handle_errors, print_json
-from .report_view import print_chapter2, print_chapter4
+from .report_view import print_chapter2, print_sections
 
 DEFAULT_SCENARIO = {"mrac": "step-60mm", "force-smc": "force-20hz"}
 
@@ -109,4 +109,4 @@ def _print_summary(s: dict) -> None:
               f"{s['samples']} samples in {s['wall_time_s']:.2f} s ({s['exit_status']})"))
     con.print(f"log: {s['log']}")
     print_chapter2(con, s["report"])
-    print_chapter4(con, s)
+    print_sections(con, s)

@@ -171,38 +171,31 @@ def bounces_per_hop(res) -> float:
 
 
 def _contact(res) -> dict:
+    """The contact report of a run: the valve command's decay too when the law logs its spool (x_v_v)."""
     from ..analyze.contact import contact_report
 
+    has_spool = "x_v_v" in res.setup.controller.log_channels.get("/controller/command", ())
     rep = contact_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "f_ext_n"),
-                         res.column("/rig/state", "x_m"), res.column("/controller/command", "t_s"),
-                         res.column("/controller/command", "x_v_v"))
+                         res.column("/rig/state", "x_m"),
+                         res.column("/controller/command", "t_s") if has_spool else None,
+                         res.column("/controller/command", "x_v_v") if has_spool else None)
     if not rep:
         raise ValueError("no contact")
     return rep
 
 
-def contact_value(key: str) -> Callable:
-    """The first contact's `final_force_n`, `approach_velocity_m_s`, `bounces` ..., or the
-    command's `command_decay_time_s` (NaN: still swinging at the end of the log)."""
+def contact_value(key: str, wall_error_m: float = 0.0, k_n_m: float = 0.0) -> Callable:
+    """The first contact's `final_force_n`, `peak_force_n`, `approach_velocity_m_s`, `bounces` ...,
+    the command's `command_decay_time_s` (NaN: still swinging at the end of the log), or (key
+    "final/expected") the final force over k (x_d,end - x_wall), the paper's explanation of why an
+    impedance contact's is not zero."""
     def measure(res) -> float:
         rep = _contact(res)
-        v = rep[key] if key in rep else rep["contacts"][0][key]
-        return math.nan if v is None else float(v)
-    return measure
-
-
-def contact_force(key: str, wall_error_m: float = 0.0, k_n_m: float = 0.0) -> Callable:
-    """The first load-cell contact's `peak_force_n` or `final_force_n`, or (key "final/expected") its final force over
-    k (x_d,end - x_wall), the paper's explanation of why it is not zero."""
-    def measure(res) -> float:
-        from ..analyze.contact import contact_report
-
-        rep = contact_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "f_ext_n"),
-                             res.column("/rig/state", "x_m"))
-        if not rep:
-            raise ValueError("no contact")
         c = rep["contacts"][0]
-        return c["final_force_n"] / (k_n_m * wall_error_m) if key == "final/expected" else c[key]
+        if key == "final/expected":
+            return c["final_force_n"] / (k_n_m * wall_error_m)
+        v = rep[key] if key in rep else c[key]
+        return math.nan if v is None else float(v)
     return measure
 
 
@@ -307,7 +300,7 @@ CLAIMS: list[Claim] = [
     # ch. II A2: contact without force feedback (no pneumactl variant of Eq. 37-38)
     Claim("fig2-14.final-force", "Fig. 2-14", "final contact force, 1e5 N/m wall where expected [N]",
           "Contact task with 90 N desired contact force", 494, "contact-sigmoid-90n", 90.0, "~", 0.10,
-          "+-10 % (issue 9)", contact_force("final_force_n"), ("pneumactl",)),
+          "+-10 % (issue 9)", contact_value("final_force_n"), ("pneumactl",)),
     # ch. III: passive impact and force control (law: Eq. 42 as printed; no pneumactl variant)
     Claim("fig3-9.final-force", "Fig. 3-9", "final contact force [N]", "the desired contact force is 40 N", 856,
           "impact-40n-damped", 40.0, "~", 0.10, "+-10 % (issue 9)", contact_value("final_force_n"), ("pneumactl",)),
@@ -336,18 +329,18 @@ CLAIMS: list[Claim] = [
           "tracking a 1.5 Hz sinusoidal motion of +-50 mm (no number)", 981, "impedance-sine-1.5hz", None, "report",
           0.0, "no number claimed; issue 9 asks under 5 mm", tracking_max_mm(1.5), ("pneumactl",)),
     Claim("fig3-15.peak", "Fig. 3-15", "peak contact force, m = 0.5 kg [N]", "17 N for m = 0.5 kg", 992,
-          "impedance-contact-m0.5", 17.0, "~", 0.35, "+-35 % (issue 9)", contact_force("peak_force_n"),
+          "impedance-contact-m0.5", 17.0, "~", 0.35, "+-35 % (issue 9)", contact_value("peak_force_n"),
           ("pneumactl",)),
     Claim("fig3-16.peak", "Fig. 3-16", "peak contact force, m = 1 kg [N]", "23 N for m = 1 kg", 992,
-          "impedance-contact-m1", 23.0, "~", 0.35, "+-35 % (issue 9)", contact_force("peak_force_n"),
+          "impedance-contact-m1", 23.0, "~", 0.35, "+-35 % (issue 9)", contact_value("peak_force_n"),
           ("pneumactl",)),
     Claim("fig3-17.peak", "Fig. 3-17", "peak contact force, m = 2 kg [N]", "44 N for m = 2 kg", 992,
-          "impedance-contact-m2", 44.0, "~", 0.35, "+-35 % (issue 9)", contact_force("peak_force_n"),
+          "impedance-contact-m2", 44.0, "~", 0.35, "+-35 % (issue 9)", contact_value("peak_force_n"),
           ("pneumactl",)),
     *[Claim(f"{fig}.final", f"Fig. {fig[3:]}", f"final force / k (60 - 55.6 mm), m = {m:g} kg",
             "The final steady state contact force is not zero because there is error between the actual wall "
             "position and estimated one", 992, f"impedance-contact-m{m:g}", 1.0, "~", 0.20, "+-20 % (issue 9)",
-            contact_force("final/expected", 0.0044, k), ("pneumactl",))
+            contact_value("final/expected", 0.0044, k), ("pneumactl",))
       for fig, m, k in (("fig3-15", 0.5, 800.0), ("fig3-16", 1.0, 1600.0), ("fig3-17", 2.0, 3200.0))],
     # ch. IV: the energetic hopper (law = "paper": Eq. 44-72 with the rig's filtered x'' and no keep-foot-down rule)
     *_hop_claims("fig4-6", "Case I, designed 0.5 / 0.3 s", 1410, "hop-case-1", 0.48, 0.26, True),
