@@ -230,6 +230,12 @@ def test_teach_mode_cancels_x_friction_and_doubles_the_load_cell_on_z():
     plant, rows = res.setup.plant, res.data["/sim/truth"]
     x, z = rows[:, plant.truth_index("x_m")], rows[:, plant.truth_index("z_m")]
     assert z[x < -20e-3].min() < -15e-3 and z[x > 20e-3].min() < -15e-3  # into each hole (surface at -10 mm)
+    # the load cell joins the handle to the slide: pressed on a hole's bottom, the peg pushes with the
+    # hand's force and Z's twice that, 3 x the hand's less the Z slide's friction (3.2 N, festo-2dof-arm)
+    s_z, h_z = rows[:, plant.truth_index("f_surface_z_n")], rows[:, plant.truth_index("f_z_n")]
+    pressed = s_z > 0.8 * s_z.max()
+    assert pressed.sum() > 1000
+    assert np.median(s_z[pressed]) == pytest.approx(-3.0 * np.median(h_z[pressed]) - 3.2, abs=1.0)
     free = (rows[:, 0] > 0.2) & (rows[:, 0] < 0.9)  # moving along X in free space
     hand_teach = np.abs(rows[free, plant.truth_index("f_hand_x_n")]).mean()
     import tempfile

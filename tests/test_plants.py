@@ -274,8 +274,8 @@ def test_the_z_load_cell_reads_the_hands_push():
 
 def test_the_arms_work_surface_holds_the_tool_except_over_its_hole():
     """ch. II A3 (Fig. 2-16): pressed down, the tool stops on the surface (sinking only F/k into it)
-    away from the hole, goes below the surface only over the hole, and the Z load cell between rod
-    and tool carries the hand's push and the surface's together."""
+    away from the hole, goes below the surface only over the hole, and the Z load cell between the
+    handle and the slide carries the hand's push alone (the surface pushes the peg, not the handle)."""
     from conftest import REPO
 
     text = (REPO / "recipes" / "scenarios" / "hand-guide.toml").read_text()
@@ -305,7 +305,7 @@ def test_the_arms_work_surface_holds_the_tool_except_over_its_hole():
     xdot = rows[::50, plant.truth_index("xdot_m_s")]
     hz_full = np.array([hand_force(t, xi, zi, vx, vz, plant.p)[1]
                         for t, xi, zi, vx, vz in zip(h[::50], x[::50], z[::50], xdot, zdot)])
-    assert np.allclose(f_z[::50], hz_full + s_z[::50], atol=1e-9)  # the load cell: hand + surface
+    assert np.allclose(f_z[::50], hz_full, atol=1e-9)  # the load cell: the hand's push only
 
 
 def test_a_holes_walls_hold_the_peg_in_x_below_the_surface():

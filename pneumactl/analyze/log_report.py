@@ -54,6 +54,8 @@ NEEDED_COLUMNS = {
     schemas.TRUTH_TOPIC: ("t_s", "m_supply_kg"),
 }
 NEEDED_COLUMNS[schemas.STATE_TOPIC] += ("f_ext_n",)  # the contact report
+NEEDED_COLUMNS[schemas.REFERENCE_TOPIC] += ("f_dz_n", "f_push_taught_n")  # the playback report
+NEEDED_COLUMNS[schemas.ESTIMATE_TOPIC] += ("f_az_n",)
 
 
 def report_columns(reference_quantity: str | None, load_cell: bool = False) -> dict[str, tuple[str, ...]]:
@@ -72,6 +74,8 @@ def report_columns(reference_quantity: str | None, load_cell: bool = False) -> d
         return {schemas.STATE_TOPIC: ("f_a_n",), schemas.REFERENCE_TOPIC: ("t_s", "f_d_n")}
     if reference_quantity is None:  # open loop, hopping: the hop report reads the housing and the foot
         return {schemas.STATE_TOPIC: ("t_s", "x_m", "y_m", "f_ext_n", "f_a_n"),
+                schemas.REFERENCE_TOPIC: ("t_s", "x_d_m", "f_dz_n", "f_push_taught_n"),  # playback
+                schemas.ESTIMATE_TOPIC: ("f_az_n",),
                 schemas.COMMAND_TOPIC: ("t_s", *SWITCH_FIELDS, "x_v_v", "u_main_v"),
                 schemas.TRUTH_TOPIC: ("t_s", "m_supply_kg")}
     return NEEDED_COLUMNS
@@ -79,7 +83,18 @@ def report_columns(reference_quantity: str | None, load_cell: bool = False) -> d
 
 def _chapter2(ch: Channels, log: RunLog) -> dict | None:
     rep = chapter2_report(ch, payload_change_times(log), plant_truth(log))
+    if _controller(log).get("controller") == "playback":  # a taught path is neither steps nor periodic:
+        for key in ("steps", "tracking", "max_steady_state_error_upper_m", "max_steady_state_error_lower_m"):
+            rep.pop(key, None)  # its position error is the playback section's
+        rep["notes"] = [n for n in rep.get("notes", []) if not n.startswith(("steps", "tracking"))] or None
+        if rep["notes"] is None:
+            del rep["notes"]
     return rep or None
+
+
+def _controller(log: RunLog) -> dict:
+    c = _run_parameters(log).get("controller", {})
+    return c if isinstance(c, dict) else {}
 
 
 def plant_truth(log: RunLog) -> dict[str, float] | None:
@@ -221,6 +236,24 @@ def _pressure_tracking(ch: Channels, log: RunLog) -> dict | None:
     return pressure_tracking_report(ch.col(ref, "t_s"), pairs, periodic=periodic)
 
 
+def _playback(ch: Channels, log: RunLog) -> dict | None:
+    """Ch. II A3: the replay against the taught X position and Z force it logged as its set-points."""
+    from .playback import playback_report
+
+    st, ref, est = schemas.STATE_TOPIC, schemas.REFERENCE_TOPIC, schemas.ESTIMATE_TOPIC
+    controller = _controller(log)
+    if controller.get("controller") != "playback" or not all(
+            ch.has(*c) for c in ((st, "x_m"), (ref, "t_s"), (ref, "x_d_m"), (ref, "f_dz_n"), (ref, "f_push_taught_n"),
+                                 (est, "f_az_n"))):
+        return None
+    rep = playback_report(ch.col(ref, "t_s"), ch.col(st, "x_m"), ch.col(ref, "x_d_m"), ch.col(est, "f_az_n"),
+                          ch.col(ref, "f_push_taught_n"), ch.col(ref, "f_dz_n"), float(controller.get("z_weight_n", 0.0)))
+    if rep:
+        rep.update(recording=controller.get("recording"), law=controller.get("law"),
+                   z_force=controller.get("z_force"))
+    return rep
+
+
 SECTIONS: list[tuple[str, Callable[[Channels, RunLog], dict | None]]] = [
     ("chapter2", _chapter2),
     ("hopping", _hopping),
@@ -228,6 +261,7 @@ SECTIONS: list[tuple[str, Callable[[Channels, RunLog], dict | None]]] = [
     ("contact", _contact),
     ("passivity", _passivity),
     ("pressure_tracking", _pressure_tracking),
+    ("playback", _playback),
 ]
 
 

@@ -4,7 +4,9 @@ the force error; or, for the hoppers and the oscillator of ch. IV (Figs. 4-6 ...
 4-14 ... 4-18, 4-21 ... 4-24), housing and foot, the pressures with the scheduled P_ad,
 desired and actual velocity, and the valve signals; or, for a run that met a wall (Figs. 2-14,
 3-8, 3-9, 3-15 ... 3-17), the contact and actuator forces, position, velocity, pressures and the
-valve command.  Several logs overlay in the same panels."""
+valve command; or, for the 2-DOF arm's teach and playback runs (Fig. 2-16), the X position, the Z
+force and the Z position.  Several logs overlay in the same panels: a teach log and its playback
+side by side is Fig. 2-16."""
 
 from __future__ import annotations
 
@@ -26,8 +28,9 @@ def _col(log: RunLog, topic: str, name: str):
 
 # what the ch. IV panels read beyond the report's columns (`analyze --plot` decodes these too)
 PLOT_COLUMNS = {
-    schemas.STATE_TOPIC: ("t_s", "x_m", "y_m", "xdot_m_s", "p_a_pa", "p_b_pa", "f_ext_n", "f_a_n"),
-    schemas.REFERENCE_TOPIC: ("t_s", "p_ad_pa", "p_bd_pa", "xdot_d_m_s", "x_d_m", "f_d_n"),
+    schemas.STATE_TOPIC: ("t_s", "x_m", "y_m", "xdot_m_s", "p_a_pa", "p_b_pa", "f_ext_n", "f_a_n", "z_m", "f_z_n"),
+    schemas.REFERENCE_TOPIC: ("t_s", "p_ad_pa", "p_bd_pa", "xdot_d_m_s", "x_d_m", "f_d_n", "f_dz_n"),
+    schemas.ESTIMATE_TOPIC: ("t_s", "f_az_n"),
     schemas.COMMAND_TOPIC: ("t_s", "u_a_v", "u_b_v", "s_a", "s_b", "u_main_v"),
 }
 VALVE_SIGNALS = {"u_a_v": "u_a [V]", "u_b_v": "u_b [V]", "s_a": "s_a", "s_b": "s_b", "u_main_v": "u [V]"}
@@ -35,6 +38,8 @@ CONTACT_N = 2.0  # as the contact report: a load cell above 2 N is in contact
 
 
 def _kind(log: RunLog) -> str | None:
+    if _col(log, schemas.STATE_TOPIC, "z_m") is not None and _col(log, schemas.REFERENCE_TOPIC, "f_dz_n") is not None:
+        return "arm"  # ch. II A3: a teach or playback run on the 2-DOF arm
     f_ext = _col(log, schemas.STATE_TOPIC, "f_ext_n")
     if f_ext is not None and len(f_ext) and abs(f_ext).max() > CONTACT_N:
         return "contact"  # ch. III (and ch. II A2): a run that met its environment
@@ -72,6 +77,24 @@ def _contact(log: RunLog, ax_of: dict, label: str) -> None:
         v = _col(log, cmd, name)
         if v is not None and ct is not None:
             ax_of["contact", "u"].step(ct, v, where="post", lw=0.8, label=f"{text} ({label})")
+
+
+def _arm(log: RunLog, ax_of: dict, label: str) -> None:
+    """Fig. 2-16: X position (and the taught x_d of a playback), the Z actuator force with its
+    set-point (and a teach run's load cell), the Z position."""
+    st, ref, est = schemas.STATE_TOPIC, schemas.REFERENCE_TOPIC, schemas.ESTIMATE_TOPIC
+    t = _col(log, st, "t_s")
+    for panel, series in (("x", (("x", _col(log, st, "x_m"), "-", 1e3), ("x_d", _col(log, ref, "x_d_m"), "k--", 1e3))),
+                          ("f", (("F_az", _col(log, est, "f_az_n"), "-", 1.0),
+                                 ("F_dz", _col(log, ref, "f_dz_n"), "--", 1.0),
+                                 ("load cell f_z", _col(log, st, "f_z_n") if _col(log, ref, "x_d_m") is None else None,
+                                  ":", 1.0))),
+                          ("z", (("z", _col(log, st, "z_m"), "-", 1e3),))):
+        for name, v, style, scale in series:
+            if v is not None:
+                k = min(len(t), len(v))
+                ax_of["arm", panel].plot(t[:k], v[:k] * scale, style, lw=0.9 if style == "-" else 0.7,
+                                         label=f"{name} ({label})")
 
 
 def _energetic(log: RunLog, ax_of: dict, label: str) -> None:
@@ -125,6 +148,8 @@ def plot_logs(logs: list[RunLog], path: str | Path) -> Path:
         panels += [("energetic", "x"), ("energetic", "p"), ("energetic", "v"), ("energetic", "u")]
     if "contact" in kinds:
         panels += [("contact", "f"), ("contact", "x"), ("contact", "v"), ("contact", "p"), ("contact", "u")]
+    if "arm" in kinds:
+        panels += [("arm", "x"), ("arm", "f"), ("arm", "z")]
     if not panels:
         from ..errors import BadInputFile
 
@@ -143,6 +168,8 @@ def plot_logs(logs: list[RunLog], path: str | Path) -> Path:
             _energetic(log, ax_of, label)
         elif kind == "contact":
             _contact(log, ax_of, label)
+        elif kind == "arm":
+            _arm(log, ax_of, label)
         elif kind == "position":
             ref, x = _col(log, schemas.REFERENCE_TOPIC, "x_d_m"), _col(log, schemas.STATE_TOPIC, "x_m")
             k = min(len(ref), len(x), len(t))
@@ -167,11 +194,12 @@ def plot_logs(logs: list[RunLog], path: str | Path) -> Path:
               ("energetic", "x"): "position [mm]", ("energetic", "p"): "pressure [bar abs]",
               ("energetic", "v"): "velocity [m/s]", ("energetic", "u"): "valve signal",
               ("contact", "f"): "force [N]", ("contact", "x"): "position [mm]", ("contact", "v"): "velocity [m/s]",
-              ("contact", "p"): "pressure [bar abs]", ("contact", "u"): "valve command [V]"}
+              ("contact", "p"): "pressure [bar abs]", ("contact", "u"): "valve command [V]",
+              ("arm", "x"): "X position [mm]", ("arm", "f"): "Z force [N]", ("arm", "z"): "Z position [mm]"}
     for panel, ax in ax_of.items():
         ax.set_ylabel(labels.get(panel) or ESTIMATE_LABELS[panel[1]], fontsize=8 if panel[1] in ESTIMATE_LABELS else None)
         ax.grid(alpha=0.3)
-        if panel[1] in ("x", "f") or panel[0] in ("energetic", "contact"):
+        if panel[1] in ("x", "f") or panel[0] in ("energetic", "contact", "arm"):
             ax.legend(fontsize=7, loc="best")
     axes[-1, 0].set_xlabel("time [s]")
     run = logs[0].metadata.get(schemas.RUN_METADATA, {})

@@ -123,6 +123,21 @@ def print_pressure_tracking(con, p: dict | None) -> None:
         con.print(line)
 
 
+def print_playback(con, p: dict | None) -> None:
+    """Ch. II A3: the replay against the taught X position and Z force."""
+    if not p:
+        return
+    ratio = p["z_force_rms_error_ratio"]
+    con.print(f"  playback of {p.get('recording')}: X position rms error {p['x_rms_error_m'] * 1e3:.3f} mm "
+              f"(max {p['x_max_error_m'] * 1e3:.2f} mm); Z force rms error {p['z_force_rms_error_n']:.3g} N, "
+              + (f"{100 * ratio:.1f} % of the taught push's rms {p['z_force_taught_rms_n']:.3g} N "
+                 f"beyond the slide's weight" if ratio is not None else "no taught force beyond the slide's weight"),
+              markup=False)
+    if p.get("z_force"):
+        con.print(f"  Z replays the {p['z_force']} (law {p.get('law')}): its rms error against that set-point "
+                  f"{p['z_setpoint_rms_error_n']:.3g} N", markup=False)
+
+
 def print_sections(con, rep: dict) -> None:
     """The sections of chapters III and IV beside chapter II's: hops, cycles, contacts, passivity, pressures."""
     print_hopping(con, rep.get("hopping"))
@@ -130,3 +145,4 @@ def print_sections(con, rep: dict) -> None:
     print_contact(con, rep.get("contact"))
     print_passivity(con, rep.get("passivity"))
     print_pressure_tracking(con, rep.get("pressure_tracking"))
+    print_playback(con, rep.get("playback"))

@@ -10,13 +10,13 @@ import typer
 from ..errors import UsageError
 from .common import styled, console, handle_errors, print_json
 from .report_view import print_chapter2, print_sections
-from .sim import DEFAULT_SCENARIO
+from .sim import DEFAULT_SCENARIO, FROM_HELP, recording_overrides
 
 
 MAX_RUN_S = 86400.0
 
 
-def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, teach, sigmoid-contact, passive-force, pressure-smc, impedance, hop-energetic, hop-solenoid, hop-raibert, oscillator.")],
+def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, teach, playback, sigmoid-contact, passive-force, pressure-smc, impedance, hop-energetic, hop-solenoid, hop-raibert, oscillator.")],
         rig: Annotated[Optional[str], typer.Option(help="Rig name or recipe path (default: the scenario's rig).")] = None,
         driver: Annotated[str, typer.Option(help="sim (the embedded simulated rig), recipe (the recipe's [daq] drivers), nidaqmx, uldaq or labjack.")] = "sim",
         scenario: Annotated[Optional[str], typer.Option(help="Scenario: reference and gains (pneumactl scenarios list).")] = None,
@@ -24,6 +24,7 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
         output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Log file, or a folder for the default name (default runs/<time>-<controller>-<scenario>.mcap).")] = None,
         force: Annotated[bool, typer.Option("--force", help="Replace an existing log file.")] = False,
         set_: Annotated[Optional[list[str]], typer.Option("--set", metavar="SECTION.KEY=VALUE", help="Override a scenario value; repeatable.")] = None,
+        recording: Annotated[Optional[Path], typer.Option("--from", metavar="TEACH.mcap", help=FROM_HELP)] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object.")] = False):
     """Run CONTROLLER live at the rig's control rate; log to MCAP; stop safely on any interlock or signal.
 
@@ -40,7 +41,8 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     from ..sim.scenario import check_fits_rig, load_scenario
 
     spec = controller_spec(controller)
-    sc = load_scenario(scenario or DEFAULT_SCENARIO.get(controller, ""), set_ or [])
+    sc = load_scenario(scenario or DEFAULT_SCENARIO.get(controller, ""),
+                       recording_overrides(controller, recording, set_ or [], None if duration else "scenario.duration_s"))
     if sc.controller != controller:
         raise UsageError(f"scenario {sc.name} is for controller {sc.controller}, not {controller}")
     r = load_rig(rig or sc.rig)

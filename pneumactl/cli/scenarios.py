@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -23,8 +24,10 @@ CHAPTER_IV = {"hop-case-1": 3.5, "hop-case-2": 3.0, "hop-case-3": 2.5, "hop-sole
 CHAPTER_III = {"impact-40n": 1.5, "impact-40n-damped": 1.5, "pressure-10hz": 0.6, "impedance-sine-1.5hz": 1.5,
                "impedance-contact-m0.5": 2.6, "impedance-contact-m1": 2.6, "impedance-contact-m2": 2.6}
 CHAPTER_II_ADDENDA = {"contact-sigmoid-90n": 2.0,  # ch. II A2: the approach and the contact
-                      "teach-peg": 7.0}  # ch. II A3: the whole taught task (the recording playback will replay)
+                      "teach-peg": 10.0,  # ch. II A3: the whole taught task, the recording ...
+                      "playback-peg": 10.0}  # ... and its playback
 SAMPLES = {**CHAPTER_II, **CHAPTER_II_ADDENDA, **CHAPTER_III, **CHAPTER_IV}
+RECORDINGS = {"playback-peg": "teach-teach-peg.mcap"}  # a playback's sample replays this sample (made before it)
 
 
 @app.command("list")
@@ -60,7 +63,8 @@ def samples(out_dir: Annotated[Path, typer.Argument(help="Where to write the log
     for name, duration_s in SAMPLES.items():
         if only and name not in only:
             continue
-        sc = load_scenario(name, [f"scenario.duration_s={duration_s}"])
+        recording = [f"controller.recording={json.dumps(str(out_dir / RECORDINGS[name]))}"] if name in RECORDINGS else []
+        sc = load_scenario(name, [f"scenario.duration_s={duration_s}", *recording])
         path = out_dir / f"{sc.controller}-{name}.mcap"
         outcome = run_simulation(sc, None, path, keep=False)
         con.print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, {outcome.wall_s:.2f} s)")

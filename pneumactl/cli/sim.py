@@ -12,15 +12,34 @@ from ..errors import UsageError
 from .common import styled, console, handle_errors, print_json
 from .report_view import print_chapter2, print_sections
 
-DEFAULT_SCENARIO = {"mrac": "step-60mm", "force-smc": "force-20hz"}
+DEFAULT_SCENARIO = {"mrac": "step-60mm", "force-smc": "force-20hz", "teach": "teach-peg", "playback": "playback-peg"}
+FROM_HELP = "playback: the teach run's log (MCAP) to replay; the run lasts as long as it."
 
 
-def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, teach, sigmoid-contact, passive-force, pressure-smc, impedance, hop-energetic, hop-solenoid, hop-raibert, oscillator.")],
+def recording_overrides(controller: str, recording: Path | None, overrides: list[str],
+                        duration_key: str | None = "scenario.duration_s") -> list[str]:
+    """--from TEACH.mcap as scenario overrides: the recording, and (unless set) its duration."""
+    if recording is None:
+        return overrides
+    if controller != "playback":
+        raise UsageError(f"--from is playback's (the teach log to replay), not {controller}'s")
+    import json
+
+    from ..control.playback import recording_duration_s
+
+    extra = [f"controller.recording={json.dumps(str(recording))}"]
+    if duration_key and not any(o.split("=", 1)[0].strip() == duration_key for o in overrides):
+        extra.append(f"{duration_key}={recording_duration_s(recording)!r}")
+    return [*overrides, *extra]
+
+
+def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, teach, playback, sigmoid-contact, passive-force, pressure-smc, impedance, hop-energetic, hop-solenoid, hop-raibert, oscillator.")],
         rig: Annotated[Optional[str], typer.Option(help="Rig name or recipe path (default: the scenario's rig).")] = None,
         scenario: Annotated[Optional[str], typer.Option(help="Scenario name or path (pneumactl scenarios list).")] = None,
         output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Log file, or a folder for the default name (default runs/<time>-<controller>-<scenario>.mcap).")] = None,
         force: Annotated[bool, typer.Option("--force", help="Replace an existing log file.")] = False,
         set_: Annotated[Optional[list[str]], typer.Option("--set", metavar="SECTION.KEY=VALUE", help="Override a scenario value, e.g. controller.kp=500; repeatable.")] = None,
+        recording: Annotated[Optional[Path], typer.Option("--from", metavar="TEACH.mcap", help=FROM_HELP)] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object.")] = False):
     """Simulate CONTROLLER on a rig for a scenario; write an MCAP log and print a summary.
 
@@ -33,7 +52,8 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     from ..sim.scenario import load_scenario
 
     spec = controller_spec(controller)
-    sc = load_scenario(scenario or DEFAULT_SCENARIO.get(controller, ""), set_ or [])
+    sc = load_scenario(scenario or DEFAULT_SCENARIO.get(controller, ""),
+                       recording_overrides(controller, recording, set_ or []))
     if sc.controller != controller:
         raise UsageError(f"scenario {sc.name} is for controller {sc.controller}, not {controller}")
     path = claim_log_path(output, controller, sc.name, force)
@@ -55,7 +75,7 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     summary = {"log": str(path), "controller": controller, "scenario": sc.name, "rig": res.setup.rig.name,
                "duration_s": sc.duration_s, "samples": n, "wall_time_s": outcome.wall_s,
                "exit_status": outcome.exit_status, "reason": outcome.reason, "report": report}
-    for section in ("hopping", "oscillation", "contact", "passivity", "pressure_tracking"):
+    for section in ("hopping", "oscillation", "contact", "passivity", "pressure_tracking", "playback"):
         if section in full:
             summary[section] = full[section]
     if as_json:

@@ -1,7 +1,8 @@
 """Reference trajectories as data: (kind, offset, amplitude, frequency) -> r, r', r''.
 
 Evaluated from the controller's own elapsed time (the sum of the dt it was
-given), never from a clock.
+given), never from a clock. A "table" is a recorded trajectory (playback of a
+teach run, ch. II A3): r, r', r'' on a uniform grid, linear between its points.
 """
 
 from __future__ import annotations
@@ -11,8 +12,9 @@ import math
 import numpy as np
 from .._jit import njit
 
-KINDS = {"constant": 0, "square": 1, "sine": 2, "ramp": 3}
+KINDS = {"constant": 0, "square": 1, "sine": 2, "ramp": 3, "table": 4}
 (KIND, OFFSET, AMPLITUDE, FREQUENCY, RATE, N_REF) = range(6)
+(T0, DT, N_POINTS, TABLE) = range(N_REF, N_REF + 4)  # a table's grid, then r[n], r'[n], r''[n]
 
 
 def reference_params(kind: str, offset: float, amplitude: float, frequency_hz: float, rate: float = 0.0) -> np.ndarray:
@@ -20,6 +22,29 @@ def reference_params(kind: str, offset: float, amplitude: float, frequency_hz: f
     p = np.zeros(N_REF)
     p[KIND], p[OFFSET], p[AMPLITUDE], p[FREQUENCY], p[RATE] = KINDS[kind], offset, amplitude, frequency_hz, rate
     return p
+
+
+def table_params(t_s: np.ndarray, values: np.ndarray, cutoff_hz: float) -> np.ndarray:
+    """A recorded series as a reference: resampled onto a uniform grid at its median sample
+    period, low-passed without phase lag (a 2nd-order Butterworth run forth and back) so that
+    its derivatives are not the sensor's noise, then differentiated twice. Before the first
+    sample it is the first value at rest; after the last, the last value at rest."""
+    from scipy.signal import butter, sosfiltfilt
+
+    t_s, values = np.asarray(t_s, dtype=float), np.asarray(values, dtype=float)
+    dt = float(np.median(np.diff(t_s)))
+    n = int(round((t_s[-1] - t_s[0]) / dt)) + 1
+    grid = t_s[0] + dt * np.arange(n)
+    r = np.interp(grid, t_s, values)
+    nyquist = 0.5 / dt
+    if 0.0 < cutoff_hz < nyquist and n > 12:
+        # padded by three of the filter's time constants (odd extension), not scipy's default 9
+        # samples, so that a recording which ends (or starts) moving has no edge transient
+        r = sosfiltfilt(butter(2, cutoff_hz / nyquist, output="sos"), r, padlen=min(n - 1, int(3.0 / (cutoff_hz * dt))))
+    rd = np.gradient(r, dt)
+    rdd = np.gradient(rd, dt)
+    p = reference_params("table", float(r[0]), 0.0, 0.0)
+    return np.concatenate([p, [t_s[0], dt, float(n)], r, rd, rdd])
 
 
 @njit(cache=True)
@@ -37,6 +62,20 @@ def evaluate(p, t, out):
         out[0] = p[OFFSET] + p[AMPLITUDE] * math.sin(w * t)
         out[1] = p[AMPLITUDE] * w * math.cos(w * t)
         out[2] = -p[AMPLITUDE] * w * w * math.sin(w * t)
+    elif kind == 4:
+        n = int(p[N_POINTS])
+        u = (t - p[T0]) / p[DT]
+        if u <= 0.0 or u >= n - 1:  # before the recording, or after it: at rest on its end
+            i = 0 if u <= 0.0 else n - 1
+            out[0] = p[TABLE + i]
+            out[1] = 0.0
+            out[2] = 0.0
+        else:
+            i = int(u)
+            w = u - i
+            for k in range(3):
+                a = p[TABLE + k * n + i]
+                out[k] = a + w * (p[TABLE + k * n + i + 1] - a)
     elif kind == 3:
         rate = abs(p[RATE]) * (1.0 if p[AMPLITUDE] >= 0.0 else -1.0)
         t_end = abs(p[AMPLITUDE]) / abs(p[RATE]) if p[RATE] != 0.0 else 0.0

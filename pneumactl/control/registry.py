@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
-from ..rig.schema import B, C, N, Q, Section, non_negative, positive
+from ..rig.schema import B, C, N, Q, S, Section, non_negative, positive
 
 
 @dataclass(frozen=True)
@@ -112,6 +112,19 @@ def _build_teach(rig, s: dict, ref: dict, scenario=None):
     return Teach(rig, kappa_m2=s["kappa"], phi_n=s["phi"], z_gain=s.get("z_gain", 2.0))
 
 
+def _build_playback(rig, s: dict, ref: dict, scenario=None):
+    from .playback import Playback
+
+    return Playback(rig, recording=s.get("recording"), recording_cutoff_hz=s["recording_cutoff"],
+                    law=s.get("law") or "pneumactl", kp=s["kp"], kv=s["kv"], eta=s["eta"],
+                    gamma_viscous=s["gamma_viscous"], gamma_coulomb_pos=s["gamma_coulomb_pos"],
+                    gamma_coulomb_neg=s["gamma_coulomb_neg"], model_mass_kg=s["model_mass"],
+                    f_v_hat0_n_s_m=s["f_v_hat0"], f_cpos_hat0_n=s["f_cpos_hat0"], f_cneg_hat0_n=s["f_cneg_hat0"],
+                    kappa_m2=s["kappa"], phi_n=s["phi"], fdot_filter_hz=s["fdot_filter"],
+                    velocity_threshold_m_s=s["velocity_threshold"],
+                    rest_band_m=math.inf if s.get("rest_band") is None else s["rest_band"])
+
+
 def _build_oscillator(rig, s: dict, ref: dict, scenario=None):
     from .hop_energetic import OscillatorLaw
 
@@ -138,23 +151,26 @@ _PRESSURE_LOOP = (N("lambda", check=lambda v: v > 0, check_text="a positive"), n
 _HOP_LAW = (_LAW, C("acceleration", ["pressures", "filtered"], required=False),  # x'' from Eq. (60) or the rig's filter
             B("keep_foot_down", required=False))  # no charging of chamber b that lifts the foot in stance
 
+_MRAC_GAINS = (
+    N("kp", check=lambda v: v > 0, check_text="a positive"),  # [1/s^2], Eq. (18)
+    N("kv", check=lambda v: v > 0, check_text="a positive"),  # [1/s]
+    N("eta", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (25)
+    N("gamma_viscous", check=lambda v: v >= 0, check_text="a non-negative"),  # Eq. (34)
+    N("gamma_coulomb_pos", check=lambda v: v >= 0, check_text="a non-negative"),
+    N("gamma_coulomb_neg", check=lambda v: v >= 0, check_text="a non-negative"),
+    positive("model_mass", "mass"),
+)
+_MRAC_LOOP = (
+    Q("f_v_hat0", "damping"), Q("f_cpos_hat0", "force"), Q("f_cneg_hat0", "force"),
+    *_FORCE_LOOP, positive("fdot_filter", "frequency"), non_negative("velocity_threshold", "velocity"),
+    non_negative("rest_band", "length", required=False),  # absent: no breakaway rule at rest
+)
+
 CONTROLLERS: dict[str, ControllerSpec] = {
     "mrac": ControllerSpec(
         "mrac", "MRAC position loop with friction adaptation over the SMC force loop (ch. II, Eq. 11-34)",
         "position",
-        Section((
-            N("kp", check=lambda v: v > 0, check_text="a positive"),  # [1/s^2], Eq. (18)
-            N("kv", check=lambda v: v > 0, check_text="a positive"),  # [1/s]
-            N("eta", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (25)
-            N("gamma_viscous", check=lambda v: v >= 0, check_text="a non-negative"),  # Eq. (34)
-            N("gamma_coulomb_pos", check=lambda v: v >= 0, check_text="a non-negative"),
-            N("gamma_coulomb_neg", check=lambda v: v >= 0, check_text="a non-negative"),
-            positive("model_mass", "mass"), non_negative("gravity_comp_mass", "mass"),
-            Q("f_v_hat0", "damping"), Q("f_cpos_hat0", "force"), Q("f_cneg_hat0", "force"),
-            *_FORCE_LOOP, positive("fdot_filter", "frequency"), non_negative("velocity_threshold", "velocity"),
-            non_negative("rest_band", "length", required=False),  # absent: no breakaway rule at rest
-            _LAW,
-        )),
+        Section((*_MRAC_GAINS, non_negative("gravity_comp_mass", "mass"), *_MRAC_LOOP, _LAW)),
         _build_mrac),
     "force-smc": ControllerSpec(
         "force-smc", "sliding-mode actuator-force tracking, rod held (ch. II §3, Eq. 11-16)", "force",
@@ -216,6 +232,16 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         "load cell (ch. II A3); the run's log is the recording", None,
         Section((*_FORCE_LOOP, N("z_gain", required=False, check=lambda v: v >= 0, check_text="a non-negative"))),
         _build_teach),
+    "playback": ControllerSpec(
+        "playback", "playback on the 2-DOF arm of a teach run's log: X replays the taught position (MRAC), Z the "
+        "taught force (SMC) (ch. II A3); --from TEACH.mcap", None,
+        Section((
+            S("recording", required=False),  # the teach run's log (--from); required at build time
+            positive("recording_cutoff", "frequency"),  # the recording's zero-lag low-pass, for its derivatives
+            *_MRAC_GAINS, *_MRAC_LOOP,
+            _LAW,  # "paper": Z replays the taught set-point alone; ours adds the operator's push
+        )),
+        _build_playback),
     "oscillator": ControllerSpec(
         "oscillator", "energetic horizontal oscillator: P_a tracks Eq. 44, x' tracks Eq. 76 for the E_d of Eq. 77 "
         "(ch. IV A1)", None,

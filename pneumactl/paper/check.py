@@ -22,6 +22,10 @@ ABLATIONS = {
 }
 
 
+# a playback scenario replays the log of this teach scenario (simulated first, with our law)
+RECORDED_BY = {"playback-peg": "teach-peg"}
+
+
 def _simulate(scenario: str, law: str, duration_s: float | None, rig_overrides: list[str] | None = None):
     from ..rig.recipe import load_rig
     from ..sim.engine import build, simulate
@@ -30,8 +34,30 @@ def _simulate(scenario: str, law: str, duration_s: float | None, rig_overrides: 
     over = list(LAW_OVERRIDES[law])
     if duration_s is not None:
         over.append(f"scenario.duration_s={duration_s!r}")
+    if scenario in RECORDED_BY:
+        return _playback(scenario, over, duration_s, rig_overrides)
     sc = load_scenario(scenario, over)
     return simulate(build(sc, load_rig(sc.rig, rig_overrides or [])))
+
+
+def _playback(scenario: str, over: list[str], duration_s: float | None, rig_overrides: list[str] | None):
+    """Teach (to a temporary log), then play that log back."""
+    import json
+    import tempfile
+    from pathlib import Path
+
+    from ..rig.recipe import load_rig
+    from ..sim.engine import build, simulate
+    from ..sim.run import run_simulation
+    from ..sim.scenario import load_scenario
+
+    teach_over = [f"scenario.duration_s={duration_s!r}"] if duration_s is not None else []
+    with tempfile.TemporaryDirectory() as d:
+        log = Path(d) / "teach.mcap"
+        teach = load_scenario(RECORDED_BY[scenario], teach_over)
+        run_simulation(teach, None, log, keep=False)  # (ablations never reach here: these claims only report)
+        sc = load_scenario(scenario, [*over, f"controller.recording={json.dumps(str(log))}"])
+        return simulate(build(sc, load_rig(sc.rig, rig_overrides or [])))
 
 
 def _why(claim: Claim, duration_s: float | None) -> dict[str, float]:

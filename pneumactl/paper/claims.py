@@ -199,6 +199,19 @@ def contact_value(key: str, wall_error_m: float = 0.0, k_n_m: float = 0.0) -> Ca
     return measure
 
 
+def playback_value(key: str, scale: float) -> Callable:
+    """A playback report's number (analyze.playback), in the claim's unit."""
+    def measure(res) -> float:
+        from ..analyze.playback import playback_report
+
+        ref = "/controller/reference"
+        rep = playback_report(res.column(ref, "t_s"), res.column("/rig/state", "x_m"), res.column(ref, "x_d_m"),
+                              res.column("/controller/estimate", "f_az_n"), res.column(ref, "f_push_taught_n"),
+                              res.column(ref, "f_dz_n"), res.setup.controller.settings["z_weight_n"])
+        return rep[key] * scale
+    return measure
+
+
 def pressure_response(what: str) -> Callable:
     def measure(res) -> float:
         from ..analyze.contact import pressure_tracking_report
@@ -301,6 +314,15 @@ CLAIMS: list[Claim] = [
     Claim("fig2-14.final-force", "Fig. 2-14", "final contact force, 1e5 N/m wall where expected [N]",
           "Contact task with 90 N desired contact force", 494, "contact-sigmoid-90n", 90.0, "~", 0.10,
           "+-10 % (issue 9)", contact_value("final_force_n"), ("pneumactl",)),
+    # ch. II A3: playback of a teach-peg recording (law "paper": Z replays the taught set-point alone)
+    Claim("fig2-16.x-rms", "Fig. 2-16", "X position rms error of the replay [mm]",
+          "The recorded position trajectory along X direction and force profile along Z direction are accurately "
+          "repeated", 509, "playback-peg", None, "report", 0.0, "no number claimed; issue 9 asks under 1 mm",
+          playback_value("x_rms_error_m", 1e3)),
+    Claim("fig2-16.z-force", "Fig. 2-16", "Z force rms error of the replay / the taught push's rms [%]",
+          "The recorded position trajectory along X direction and force profile along Z direction are accurately "
+          "repeated", 509, "playback-peg", None, "report", 0.0, "no number claimed; issue 9 asks under 10 %",
+          playback_value("z_force_rms_error_ratio", 100.0)),
     # ch. III: passive impact and force control (law: Eq. 42 as printed; no pneumactl variant)
     Claim("fig3-9.final-force", "Fig. 3-9", "final contact force [N]", "the desired contact force is 40 N", 856,
           "impact-40n-damped", 40.0, "~", 0.10, "+-10 % (issue 9)", contact_value("final_force_n"), ("pneumactl",)),

@@ -1,6 +1,6 @@
 """The 2-DOF pneumatic manipulator of ch. II A3 (Fig. 2-15): a horizontal X slide carrying a
-vertical Z slide, each a double-acting cylinder on its own valve, a load cell between the Z
-rod and the tool, and an operator's hand on the tool -- the teach-mode input.
+vertical Z slide, each a double-acting cylinder on its own valve, the peg on the Z slide, and an
+operator's hand on a handle that a load cell joins to the Z slide -- the teach-mode input.
 
 Each axis is the cylinder of `plant.cylinder` (Eq. 3, 5 and 17, ch. II with the plant's
 polytropic index and Karnopp friction): X (chambers a, b) moves the mass of both slides, Z
@@ -9,9 +9,12 @@ scenario moves along a path ([[hand_point]] tables, straight lines between them)
 
     F_hand = k_h (p_hand(t) - p_tool) + b_h (p_hand'(t) - p_tool')     (x and z components)
 
-X takes F_hand,x; the load cell measures F_hand,z, the force the operator pushes the tool with
+X takes F_hand,x; the load cell measures F_hand,z, the force the operator pushes the handle with
 along Z (`f_z_n`, + up), which the Z axis carries. A scenario's [work_surface] and [[hole]]
-tables put a surface under the tool (`surface_force`): the load cell then carries its push too.
+tables put a surface under the peg (`surface_force`); its push goes to the slides, not through
+the load cell: the cell reads the operator's intent, which teach mode amplifies (ch. II A3). (A
+cell under the peg would carry the surface's push too and read about 0 N while the operator
+presses the peg onto the surface: nothing to amplify, nothing to record.)
 """
 
 from __future__ import annotations
@@ -98,7 +101,7 @@ def _derivatives(t, s, p, cin, out):
     """Each axis: Eq. (3), (5), (17), ch. II with its stops, friction and the hand's force."""
     fx, fz = hand_force(t, s[X], s[Z], s[XDOT], s[ZDOT], p)
     sx, sz = surface_force(s[X], s[Z], s[XDOT], s[ZDOT], p)
-    fx, fz = fx + sx, fz + sz  # the tool carries the hand's force and the surface's (it has no mass of its own)
+    fx, fz = fx + sx, fz + sz  # the slides carry the hand's force and the surface's (handle and peg have no mass of their own)
     supply = 0.0
     r_t = p[POLY] * p[R_GAS] * p[TEMP]
     for k, (o, ix, iv, ipa, ipb) in enumerate(AXES):
@@ -148,7 +151,7 @@ def truth(t, s, p, cin, out):
     out[5], out[6], out[7], out[8] = s[Z], s[ZDOT], s[P_C], s[P_D]
     hx, hz = hand_force(t, s[X], s[Z], s[XDOT], s[ZDOT], p)
     sx, sz = surface_force(s[X], s[Z], s[XDOT], s[ZDOT], p)
-    out[9], out[10] = hx, hz + sz  # the load cell between the Z rod and the tool: all the tool's vertical load
+    out[9], out[10] = hx, hz  # the load cell between the handle and the Z slide: the operator's push
     out[11] = s[M_SUPPLY]
     out[12], out[13] = sx, sz
 
