@@ -123,6 +123,16 @@ def test_playback_from_the_cli_and_its_errors(runner, app, teach_log, tmp_path):
     assert missing.exit_code == 65 and "no such file" in missing.stderr
     wrong = runner.invoke(app, ["sim", "mrac", "--from", str(teach_log), "-o", str(tmp_path / "d.mcap")])
     assert wrong.exit_code == 2 and "--from is playback's" in wrong.stderr
+    from pneumactl.rig.recipe import recipes_dir
+
+    other_arm = tmp_path / "my-arm.toml"  # the same arm under another name: taught there, not here
+    other_arm.write_text((recipes_dir() / "rigs" / "festo-2dof-arm.toml").read_text()
+                         .replace('name = "festo-2dof-arm"', 'name = "my-arm"'))
+    taught = tmp_path / "elsewhere.mcap"
+    assert runner.invoke(app, ["sim", "teach", "--rig", str(other_arm), "--set", "scenario.duration_s=0.3",
+                               "-o", str(taught)]).exit_code == 0
+    elsewhere = runner.invoke(app, ["sim", "playback", "--from", str(taught), "-o", str(tmp_path / "e.mcap")])
+    assert elsewhere.exit_code == 2 and "was taught on rig my-arm, not festo-2dof-arm" in elsewhere.stderr
 
 
 def test_live_playback_on_the_simulated_arm(runner, app, teach_log, tmp_path):
