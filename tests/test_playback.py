@@ -88,7 +88,7 @@ def test_playback_repeats_the_taught_x_position_and_z_force(teach_log, tmp_path)
 
     rep = analyze(read_log(play))["playback"]
     assert rep["x_rms_error_m"] < 1e-3 and rep["z_force_rms_error_ratio"] < 0.10
-    assert rep["law"] == "pneumactl" and rep["recording"] == str(teach_log)
+    assert rep["law"] == "pneumactl" and rep["recording"] == str(teach_log) and rep["recording_complete"] is True
     assert "steps" not in analyze(read_log(play)).get("chapter2", {})  # a taught path is not a step response
 
 
@@ -119,6 +119,12 @@ def test_playback_from_the_cli_and_its_errors(runner, app, teach_log, tmp_path):
     other = runner.invoke(app, ["sim", "playback", "--from", str(out), "-o", str(tmp_path / "b.mcap")])
     assert other.exit_code == 65 and "a playback run's log, not a teach run's" in other.stderr
     assert len([line for line in other.stderr.splitlines() if line.strip()]) == 1
+    cut = tmp_path / "cut.mcap"  # a teach log cut short (a crash, a full disk): replayed as far as it reads
+    cut.write_bytes(teach_log.read_bytes()[:teach_log.stat().st_size // 2])
+    part = runner.invoke(app, ["sim", "playback", "--from", str(cut), "-o", str(tmp_path / "f.mcap"), "--json"])
+    assert part.exit_code == 0, part.output
+    summary = json.loads(part.stdout)
+    assert summary["playback"]["recording_complete"] is False and 2.0 < summary["duration_s"] < 9.0
     missing = runner.invoke(app, ["sim", "playback", "--from", str(tmp_path / "nope.mcap"), "-o", str(tmp_path / "c.mcap")])
     assert missing.exit_code == 65 and "no such file" in missing.stderr
     wrong = runner.invoke(app, ["sim", "mrac", "--from", str(teach_log), "-o", str(tmp_path / "d.mcap")])

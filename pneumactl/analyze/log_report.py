@@ -249,8 +249,8 @@ def _playback(ch: Channels, log: RunLog) -> dict | None:
     rep = playback_report(ch.col(ref, "t_s"), ch.col(st, "x_m"), ch.col(ref, "x_d_m"), ch.col(est, "f_az_n"),
                           ch.col(ref, "f_push_taught_n"), ch.col(ref, "f_dz_n"), float(controller.get("z_weight_n", 0.0)))
     if rep:
-        rep.update(recording=controller.get("recording"), law=controller.get("law"),
-                   z_force=controller.get("z_force"))
+        rep.update(recording=controller.get("recording"), recording_complete=controller.get("recording_complete"),
+                   law=controller.get("law"), z_force=controller.get("z_force"))
     return rep
 
 

@@ -133,6 +133,9 @@ def print_playback(con, p: dict | None) -> None:
               + (f"{100 * ratio:.1f} % of the taught push's rms {p['z_force_taught_rms_n']:.3g} N "
                  f"beyond the slide's weight" if ratio is not None else "no taught force beyond the slide's weight"),
               markup=False)
+    if p.get("recording_complete") is False:
+        con.print("  (the recording was a damaged or unfinished log: what of it could be read was replayed)",
+                  markup=False)
     if p.get("z_force"):
         con.print(f"  Z replays the {p['z_force']} (law {p.get('law')}): its rms error against that set-point "
                   f"{p['z_setpoint_rms_error_n']:.3g} N", markup=False)
