@@ -101,6 +101,26 @@ def mrac_step(t, dt, meas, prm, force_prm, ref, state, lut_u, lut_a, terms, ref_
     return u_v
 
 
+def outer_loop_params(*, model_mass_kg: float, kp: float, kv: float, eta: float, gamma_viscous: float,
+                      gamma_coulomb_pos: float, gamma_coulomb_neg: float, gravity_force_n: float,
+                      fdot_filter_hz: float, velocity_threshold_m_s: float, rest_band_m: float) -> np.ndarray:
+    """The outer loop's parameter vector for `mrac_step` (rest_band_m = inf: the paper's law, no breakaway rule)."""
+    p = np.zeros(N_MRAC_PARAM)
+    p[M_MODEL], p[KP], p[KV], p[ETA] = model_mass_kg, kp, kv, eta
+    p[GAMMA_V], p[GAMMA_CPOS], p[GAMMA_CNEG] = gamma_viscous, gamma_coulomb_pos, gamma_coulomb_neg
+    p[GRAVITY_FORCE], p[W_FDOT] = gravity_force_n, 2.0 * math.pi * fdot_filter_hz
+    p[V_THRESHOLD], p[REST_BAND] = velocity_threshold_m_s, rest_band_m
+    return p
+
+
+def start_estimates(state: np.ndarray, settings: dict) -> None:
+    """The law's state at rest, its friction estimates at their initial values (settings' *_hat0)."""
+    state[:N_MRAC_STATE] = 0.0
+    state[F_V_HAT] = settings["f_v_hat0_n_s_m"]
+    state[F_CPOS_HAT] = settings["f_cpos_hat0_n"]
+    state[F_CNEG_HAT] = settings["f_cneg_hat0_n"]
+
+
 @njit(CONTROL_SIG, cache=True)
 def mrac_kernel(t, dt, meas, prm, state, terms, command):
     """`mrac_step` in the kernel contract: prm packs (outer loop, force loop, reference, lookup)."""
@@ -136,15 +156,12 @@ class MRAC:
                              rest_band_m=rest_band_m, reference_kind=reference_kind,
                              reference_offset_m=reference_offset_m, reference_amplitude_m=reference_amplitude_m,
                              reference_frequency_hz=reference_frequency_hz)
-        self.params = np.zeros(N_MRAC_PARAM)
-        self.params[M_MODEL], self.params[KP], self.params[KV], self.params[ETA] = model_mass_kg, kp, kv, eta
-        self.params[GAMMA_V], self.params[GAMMA_CPOS], self.params[GAMMA_CNEG] = (gamma_viscous, gamma_coulomb_pos,
-                                                                                  gamma_coulomb_neg)
-        # the force the actuator must add to hold M_gc against gravity along +x
-        self.params[GRAVITY_FORCE] = gravity_comp_mass_kg * rig.gravity_along_x_m_s2
-        self.params[W_FDOT] = 2.0 * math.pi * fdot_filter_hz
-        self.params[V_THRESHOLD] = velocity_threshold_m_s
-        self.params[REST_BAND] = rest_band_m  # inf: the paper's law, no breakaway rule
+        self.params = outer_loop_params(
+            model_mass_kg=model_mass_kg, kp=kp, kv=kv, eta=eta, gamma_viscous=gamma_viscous,
+            gamma_coulomb_pos=gamma_coulomb_pos, gamma_coulomb_neg=gamma_coulomb_neg,
+            # the force the actuator must add to hold M_gc against gravity along +x
+            gravity_force_n=gravity_comp_mass_kg * rig.gravity_along_x_m_s2, fdot_filter_hz=fdot_filter_hz,
+            velocity_threshold_m_s=velocity_threshold_m_s, rest_band_m=rest_band_m)
         self.force_params = force_loop_params(rig, kappa_m2, phi_n)
         self.reference = reference_params(reference_kind, reference_offset_m, reference_amplitude_m,
                                           reference_frequency_hz)
@@ -164,10 +181,7 @@ class MRAC:
 
     def reset(self) -> None:
         self.t_s = 0.0
-        self.state[:] = 0.0
-        self.state[F_V_HAT] = self.settings["f_v_hat0_n_s_m"]
-        self.state[F_CPOS_HAT] = self.settings["f_cpos_hat0_n"]
-        self.state[F_CNEG_HAT] = self.settings["f_cneg_hat0_n"]
+        start_estimates(self.state, self.settings)
         self.terms[:] = 0.0
 
     def step(self, meas: np.ndarray, dt_s: float) -> np.ndarray:

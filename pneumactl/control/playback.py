@@ -30,9 +30,7 @@ from .._jit import njit
 from ..errors import BadInputFile, UsageError
 from .base import CONTROL_SIG, KernelController, check_drives, pack, part
 from .measurement import MEAS_FIELDS, SECOND_AXIS_FIELDS
-from .mrac import MRAC_TERMS, N_MRAC_STATE, N_MRAC_PARAM, mrac_step
-from .mrac import (ETA, GAMMA_CNEG, GAMMA_CPOS, GAMMA_V, KP, KV, M_MODEL, REST_BAND, V_THRESHOLD, W_FDOT,
-                   F_CNEG_HAT, F_CPOS_HAT, F_V_HAT)
+from .mrac import MRAC_TERMS, N_MRAC_STATE, mrac_step, outer_loop_params, start_estimates
 from .references import evaluate, table_params
 from .smc_force import A_A, A_B, P_ATM, area_lookup, force_loop_params, smc_area
 from .teach import z_force_loop_params
@@ -77,8 +75,9 @@ def read_recording(path, rig_name: str) -> dict:
     log = read_log(path, columns=RECORDED)
     run = log.metadata.get(RUN_METADATA, {})
     if run.get("controller") != "teach":
-        what = f"a {run['controller']} run's log" if run.get("controller") else "not a pneumactl run log"
-        raise BadInputFile(f"{path}: {what}, not a teach run's (playback replays what teach recorded)")
+        what = f"a {run['controller']} run's log, not a teach run's" if run.get("controller") else \
+            "not a pneumactl run log"
+        raise BadInputFile(f"{path}: {what} (playback replays what teach recorded)")
     if run.get("rig") != rig_name:
         raise UsageError(f"{path} was taught on rig {run.get('rig')}, not {rig_name}: play it back on the rig it "
                          "was taught on")
@@ -137,10 +136,11 @@ class Playback(KernelController):
         x_ref = table_params(rec["t_s"], rec["x_m"], recording_cutoff_hz)
         push_ref = table_params(rec["t_s"], push, recording_cutoff_hz)
         z_ref = push_ref if with_hand else table_params(rec["t_s"], rec["f_dz_n"], recording_cutoff_hz)
-        mrac = np.zeros(N_MRAC_PARAM)
-        mrac[M_MODEL], mrac[KP], mrac[KV], mrac[ETA] = model_mass_kg, kp, kv, eta
-        mrac[GAMMA_V], mrac[GAMMA_CPOS], mrac[GAMMA_CNEG] = gamma_viscous, gamma_coulomb_pos, gamma_coulomb_neg
-        mrac[W_FDOT], mrac[V_THRESHOLD], mrac[REST_BAND] = 2.0 * math.pi * fdot_filter_hz, velocity_threshold_m_s, rest_band_m
+        mrac = outer_loop_params(model_mass_kg=model_mass_kg, kp=kp, kv=kv, eta=eta, gamma_viscous=gamma_viscous,
+                                 gamma_coulomb_pos=gamma_coulomb_pos, gamma_coulomb_neg=gamma_coulomb_neg,
+                                 gravity_force_n=0.0,  # X is horizontal
+                                 fdot_filter_hz=fdot_filter_hz, velocity_threshold_m_s=velocity_threshold_m_s,
+                                 rest_band_m=rest_band_m)
         base = len(MEAS_FIELDS)
         sp = np.zeros(N_PRM)
         sp[Z_M], sp[ZDOT] = base + SECOND_AXIS_FIELDS.index("z_m"), base + SECOND_AXIS_FIELDS.index("zdot_m_s")
@@ -178,9 +178,7 @@ class Playback(KernelController):
     def reset(self) -> None:
         super().reset()
         self._state[:] = 0.0
-        self._state[F_V_HAT] = self.settings["f_v_hat0_n_s_m"]
-        self._state[F_CPOS_HAT] = self.settings["f_cpos_hat0_n"]
-        self._state[F_CNEG_HAT] = self.settings["f_cneg_hat0_n"]
+        start_estimates(self._state, self.settings)
 
     def reference_at(self, t_s: float) -> float:
         """The taught x at t (where a simulated run starts the slide)."""
