@@ -82,13 +82,8 @@ def report_columns(reference_quantity: str | None, load_cell: bool = False) -> d
 
 
 def _chapter2(ch: Channels, log: RunLog) -> dict | None:
-    rep = chapter2_report(ch, payload_change_times(log), plant_truth(log))
-    if _controller(log).get("controller") == "playback":  # a taught path is neither steps nor periodic:
-        for key in ("steps", "tracking", "max_steady_state_error_upper_m", "max_steady_state_error_lower_m"):
-            rep.pop(key, None)  # its position error is the playback section's
-        rep["notes"] = [n for n in rep.get("notes", []) if not n.startswith(("steps", "tracking"))] or None
-        if rep["notes"] is None:
-            del rep["notes"]
+    rep = chapter2_report(ch, payload_change_times(log), plant_truth(log),
+                          position_shape=_controller(log).get("controller") != "playback")
     return rep or None
 
 

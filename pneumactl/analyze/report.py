@@ -57,13 +57,15 @@ MIN_SAMPLES = 3
 
 
 def chapter2_report(ch: Channels, payload_changes_s: list[float] | None = None,
-                    plant_truth: dict[str, float] | None = None) -> dict:
+                    plant_truth: dict[str, float] | None = None, position_shape: bool = True) -> dict:
     """``plant_truth``: the simulated plant's own friction values (estimate name -> value),
-    when the run was simulated, so each estimate is also reported against what it estimates."""
+    when the run was simulated, so each estimate is also reported against what it estimates.
+    ``position_shape=False``: no step or periodic-tracking report of x_d (a taught path is
+    neither; the playback report has its error)."""
     out: dict = {}
     notes: list[str] = []
     st, ref, est = schemas.STATE_TOPIC, schemas.REFERENCE_TOPIC, schemas.ESTIMATE_TOPIC
-    if ch.has(ref, "x_d_m") and ch.has(st, "x_m"):
+    if position_shape and ch.has(ref, "x_d_m") and ch.has(st, "x_m"):
         t, x_d, x = ch.col(ref, "t_s"), ch.col(ref, "x_d_m"), ch.col(st, "x_m")
         n = min(len(t), len(x))
         t, x_d, x = t[:n], x_d[:n], x[:n]
