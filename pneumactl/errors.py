@@ -9,6 +9,7 @@ EXIT_USAGE = 2
 EXIT_DATA_LOSS = 3
 EXIT_BAD_INPUT_FILE = 65
 EXIT_UNAVAILABLE = 69
+EXIT_IO_ERROR = 74  # sysexits' EX_IOERR: the disk filled (or refused a write) during the work
 
 
 class PneumactlError(Exception):
@@ -46,3 +47,20 @@ class RecipeError(BadInputFile):
         self.expected = expected
         where = f"{self.path}: {key}: " if key else f"{self.path}: "
         super().__init__(where + expected)
+
+
+class DiskFull(PneumactlError):
+    """The disk filled while a log was written: what reached the disk is kept (exit code 74)."""
+
+    exit_code = EXIT_IO_ERROR
+
+
+def disk_full(path, exc: OSError | None = None) -> DiskFull:
+    why = (exc.strerror if exc is not None and exc.strerror else "No space left on device")
+    return DiskFull(f"disk full: {path}: {why}")
+
+
+def is_disk_full(exc: BaseException) -> bool:
+    import errno
+
+    return isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT)

@@ -70,7 +70,11 @@ def test_nidaqmx_hwtsp_reads_pace_the_loop_and_the_watchdog_guards_the_valve(mon
     np.testing.assert_array_equal(cycles[0][1], [5.0, 2.0, 3.0, 4.0])
     assert board.writes("ao")[-1] == (7.5,)
     i.get_read_attribute_uint64.assert_not_called()  # no per-cycle property queries on time
-    assert i.control_watchdog_task.call_count == 4  # reset once per written cycle
+    from nidaqmx.constants import WDTTaskAction
+
+    actions = [e[1] for e in board.log if e[0] == "watchdog_control"]
+    # cleared of an earlier run's expiry once at open (it would lock the outputs), then reset once per cycle
+    assert actions == [WDTTaskAction.CLEAR_EXPIRATION.value] + [WDTTaskAction.RESET_TIMER.value] * 4
     drv.close()
     assert board.writes("ao")[-1] == (5.0,)
     assert {e[1] for e in board.log if e[0] == "clear"} >= {"pneumactl-ai", "pneumactl-ao"}
@@ -97,13 +101,29 @@ def test_nidaqmx_late_read_is_a_late_cycle_with_the_missed_clocks_counted(monkey
     drv.close()
 
 
-def test_nidaqmx_late_twice_in_a_row_gives_no_sample(monkeypatch):
+def test_nidaqmx_late_twice_in_a_row_holds_the_last_sample_and_is_late(monkeypatch):
+    """Two late reads in a row leave the cycle without a new sample: it is a late cycle (the
+    late-streak interlock judges it), not a sensor dropout, so the last good sample is held."""
     board = NiBoard(late={1: ("error", 209800, 0), 2: ("error", 209800, 0)})
     board.install(monkeypatch)
     drv = make_driver("nidaqmx", load_rig("festo-slt20"))
     drv.open()
     cycles = _cycles(drv, 2, [6.0])
-    assert cycles[1][0].late and np.isnan(cycles[1][1]).all()  # the dropout interlock trips on it
+    assert cycles[1][0].late
+    np.testing.assert_array_equal(cycles[1][1], cycles[0][1])
+    drv.close()
+
+
+def test_nidaqmx_only_the_late_warnings_daqmx_has_count_as_late(monkeypatch):
+    """+209800 and +209802 are DAQmx's late warnings; 209803 exists only as an error (-209803),
+    so a warning with that number is some other warning, passed on, not a late cycle."""
+    board = NiBoard(late={1: ("warning", 209803, 0)})
+    board.install(monkeypatch)
+    drv = make_driver("nidaqmx", load_rig("festo-slt20"))
+    drv.open()
+    with pytest.warns(Warning):
+        cycles = _cycles(drv, 3, [6.0])
+    assert not any(c.late for c, _ in cycles)
     drv.close()
 
 
@@ -370,3 +390,45 @@ def test_a_channel_not_named_as_its_driver_names_it_is_exit_65(tmp_path, old, ne
     with pytest.raises(RecipeError) as info:
         _rig_with(tmp_path, "festo-slt16", [(old, new)])
     assert info.value.key == key and info.value.exit_code == 65
+
+
+def test_nidaqmx_watchdog_states_refused_for_a_port_are_reported_not_fatal(monkeypatch):
+    """bimba-hopper's LOW/HIGH/LOW/HIGH safe lines share one port, which some devices refuse as
+    watchdog expiration states (-200665): the run opens, and says the lines are unguarded."""
+    board = NiBoard(do_states_refused=True)
+    board.install(monkeypatch)
+    drv = make_driver("nidaqmx", load_rig("bimba-hopper"))
+    drv.open()
+    assert drv.watchdog.startswith("none: Dev1 refused the expiration states of its digital lines (-200665")
+    assert board.writes("do")[0] == (False, True, False, True)  # safe all the same
+    drv.close()
+
+
+def test_rigs_check_on_a_device_that_refuses_the_sample_clock_is_one_line_exit_69(monkeypatch, runner, app):
+    board = NiBoard(clock_refused=True)
+    board.install(monkeypatch)
+    result = runner.invoke(app, ["rigs", "check", "festo-slt20", "--driver", "nidaqmx"])
+    assert result.exit_code == 69, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "refuses hardware-timed single-point sampling at 1000 Hz" in lines[0]
+    assert board.outputs["Dev1/ao0"] == 5.0  # closed cleanly, valve safe
+
+
+def test_uldaq_errors_reach_the_adapter_as_ulexception(monkeypatch):
+    """The stand-in's error messages take uldaq's c_uint code (ul_exception.py), so a refused call
+    is the package's own ULException, which the adapter turns into a one-line fault."""
+    from pneumactl.hw.base import DeviceLost
+
+    lib = UlLibrary(unplug_at=2)
+    ul = import_uldaq_with(lib, monkeypatch)
+    drv = make_driver("recipe", load_rig("festo-slt16")).o  # the PCIM-DDA06/16 alone
+    drv.open()
+    drv.start(1e-3)
+    drv.write([6.0])
+    with pytest.raises(DeviceLost, match="Device not connected or connection lost") as info:
+        drv.write([6.0])
+    assert info.value.exit_code == 69
+    outcome = drv.safe()
+    assert not outcome.ok and "write refused by board0" in outcome.refused[0] and outcome.device_lost
+    assert issubclass(ul.ULException, Exception)
+    drv.close()

@@ -28,18 +28,46 @@ import numpy as np
 NUM_CHANS_IN, TOTAL_ACQUIRED, NUM_CHANS_OUT, DO_BOOLEANS = 0x217B, 0x192A, 0x217E, 0x217F
 
 
+DEV_CANNOT_BE_ACCESSED = -201003  # DAQmx: the device was unplugged or powered off
+RESOURCE_RESERVED = -50103  # DAQmx: the specified resource is reserved (the outputs refused)
+WRITE_FAILED_WATCHDOG_EXPIRED = -200678
+SAMPLES_NOT_YET_AVAILABLE = -200284  # a read that timed out
+INVALID_ATTRIBUTE_VALUE = -200077  # a property value the device does not support
+
+
 class NiBoard:
     """A DAQmx device behind the interpreter.  ``late`` maps a read number (0-based) to
     what DAQmx does when the loop was late for it: ("error", code, clocks_missed) raises
-    as the library interpreter does, ("warning", code, clocks_missed) warns and reads."""
+    as the library interpreter does, ("warning", code, clocks_missed) warns and reads.
+    ``volts``: a list, or a function of the read number.
 
-    def __init__(self, volts=None, late=None, watchdog=True, present=True):
+    Faults, from a read number on: ``unplug_at`` (every native call fails with -201003),
+    ``refuse_writes_at`` (every output write fails), ``expire_at`` (the watchdog has expired:
+    the outputs are at their expiration states and writes fail with -200678), ``block_at``
+    (that read waits out its timeout and fails, as a read of a stalled clock does);
+    ``clock_refused``: hardware-timed single point is refused.  The watchdog also expires by
+    itself when it is running and not reset for its timeout.  ``outputs`` holds the value each
+    physical channel last received (by a write or an expiry)."""
+
+    def __init__(self, volts=None, late=None, watchdog=True, present=True, unplug_at=None, refuse_writes_at=None,
+                 expire_at=None, block_at=None, clock_refused=False, do_states_refused=False):
         from nidaqmx._base_interpreter import BaseInterpreter
 
         self.interp = mock.create_autospec(BaseInterpreter, instance=True)
         self.volts = volts
         self.late = dict(late or {})
         self.watchdog_supported, self.present = watchdog, present
+        self.unplug_at, self.refuse_writes_at, self.expire_at = unplug_at, refuse_writes_at, expire_at
+        self.block_at, self.clock_refused, self.do_states_refused = block_at, clock_refused, do_states_refused
+        self.unplugged = False
+        self.outputs: dict[str, float] = {}  # physical channel -> the value it holds now
+        self.expiration: dict[str, float] = {}  # physical channel -> its watchdog expiration state
+        self.watchdog_handle = None
+        self.watchdog_running = False
+        self.watchdog_expired = False
+        self.last_reset = None  # time.monotonic() of the last reset (or start) of the watchdog
+        self.read_timeouts: list[float] = []
+        self.watchdog_cleared_after = None  # seconds from the watchdog's last reset to its task's clear
         self.tasks: dict[int, dict] = {}
         self.next_handle = 100
         self.reads = 0
@@ -59,7 +87,7 @@ class NiBoard:
         i.write_digital_lines.side_effect = self._write("do")
         i.cfg_samp_clk_timing.side_effect = lambda h, rate, source, edge, mode, n: self.tasks[h].update(rate=rate, mode=mode)
         i.start_task.side_effect = lambda h: self.log.append(("start", self.tasks[h]["name"], None))
-        i.clear_task.side_effect = lambda h: self.log.append(("clear", self.tasks[h]["name"], None))
+        i.clear_task.side_effect = self._clear
         i.create_watchdog_timer_task_ex.side_effect = self._watchdog
         i.cfg_watchdog_ao_expir_states.side_effect = (
             lambda h, names, states, types: self.log.append(("watchdog_ao", names, tuple(states))))
@@ -67,6 +95,84 @@ class NiBoard:
             lambda h, names, states: self.log.append(("watchdog_do", names, tuple(states))))
         i.control_watchdog_task.side_effect = lambda h, action: self.log.append(("watchdog_control", action, None))
         i.get_error_string.side_effect = lambda code: f"DAQmx status {code}"
+        i.get_watchdog_attribute_bool.side_effect = lambda h, lines, attr: self._expired_now()
+        for name in ("create_task", "create_ai_voltage_chan", "create_ao_voltage_chan", "create_do_chan",
+                     "get_read_attribute_uint32", "get_read_attribute_uint64", "get_write_attribute_uint32",
+                     "read_analog_f64", "write_analog_f64", "write_digital_lines", "cfg_samp_clk_timing", "start_task",
+                     "create_watchdog_timer_task_ex", "cfg_watchdog_ao_expir_states",
+                     "cfg_watchdog_do_expir_states", "control_watchdog_task", "get_watchdog_attribute_bool"):
+            getattr(i, name).side_effect = self._unless_unplugged(getattr(i, name).side_effect)
+        i.cfg_samp_clk_timing.side_effect = self._unless_unplugged(self._clock)
+        i.control_watchdog_task.side_effect = self._unless_unplugged(self._control_watchdog)
+        i.cfg_watchdog_do_expir_states.side_effect = self._unless_unplugged(self._do_expir)
+        i.cfg_watchdog_ao_expir_states.side_effect = self._unless_unplugged(self._ao_expir)
+        i.start_task.side_effect = self._unless_unplugged(self._start)
+
+    def _unless_unplugged(self, f):
+        def call(*a, **k):
+            if self.unplugged:
+                from nidaqmx.errors import DaqError
+
+                self.log.append(("refused_unplugged", None, None))
+                raise DaqError("Device cannot be accessed.", DEV_CANNOT_BE_ACCESSED)
+            return f(*a, **k)
+        return call
+
+    def _clock(self, h, rate, source, edge, mode, n):
+        from nidaqmx.errors import DaqError
+
+        if self.clock_refused:
+            raise DaqError("Requested value is not a supported value for this property.", INVALID_ATTRIBUTE_VALUE)
+        self.tasks[h].update(rate=rate, mode=mode)
+
+    def _start(self, h):
+        import time
+
+        self.log.append(("start", self.tasks[h]["name"], None))
+        if h == self.watchdog_handle:
+            self.watchdog_running, self.last_reset = True, time.monotonic()
+
+    def _ao_expir(self, h, names, states, types):
+        self.log.append(("watchdog_ao", names, tuple(states)))
+        self.expiration.update(zip(_flat_lines(names), states))
+
+    def _do_expir(self, h, names, states):
+        from nidaqmx.errors import DaqError
+
+        if self.do_states_refused:  # some devices want one state for every line of a port
+            raise DaqError("Watchdog expiration state not equal for lines in a port.", -200665)
+        self.log.append(("watchdog_do", names, tuple(states)))
+        low_high = {10214: 0.0, 10192: 1.0}  # nidaqmx.constants.Level
+        self.expiration.update(zip(_flat_lines(names), (low_high[int(v)] for v in states)))
+
+    def _control_watchdog(self, h, action):
+        import time
+
+        from nidaqmx.errors import DaqError
+
+        self.log.append(("watchdog_control", action, None))
+        if action == 0:  # reset the timer
+            if self._expired_now():
+                raise DaqError("Watchdog timer expired: cannot reset it.", -200644)
+            self.last_reset = time.monotonic()
+        elif action == 1:  # clear the expiration
+            self.watchdog_expired = False
+
+    def _expired_now(self) -> bool:
+        """The watchdog expires when it runs and nobody reset it for its timeout: the outputs
+        then take their expiration states."""
+        import time
+
+        t = self.tasks.get(self.watchdog_handle, {})
+        if (self.watchdog_running and not self.watchdog_expired and self.last_reset is not None
+                and time.monotonic() - self.last_reset > t.get("timeout", float("inf"))):
+            self._expire()
+        return self.watchdog_expired
+
+    def _expire(self) -> None:
+        self.watchdog_expired = True
+        self.outputs.update(self.expiration)
+        self.log.append(("expired", None, None))
 
     def install(self, monkeypatch) -> None:
         import nidaqmx.utils
@@ -80,6 +186,20 @@ class NiBoard:
             monkeypatch.setattr(nidaqmx.utils, "_select_interpreter", absent)
         else:
             monkeypatch.setattr(nidaqmx.utils, "_select_interpreter", lambda *a, **k: self.interp)
+
+    def _clear(self, h):
+        import time
+
+        from nidaqmx.errors import DaqError
+
+        if h == self.watchdog_handle:
+            self._expired_now()  # what the timer did before it was cleared (or its clear was attempted)
+            self.watchdog_cleared_after = time.monotonic() - self.last_reset if self.last_reset else None
+        if self.unplugged:
+            raise DaqError("Device cannot be accessed.", DEV_CANNOT_BE_ACCESSED)
+        self.log.append(("clear", self.tasks[h]["name"], None))
+        if h == self.watchdog_handle:
+            self.watchdog_running = False
 
     def _create_task(self, name):
         h = self.next_handle
@@ -116,10 +236,26 @@ class NiBoard:
         from nidaqmx.errors import DaqReadError, DaqWarning
 
         assert n == 1 and array.dtype == np.float64
+        k = self.reads
+        self.read_timeouts.append(timeout)
+        if self.unplug_at is not None and k >= self.unplug_at:
+            self.unplugged = True
+            raise DaqReadError("Device cannot be accessed.", DEV_CANNOT_BE_ACCESSED, 0)
+        if self.expire_at is not None and k >= self.expire_at and not self.watchdog_expired:
+            self._expire()
+        if self.block_at is not None and k == self.block_at:
+            import time
+
+            time.sleep(timeout)  # the clock stalled: the read waits its whole timeout
+            raise DaqReadError("Some or all of the samples requested have not yet been acquired.",
+                               SAMPLES_NOT_YET_AVAILABLE, 0)
         event = self.late.get(self.reads)
         self.reads += 1
         self.acquired += 1 + (event[2] if event else 0)
-        array[:] = self.volts if self.volts is not None else np.linspace(1.0, 2.0, array.size)
+        if callable(self.volts):
+            array[:] = self.volts(k)
+        else:
+            array[:] = self.volts if self.volts is not None else np.linspace(1.0, 2.0, array.size)
         if event and event[0] == "error":
             raise DaqReadError("Attempted to read a sample beyond the final sample acquired.", -event[1], 0)
         if event and event[0] == "warning":
@@ -128,8 +264,17 @@ class NiBoard:
 
     def _write(self, kind):
         def write(h, n, auto_start, timeout, layout, array):
+            from nidaqmx.errors import DaqWriteError
+
             assert n == 1
+            if self._expired_now():
+                raise DaqWriteError("Write failed because the watchdog timer expired.", WRITE_FAILED_WATCHDOG_EXPIRED, 0)
+            if self.refuse_writes_at is not None and self.reads >= self.refuse_writes_at:
+                self.log.append(("refused_write", self.tasks[h]["name"], None))
+                raise DaqWriteError("The specified resource is reserved.", RESOURCE_RESERVED, 0)
             self.log.append((f"write_{kind}", self.tasks[h]["name"], tuple(array.tolist())))
+            lines = self.tasks[h]["ao"] if kind == "ao" else [lines for lines, _ in self.tasks[h]["do"]]
+            self.outputs.update(zip(lines, (float(v) for v in array.tolist())))
             return 1
         return write
 
@@ -143,24 +288,60 @@ class NiBoard:
         self.next_handle += 1
         self.tasks[h] = {"name": f"watchdog-{device}", "timeout": timeout, "ai": [], "ao": [], "do": []}
         self.log.append(("watchdog", device, timeout))
+        self.watchdog_handle = h
         return h, True
 
     def writes(self, kind):
         return [e[2] for e in self.log if e[0] == f"write_{kind}"]
 
 
+def _flat_lines(names: str) -> list[str]:
+    """nidaqmx flattens channel lists ("Dev1/port0/line0:3"); one name per physical channel."""
+    out = []
+    for part in names.split(","):
+        part = part.strip()
+        head, _, last = part.rpartition("/")
+        if ":" in last:
+            prefix = last.rstrip("0123456789:")
+            lo, hi = last[len(prefix):].split(":")
+            out += [f"{head}/{prefix}{k}" for k in range(int(lo), int(hi) + 1)]
+        else:
+            out.append(part)
+    return out
+
+
 # --- LabJack LJM --------------------------------------------------------------------
+
+
+LJME_RECONNECT_FAILED = 1239  # the device went away and LJM could not reach it again
+LJME_MBE6_SLAVE_DEVICE_BUSY = 1206  # the device refused the write
 
 
 class LjmLibrary:
     """The LJM C functions the `labjack.ljm` wrapper calls for pneumactl, with LJM's
-    conventions: an int error code returned, results through pointers."""
+    conventions: an int error code returned, results through pointers.
 
-    def __init__(self, devices=1, skip_at=None, volts=None):
+    ``volts``: a list, or a function of the read number.  Faults, counted in eReadNames calls
+    (one a control cycle): ``unplug_at`` (from then on every call returns RECONNECT_FAILED),
+    ``refuse_writes_at`` (eWriteNames / eWriteName return SLAVE_DEVICE_BUSY); ``interval_refused``
+    (StartInterval fails).  ``outputs`` holds the value each register last received."""
+
+    def __init__(self, devices=1, skip_at=None, volts=None, unplug_at=None, refuse_writes_at=None,
+                 interval_refused=False):
         self.devices, self.skip_at, self.volts = devices, dict(skip_at or {}), volts
         self.calls: list[tuple] = []
         self.waits = 0
+        self.reads = 0
         self.open_handles = set()
+        self.unplug_at, self.refuse_writes_at, self.interval_refused = unplug_at, refuse_writes_at, interval_refused
+        self.unplugged = False
+        self.outputs: dict[str, float] = {}
+
+    def __getattribute__(self, name):
+        if name.startswith("LJM_") and name != "LJM_ErrorToString" and object.__getattribute__(self, "unplugged"):
+            calls = object.__getattribute__(self, "calls")
+            return lambda *a: calls.append(("refused_unplugged", name)) or LJME_RECONNECT_FAILED
+        return object.__getattribute__(self, name)
 
     def install(self, monkeypatch) -> None:
         import labjack.ljm.ljm as ljm_mod
@@ -189,19 +370,42 @@ class LjmLibrary:
 
     def LJM_eReadNames(self, handle, n, c_names, values_ref, err_ref):
         names = self._names(c_names, n.value)
+        k = self.reads
+        self.reads += 1
+        if self.unplug_at is not None and k >= self.unplug_at:
+            self.unplugged = True
+            return LJME_RECONNECT_FAILED
         self.calls.append(("eReadNames", names))
         vals = ctypes.cast(values_ref, ctypes.POINTER(ctypes.c_double * n.value)).contents
+        volts = self.volts(k) if callable(self.volts) else self.volts
         for i in range(n.value):
-            vals[i] = self.volts[i] if self.volts is not None else 1.0 + i
+            vals[i] = volts[i] if volts is not None else 1.0 + i
         return 0
+
+    def _refusing(self) -> bool:
+        return self.refuse_writes_at is not None and self.reads >= self.refuse_writes_at
 
     def LJM_eWriteNames(self, handle, n, names_ref, values_ref, err_ref):
         names = ctypes.cast(names_ref, ctypes.POINTER(ctypes.c_char_p * n.value)).contents
         vals = ctypes.cast(values_ref, ctypes.POINTER(ctypes.c_double * n.value)).contents
+        if self._refusing():
+            self.calls.append(("refused_write", [names[i].decode() for i in range(n.value)]))
+            return LJME_MBE6_SLAVE_DEVICE_BUSY
         self.calls.append(("eWriteNames", [names[i].decode() for i in range(n.value)], list(vals)))
+        self.outputs.update(zip([names[i].decode() for i in range(n.value)], list(vals)))
+        return 0
+
+    def LJM_eWriteName(self, handle, name, value):
+        if self._refusing():
+            self.calls.append(("refused_write", [name.decode()]))
+            return LJME_MBE6_SLAVE_DEVICE_BUSY
+        self.calls.append(("eWriteName", name.decode(), value.value))
+        self.outputs[name.decode()] = value.value
         return 0
 
     def LJM_StartInterval(self, interval_handle, microseconds):
+        if self.interval_refused:
+            return 1221  # LJME_UNKNOWN_ERROR
         self.calls.append(("StartInterval", interval_handle.value, microseconds.value))
         return 0
 
@@ -233,19 +437,33 @@ AO_NUM_CHANS, AO_NUM_RANGES, AO_RANGE = 2, 5, 6  # AoInfoItem
 
 
 class UlLibrary:
-    """libuldaq's C API for what pneumactl calls, with a board's subsystems and ranges."""
+    """libuldaq's C API for what pneumactl calls, with a board's subsystems and ranges.
+
+    ``volts``: one value, or a function of (input channel, AIn call number).  Faults, counted
+    in analog output writes (one a control cycle): ``unplug_at`` (from then on every function
+    returns DEV_NOT_CONNECTED), ``refuse_writes_at`` (ulAOut / ulDBitOut return INTERNAL);
+    counted in AIn calls: ``block_at`` {call: seconds} (that read takes so long).  ``outputs``
+    holds the value each analog output channel last received."""
 
     ERR_BAD_RANGE = 13  # ULError.BAD_RANGE
+    ERR_DEV_NOT_CONNECTED = 7  # ULError.DEV_NOT_CONNECTED: "Device not connected or connection lost"
+    ERR_INTERNAL = 35  # ULError.INTERNAL
 
     def __init__(self, devices=1, has_ai=True, has_ao=True, ai_chans=8, ai_ranges=(RANGE_BIP10, RANGE_BIP5),
                  ao_chans=6, ao_ranges=(RANGE_UNI10, RANGE_BIP10), volts=4.0, has_dio=True,
-                 dio_ports=((FIRSTPORTA, PORT_IO, 8), (FIRSTPORTB, PORT_BITIO, 8))):
+                 dio_ports=((FIRSTPORTA, PORT_IO, 8), (FIRSTPORTB, PORT_BITIO, 8)), unplug_at=None,
+                 refuse_writes_at=None, block_at=None):
         self.devices, self.has_ai, self.has_ao, self.has_dio = devices, has_ai, has_ao, has_dio
         self.dio_ports = dio_ports  # (DigitalPortType, DigitalPortIoType, bits) per port index
         self.ai_chans, self.ai_ranges, self.ao_chans, self.ao_ranges = ai_chans, ai_ranges, ao_chans, ao_ranges
         self.volts = volts
         self.calls: list[tuple] = []
         self.connected = False
+        self.unplug_at, self.refuse_writes_at, self.block_at = unplug_at, refuse_writes_at, dict(block_at or {})
+        self.unplugged = False
+        self.aouts = 0  # ulAOut calls accepted or refused
+        self.ains = 0
+        self.outputs: dict[int, float] = {}
 
     def __getattr__(self, name):
         # uldaq sets argtypes/restype on every function at import; any other access is a bug
@@ -259,6 +477,9 @@ class UlLibrary:
         impl = getattr(type(self), "_" + name, None)
         if impl is None:
             raise AssertionError(f"libuldaq function {name} called, which the stand-in does not serve")
+        if self.unplugged and name != "ulGetErrMsg":
+            self.calls.append(("refused_unplugged", name))
+            return self.ERR_DEV_NOT_CONNECTED
         return impl(self, *args)
 
     def _ulGetDaqDeviceInventory(self, interface, descriptors, n_ref):
@@ -321,14 +542,31 @@ class UlLibrary:
     def _ulAIn(self, handle, channel, mode, rng, flags, data_ref):
         if int(rng) not in self.ai_ranges:
             return self.ERR_BAD_RANGE
+        k = self.ains
+        self.ains += 1
+        if k in self.block_at:
+            import time
+
+            time.sleep(self.block_at[k])
         self.calls.append(("AIn", int(channel), int(rng)))
-        ctypes.cast(data_ref, ctypes.POINTER(ctypes.c_double)).contents.value = self.volts
+        v = self.volts(int(channel), k) if callable(self.volts) else self.volts
+        ctypes.cast(data_ref, ctypes.POINTER(ctypes.c_double)).contents.value = v
         return 0
 
     def _ulAOut(self, handle, channel, rng, flags, data):
         if int(rng) not in self.ao_ranges:
             return self.ERR_BAD_RANGE
+        k = self.aouts
+        self.aouts += 1
+        if self.unplug_at is not None and k >= self.unplug_at:
+            self.unplugged = True
+            self.calls.append(("refused_unplugged", "ulAOut"))
+            return self.ERR_DEV_NOT_CONNECTED
+        if self.refuse_writes_at is not None and k >= self.refuse_writes_at:
+            self.calls.append(("refused_write", int(channel)))
+            return self.ERR_INTERNAL
         self.calls.append(("AOut", int(channel), int(rng), float(data)))
+        self.outputs[int(channel)] = float(data)
         return 0
 
     def _ulDIOGetInfo(self, handle, item, index, ref):
@@ -350,11 +588,16 @@ class UlLibrary:
         return 0
 
     def _ulDBitOut(self, handle, port_type, bit, data):
+        if self.refuse_writes_at is not None and self.aouts >= self.refuse_writes_at:
+            return self.ERR_INTERNAL
         self.calls.append(("DBitOut", int(port_type), int(bit), int(data)))
         return 0
 
     def _ulGetErrMsg(self, code, buffer):
-        buffer.value = f"UL error {int(code)}".encode()
+        # uldaq's ULException passes the code as a c_uint (ul_exception.py): read its value
+        value = code.value if isinstance(code, ctypes._SimpleCData) else int(code)
+        buffer.value = {7: b"Device not connected or connection lost", 35: b"Internal error"}.get(
+            value, f"UL error {value}".encode())
         return 0
 
     def writes(self):

@@ -33,6 +33,7 @@ from ..hw.sim import SimDriver, SimFault
 from ..rig.recipe import load_rig
 from ..hw.pacing import SleepSpinPacer
 from ..run.loop import StopRequest, realtime_priority, run_live
+from ..run.loop_stats import LoopStats
 from ..sim.scenario import load_scenario
 
 
@@ -66,11 +67,20 @@ def bare_pacer(seconds: float, dt=1e-3) -> np.ndarray:
     return np.array(rows)
 
 
-def summarise(timing: np.ndarray, dt=1e-3) -> dict:
-    err = np.abs(timing[1:, 1] - dt) * 1e6
-    late = int(timing[:, 4].sum() + timing[:, 5].sum())  # as the interlocks count: late flags + missed periods
-    return {"p50": np.percentile(err, 50), "p99": np.percentile(err, 99), "p999": np.percentile(err, 99.9),
-            "max": err.max(), "late": late, "n": len(timing), "compute_p99": np.percentile(timing[:, 3], 99) * 1e6}
+def summarise(stats: LoopStats) -> dict:
+    """In microseconds, from the same streaming statistics a live run keeps (histogram percentiles,
+    within 1.2 %)."""
+    late = stats.late + stats.missed  # as the interlocks count: late flags + missed periods
+    return {"p50": stats.period_error_s(50) * 1e6, "p99": stats.period_error_s(99) * 1e6,
+            "p999": stats.period_error_s(99.9) * 1e6, "max": stats.err_max_s * 1e6, "late": late, "n": stats.n,
+            "compute_p99": stats.compute_s(99) * 1e6}
+
+
+def pooled(parts: list[LoopStats], dt=1e-3) -> LoopStats:
+    total = LoopStats(dt)
+    for p in parts:
+        total = total.merge(p)
+    return total
 
 
 def line(label: str, s: dict, compute=True) -> str:
@@ -83,14 +93,16 @@ def alternate(seconds: float, rounds: int, d: Path, tag: str) -> tuple[dict, dic
     """`rounds` pairs of (bare pacer, full loop), seconds/rounds each; the rows of each pooled."""
     floor, loop, stops = [], [], []
     for i in range(rounds):
-        floor.append(bare_pacer(seconds / rounds))
+        bare = LoopStats(1e-3)
+        bare.add(bare_pacer(seconds / rounds))
+        floor.append(bare)
         out, _ = one_run(seconds / rounds, d, name=f"{tag}{i}.mcap")
-        loop.append(out.timing)
+        loop.append(out.loop)
         if out.exit_status != "success":  # e.g. the recipe's 25-consecutive-late-cycles interlock
             stops.append(f"round {i + 1} stopped at {out.samples} cycles: {out.reason}")
-    loop_stats = summarise(np.vstack(loop))
+    loop_stats = summarise(pooled(loop))
     loop_stats["stops"] = stops
-    return summarise(np.vstack(floor)), loop_stats
+    return summarise(pooled(floor)), loop_stats
 
 
 def _spinner() -> subprocess.Popen:

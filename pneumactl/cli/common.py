@@ -49,6 +49,26 @@ def quiet_end_of_pipe() -> typer.Exit:
     return typer.Exit(0)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the command is, so it unwinds as from Ctrl-C (exit 143)."""
+
+
+def terminate_as_interrupt() -> None:
+    """For a long command with helpers of its own (a process pool): SIGTERM ends it as Ctrl-C
+    does, through its cleanup, instead of killing it and leaving the helpers behind. SIGINT is
+    set explicitly too: a command started in the background (`cmd &`) inherits it ignored."""
+    import signal
+
+    def handler(signum, _frame):
+        raise Terminated()
+
+    try:
+        signal.signal(signal.SIGTERM, handler)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    except ValueError:  # not the main thread (a test runner's): leave the signals as they are
+        pass
+
+
 def handle_errors(command: Callable) -> Callable:
     """Turn domain errors into one line on stderr and their exit code — never a traceback."""
 
@@ -62,6 +82,8 @@ def handle_errors(command: Callable) -> Callable:
             raise quiet_end_of_pipe() from None
         except PneumactlError as exc:
             raise fail(str(exc), exc.exit_code) from None
+        except Terminated:
+            raise fail("terminated (SIGTERM)", 143) from None
         except KeyboardInterrupt:
             raise fail("interrupted", 130) from None
         except Exception as exc:  # a bug: still one line, the traceback on request

@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from ..errors import UsageError
+from ..errors import PneumactlError, UsageError
 from .common import styled, console, handle_errors, print_json
 from .report_view import print_chapter2, print_sections
 from .sim import DEFAULT_SCENARIO, FROM_HELP, recording_overrides
@@ -67,12 +67,16 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
         raise
     finally:
         restore_signal_handlers(previous)
-    report = analyze(read_log(path, columns=NEEDED_COLUMNS))
-    t = outcome.timing
+    try:
+        report = analyze(read_log(path, columns=NEEDED_COLUMNS))
+    except PneumactlError as exc:  # a log cut short by a full disk or a dead writer: the run's end says why
+        report = {"unreadable": str(exc)}
+    loop = outcome.loop.summary() if outcome.loop is not None else {}
     summary = {"log": str(path), "controller": controller, "rig": r.name, "driver": drv.name, "scenario": sc.name,
                "exit_status": outcome.exit_status, "reason": outcome.reason, "samples": outcome.samples,
                "late_cycles": outcome.late_cycles, "trip_latency_s": outcome.trip_latency_s,
-               "loop": _loop_stats(t, 1.0 / r.control_rate_hz), "report": report}
+               "outputs_safe": outcome.outputs.ok if outcome.outputs is not None else None,
+               "loop": loop, "report": report}
     if as_json:
         print_json(summary)
     else:
@@ -84,21 +88,18 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
             con.print(f"loop period error p50 {lp['period_error_p50_s'] * 1e6:.0f} us, p99 {lp['period_error_p99_s'] * 1e6:.0f} us, "
                       f"max {lp['period_error_max_s'] * 1e6:.0f} us; late {lp['late_fraction'] * 100:.2f} %")
         con.print(f"log: {path}")
+        if "unreadable" in report:
+            con.print(f"report: the log cannot be read back ({report['unreadable']})")
         print_chapter2(con, report.get("chapter2", {}))
         print_sections(con, report)
     if outcome.exit_code:
         if outcome.exit_status == "fail":
-            typer.echo(f"pneumactl: error: {outcome.reason}; outputs were put safe", err=True)
+            safe = outcome.outputs is None or outcome.outputs.ok
+            tail = "outputs were put safe" if safe else "outputs NOT confirmed safe: see the log's last events"
+            typer.echo(f"pneumactl: error: {_escape_newlines(outcome.reason)}; {tail}", err=True)
         raise typer.Exit(outcome.exit_code)
 
 
-def _loop_stats(timing, dt: float) -> dict:
-    import numpy as np
-
-    if len(timing) < 3:
-        return {}
-    err = np.abs(timing[1:, 1] - dt)
-    return {"period_error_p50_s": float(np.percentile(err, 50)), "period_error_p99_s": float(np.percentile(err, 99)),
-            "period_error_p999_s": float(np.percentile(err, 99.9)), "period_error_max_s": float(err.max()),
-            "late_fraction": float(np.mean(timing[:, 4] > 0)), "missed_cycles": int(timing[:, 5].sum()),
-            "last_cycle_t_s": float(timing[-1, 0]), "compute_p99_s": float(np.percentile(timing[:, 3], 99))}
+def _escape_newlines(text: str) -> str:
+    """The error is one line, whatever a vendor's message held."""
+    return " ".join(text.split("\n"))

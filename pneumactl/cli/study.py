@@ -9,8 +9,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from ..errors import UsageError
-from .common import ProgressBar, console, fmt, print_json, styled, table, writable_file
+from ..errors import EXIT_UNAVAILABLE, PneumactlError, UsageError
+from .common import ProgressBar, console, fmt, print_json, styled, table, terminate_as_interrupt, writable_file
 
 SCHEDULER = Annotated[Optional[str], typer.Option(
     "--scheduler", metavar="tcp://HOST:PORT",
@@ -99,7 +99,7 @@ def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force
          as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False):
     """Search gains (any scenario or rig value) that minimise an objective under requirements,
     by differential evolution over simulated runs (scipy.optimize)."""
-    from ..study.execute import make_executor
+    from ..study.execute import StudyLost, make_executor
     from ..study.spec import Objective, Param, Requirement
     from ..study.tune import run_tune, write_tuned_scenario
 
@@ -116,6 +116,7 @@ def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force
     job, sc = _job(controller, scenario, rig, set_ or [], [p.key for p in params], max_saturation)
     _check_baseline(job)
     start = _starting_point(sc, params)
+    terminate_as_interrupt()
     executor = make_executor(scheduler, workers, batch)
     # scipy rounds a Sobol initial population up to a power of two
     total = 2 ** math.ceil(math.log2(population * len(params))) * (generations + 1)
@@ -124,6 +125,8 @@ def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force
     try:
         result = run_tune(job, params, obj, reqs, executor, start, generations, population, seed,
                           progress=lambda done, best: bar.update(done, f"best {best:.4g}"))
+    except StudyLost as exc:  # the search cannot go on without its evaluations
+        raise PneumactlError(str(exc), EXIT_UNAVAILABLE) from None
     finally:
         bar.stop()
         executor.close()
@@ -243,6 +246,7 @@ def sweep(controller: Annotated[str, typer.Argument(help="Controller: mrac, forc
             writable_file(out, option)
     job, sc = _job(controller, scenario, rig, set_ or [], [v.key for v in varies], max_saturation)
     _check_baseline(job)
+    terminate_as_interrupt()
     executor = make_executor(scheduler, workers, batch)
     t0 = time.perf_counter()
     bar = None
@@ -265,6 +269,10 @@ def sweep(controller: Annotated[str, typer.Argument(help="Controller: mrac, forc
     written = {}
     if export is not None:
         written["export"] = str(_export(result.table, export, result.spec))
+    if result.lost is not None:  # what was done is kept; the one line says what was lost
+        raise PneumactlError(f"{result.lost}" + (f"; the {len(result.table)} samples done are in {export} "
+                                                  "(marked partial)" if export is not None else ""),
+                             result.lost.exit_code)
     if plot is not None:
         written["plot"] = str(plot_sweep(result, varies, plot))
     s = result.summary

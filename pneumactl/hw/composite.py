@@ -18,9 +18,12 @@ class CompositeDriver:
         return self.i.describe() + self.o.describe()
 
     def open(self) -> None:
-        self.o.open()  # outputs first, so they are safe before anything is read
-        self.o.safe()
-        self.i.open()
+        self.o.open()  # outputs first, so they are safe before anything is read (open() writes them safe)
+        try:
+            self.i.open()
+        except BaseException:
+            self.o.close()
+            raise
 
     def start(self, period_s: float) -> None:
         self.o.start(period_s)
@@ -35,12 +38,11 @@ class CompositeDriver:
     def write(self, commands) -> None:
         self.o.write(commands)
 
-    def safe(self) -> None:
-        self.o.safe()
+    def safe(self):
+        return self.o.safe()
 
-    def close(self) -> None:
-        try:
-            self.o.safe()
-            self.o.close()
-        finally:
-            self.i.close()
+    def close(self) -> list[str]:
+        """Each board released on its own: a failure on one does not keep the other open."""
+        from .base import close_quietly
+
+        return close_quietly(self.o) + close_quietly(self.i)

@@ -19,7 +19,7 @@ from ..physics.valves import SolenoidState
 from ..plant.base import build_plant
 from ..plant.valve_set import ValveSet
 from ..rig.scaling import scaling_table, true_to_volts
-from .base import Cycle, describe_rig_channels
+from .base import Cycle, SafeOutcome, describe_rig_channels, safe_label
 from .pacing import SleepSpinPacer
 
 SUBSTEP_S = 200e-6  # the converged RK4 step of the simulation engine (5 kHz)
@@ -160,22 +160,24 @@ class SimDriver:
                                              for c in commands])  # acts from now (the spool follows)
         self._record(self.command)
 
-    def safe(self) -> None:
+    def safe(self) -> SafeOutcome:
         if not self.opened:
-            return
+            return SafeOutcome()
         if self.started:
             self._advance()
         self.command = self.valves.safe.copy()  # each valve's safe state: closed volts, sealed or exhaust
         self._record(self.command)
+        return SafeOutcome(confirmed=[safe_label(vb) for vb in self.rig.valves])
 
     def _record(self, command) -> None:
         self.writes += 1
         self.last_written.append((self.now_s() if self.started else 0.0, float(command[0]), self.reads))
         del self.last_written[:-16]
 
-    def close(self) -> None:
+    def close(self) -> list[str]:
         self.safe()
         self.opened = False
+        return []
 
     # for tests and the display: the plant's true position
     @property

@@ -22,8 +22,21 @@ import re
 import numpy as np
 
 from ..rig.channels import check_rig_channels_for
-from .base import Cycle, DriverFault, HardwareUnavailable, describe_rig_channels, vendor_import
+from .base import (Cycle, DeviceLost, DriverFault, HardwareUnavailable, SafeOutcome, describe_rig_channels, one_line,
+                   safe_label, vendor_import)
 from .pacing import SleepSpinPacer
+
+# ULError values that say the board is gone: DEV_NOT_FOUND, DEV_NOT_CONNECTED (connection lost), DEAD_DEV
+# (no longer responding), BAD_DEV_HANDLE (released under us)
+DEVICE_LOST = {6, 7, 8, 2}
+
+
+def _ul_code(exc) -> int | None:
+    code = getattr(exc, "error_code", None)
+    try:
+        return int(code) if code is not None else None
+    except (TypeError, ValueError):
+        return None
 
 
 def _parse(channel: str) -> tuple[int, str, int]:
@@ -58,6 +71,24 @@ def narrowest_range(ranges, lo_v: float, hi_v: float):
     """The smallest of a board's ranges that holds lo..hi volts, or None."""
     fits = [r for r in ranges if range_span_v(r)[0] <= lo_v + 1e-9 and range_span_v(r)[1] >= hi_v - 1e-9]
     return min(fits, key=lambda r: range_span_v(r)[1] - range_span_v(r)[0]) if fits else None
+
+
+def _quiet_failed_release(ul_exception) -> None:
+    """A board that is gone cannot be released; uldaq's DaqDevice.__del__ then tries again and
+    prints the same ULException as an "Exception ignored" traceback.  The run has said it in its
+    one line: that message alone is dropped (Python's unraisable hook), every other one kept."""
+    import sys
+
+    previous = sys.unraisablehook
+
+    def hook(unraisable):
+        if (isinstance(unraisable.exc_value, ul_exception)
+                and getattr(unraisable.object, "__qualname__", "") == "DaqDevice.__del__"):
+            return
+        previous(unraisable)
+
+    if getattr(previous, "__name__", "") != "hook":  # once
+        sys.unraisablehook = hook
 
 
 class UldaqDriver:
@@ -110,7 +141,10 @@ class UldaqDriver:
                     raise HardwareUnavailable(f"uldaq: {devices[board].product_name} has no digital I/O "
                                               "(the solenoid valves need digital lines)")
                 self._do_args = self._line_args()
-            self.safe()
+            first = self.safe()
+            if not first.ok:
+                raise HardwareUnavailable("uldaq: the board refused the outputs' safe values: "
+                                          + "; ".join(first.refused))
         except HardwareUnavailable:
             self._release()
             raise
@@ -188,11 +222,15 @@ class UldaqDriver:
     def wait(self) -> Cycle:
         return self.pacer.wait()
 
+    def _fault(self, what: str, exc) -> DriverFault:
+        cls = DeviceLost if _ul_code(exc) in DEVICE_LOST else DriverFault
+        return cls(f"uldaq: {what}: {one_line(exc)}")
+
     def read(self) -> np.ndarray:
         try:
             return np.array([self.ai.a_in(*a) for a in self._ai_args])
         except self.ul.ULException as exc:
-            raise DriverFault(f"uldaq: {exc}") from None
+            raise self._fault("read failed", exc) from None
 
     def write(self, commands) -> None:
         """One command per output valve: volts for a proportional valve, a solenoid state for the
@@ -206,15 +244,30 @@ class UldaqDriver:
                     ch, rng, flag = next(analog)
                     self.ao.a_out(ch, rng, flag, float(vb.valve.saturate(c)))
         except self.ul.ULException as exc:
-            raise DriverFault(f"uldaq: {exc}") from None
+            raise self._fault("write refused", exc) from None
 
-    def safe(self) -> None:
+    def safe(self) -> SafeOutcome:
+        """Every analog output and every coil written on its own: one refused channel does not
+        keep the others from their safe values."""
+        out = SafeOutcome()
         if self.ao is not None and self._ao_args:
             for (ch, rng, flag), vb in zip(self._ao_args, self.analog):
-                self.ao.a_out(ch, rng, flag, vb.safe_voltage_v)
+                out = out.merge(self._try(vb, lambda: self.ao.a_out(ch, rng, flag, vb.safe_voltage_v)))
         if self.dio is not None and self._do_args:
             for vb in self.digital:
-                self._set_coils(vb, vb.safe_state)
+                out = out.merge(self._try(vb, lambda: self._set_coils(vb, vb.safe_state)))
+        if out.refused:
+            out.guard = "uldaq boards have no output watchdog: the refused outputs stay as last written"
+        return out
+
+    def _try(self, vb, write) -> SafeOutcome:
+        try:
+            write()
+        except Exception as exc:  # every vendor call can raise
+            board = vb.channel.split("/")[0] if not vb.is_solenoid else vb.charge_line.split("/")[0]
+            return SafeOutcome(refused=[f"{vb.name}: write refused by {board} ({one_line(exc)})"],
+                               device_lost=_ul_code(exc) in DEVICE_LOST)
+        return SafeOutcome(confirmed=[safe_label(vb)])
 
     def _release(self) -> None:
         if self.device is None:
@@ -227,13 +280,12 @@ class UldaqDriver:
         try:
             self.device.release()
         except Exception:
-            pass
+            _quiet_failed_release(self.ul.ULException)
         self.device = self.ai = self.ao = self.dio = None
 
-    def close(self) -> None:
+    def close(self) -> list[str]:
         if self.device is None:
-            return
-        try:
-            self.safe()
-        finally:
-            self._release()
+            return []
+        self.safe()
+        self._release()
+        return []

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
+from ..errors import disk_full, is_disk_full
 from . import schemas
 
 CHUNK_SIZE_BYTES = 256 * 1024
@@ -35,12 +36,23 @@ class RunLogWriter:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.start_time_ns = time.time_ns() if start_time_ns is None else start_time_ns
-        self._file = self.path.open("wb")
+        try:
+            self._file = self.path.open("wb")
+        except OSError as exc:
+            raise (disk_full(self.path, exc) if is_disk_full(exc) else exc) from None
         self._mcap = McapFile(self._file, chunk_size=CHUNK_SIZE_BYTES)  # zstd chunks, CRCs on
-        self._mcap.start(schemas.PROFILE, f"pneumactl {__version__}")
-        self._mcap.add_metadata(schemas.RUN_METADATA, {k: _text(v) for k, v in run_metadata.items()})
-        for name, (media_type, data) in (attachments or {}).items():
-            self._mcap.add_attachment(self.start_time_ns, self.start_time_ns, name, media_type, data)
+        try:
+            self._mcap.start(schemas.PROFILE, f"pneumactl {__version__}")
+            self._mcap.add_metadata(schemas.RUN_METADATA, {k: _text(v) for k, v in run_metadata.items()})
+            for name, (media_type, data) in (attachments or {}).items():
+                self._mcap.add_attachment(self.start_time_ns, self.start_time_ns, name, media_type, data)
+            self._file.flush()  # a disk that is already full says so now, before any run starts
+        except OSError as exc:
+            try:
+                self._file.close()
+            except OSError:  # the buffered bytes cannot reach a full disk either
+                pass
+            raise (disk_full(self.path, exc) if is_disk_full(exc) else exc) from None
         self._channels: dict[str, tuple[int, tuple[str, ...]]] = {}
         self._sequence: dict[int, int] = {}
         self._events: list[int] = []  # log times of events held for time order
@@ -64,30 +76,49 @@ class RunLogWriter:
         """Declare a sample channel; ``fields`` start with ``t_s``."""
         if fields[0] != "t_s":
             raise ValueError("every sample channel's first field is t_s")
-        self._queue.put(("channel", topic, tuple(fields), variant))
+        self._put(("channel", topic, tuple(fields), variant))
 
     def append(self, topic: str, rows: np.ndarray) -> None:
         """Hand over a block of rows (one per control sample) for ``topic``."""
-        self._queue.put(("rows", topic, np.array(rows, dtype=float, copy=True)))
+        self._put(("rows", topic, np.array(rows, dtype=float, copy=True)))
 
     def append_block(self, rows_by_topic: dict[str, np.ndarray]) -> None:
         """Hand over the same stretch of time for several topics: written interleaved in
         log-time order, together with any events that fall inside it."""
-        self._queue.put(("block", {t: np.array(r, dtype=float, copy=True) for t, r in rows_by_topic.items()}))
+        self._put(("block", {t: np.array(r, dtype=float, copy=True) for t, r in rows_by_topic.items()}))
 
     def event(self, t_s: float, level: int, message: str) -> None:
-        self._queue.put(("event", t_s, level, message))
+        self._put(("event", t_s, level, message))
 
     def flush(self) -> None:
         """Ask for the open chunk to be closed once what was handed over so far is written."""
-        self._queue.put(("flush",))
+        self._put(("flush",))
 
     def close(self, run_end: dict) -> None:
         """Drain the queue, write `pneumactl.run_end` and the summary, close the file."""
-        self._queue.put(("end", run_end))
-        self._thread.join()
+        if self._thread.is_alive():
+            self._put(("end", run_end))
+            self._thread.join()
         if self._error is not None:
-            raise self._error
+            raise self.failure()
+
+    def failure(self) -> BaseException | None:
+        """Why the writer thread stopped (a full disk as DiskFull), or None while it works."""
+        if self._error is None:
+            return None
+        return disk_full(self.path, self._error) if is_disk_full(self._error) else self._error
+
+    def _put(self, item) -> None:
+        """Enqueue for the writer thread; once it has failed (a full disk), say so instead of
+        waiting forever on a queue nobody empties."""
+        while True:
+            if self._error is not None or not self._thread.is_alive():
+                raise self.failure() or RuntimeError("the log writer thread has ended")
+            try:
+                self._queue.put(item, timeout=0.1)
+                return
+            except queue.Full:
+                continue
 
     # --- writer thread ---------------------------------------------------------
 

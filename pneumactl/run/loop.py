@@ -2,8 +2,10 @@
 control rate through a driver, logged like a simulation plus `/loop/timing`.
 
 Whatever happens — the duration ends, an interlock trips, a signal arrives, the
-driver fails — the `finally` puts every output safe before the driver closes, and
-the log is closed with `pneumactl.run_end`.  The log writer only ever receives
+driver fails, the device goes away, the disk fills — the `finally` puts every output
+safe (each on its own; what a device refused is logged with what still guards it)
+before the driver closes, and the log is closed with `pneumactl.run_end`.  Nothing on
+that path can raise past it.  The log writer only ever receives
 blocks of rows; it never blocks the loop.
 """
 
@@ -14,17 +16,20 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .. import __version__
 from ..control.measurement import MeasurementPipeline, X_M, P_A, P_B
+from ..errors import EXIT_UNAVAILABLE, PneumactlError
+from ..hw.base import SafeOutcome, close_quietly, put_safe
 from ..log import schemas
 from ..log.process_writer import ProcessLogWriter
 from ..rig.scaling import scaling_table, volts_to_si
 from .interlocks import Interlocks
+from .loop_stats import LoopStats
 
 TIMING_FIELDS = ("t_s", "period_s", "wake_error_s", "compute_s", "late", "missed")
 HANDOVER_ROWS = 100  # rows per block handed to the writer (0.1 s at 1 kHz)
@@ -46,7 +51,8 @@ class LiveOutcome:
     late_cycles: int
     log_path: Path
     trip_latency_s: float | None = None  # from detecting a trip to the safe command written
-    timing: np.ndarray = field(default_factory=lambda: np.zeros((0, len(TIMING_FIELDS))))
+    loop: LoopStats | None = None  # the cycles' timing, summarised as the run went
+    outputs: SafeOutcome | None = None  # what the stop path's safe write achieved
 
 
 def realtime_priority() -> callable:
@@ -101,19 +107,20 @@ def restore_signal_handlers(previous: dict) -> None:
         signal.signal(sig, h)
 
 
-class WriterDied(RuntimeError):
-    """The log writer process is gone: nothing more of this run can be recorded."""
+class WriterDied(PneumactlError):
+    """The log writer process is gone: nothing more of this run can be recorded (exit 74 when
+    it stopped on a full disk)."""
 
 
 class _Blocks:
     """Preallocated rows per channel, handed to the writer every HANDOVER_ROWS cycles."""
 
-    def __init__(self, writer: ProcessLogWriter, channels: dict[str, tuple[str, ...]]):
+    def __init__(self, writer: ProcessLogWriter, channels: dict[str, tuple[str, ...]], stats: LoopStats):
         self.writer = writer
         self.rows = {t: np.zeros((HANDOVER_ROWS, len(f))) for t, f in channels.items()}
         self.n = 0
         self.total = 0
-        self.timing: list[np.ndarray] = []  # every handed-over block of /loop/timing, for the summary
+        self.stats = stats  # the summary's loop statistics, accumulated block by block
 
     def row(self, topic: str) -> np.ndarray:
         return self.rows[topic][self.n]
@@ -126,9 +133,10 @@ class _Blocks:
 
     def hand_over(self) -> None:
         if not self.writer.alive():
-            raise WriterDied(f"the log writer died ({self.writer.why_dead()}); the log ends early")
+            failed = self.writer.failure()
+            raise WriterDied(str(failed), failed.exit_code)
         if self.n:
-            self.timing.append(self.rows[schemas.TIMING_TOPIC][:self.n].copy())
+            self.stats.add(self.rows[schemas.TIMING_TOPIC][:self.n])
             self.writer.append_block({topic: rows[:self.n] for topic, rows in self.rows.items()})  # copies, enqueues
             self.writer.flush()
         self.n = 0
@@ -162,6 +170,11 @@ class _Display(threading.Thread):
 
 def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: float, stop: StopRequest,
              display: bool = False, clock=time.perf_counter) -> LiveOutcome:
+    """Run until the duration ends, an interlock trips, a signal arrives or anything fails.
+
+    Raises only before the run exists (the driver cannot open, the log cannot be started);
+    from then on every ending is a LiveOutcome: the outputs are put safe (each on its own, what
+    the device refused named in the log), the driver closed, the log closed with its run_end."""
     dt = 1.0 / rig.control_rate_hz
     names = driver.inputs
     table = scaling_table(rig, names)
@@ -179,47 +192,57 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
             "duration_s": duration_s,
             "parameters": {"controller": controller.describe(), "scenario": {e.key: e.value for e in scenario.entries},
                            "rig": {e.key: e.value for e in rig.entries}}}
-    # in a child process: its encoding never takes the GIL from this loop
-    writer = ProcessLogWriter(log_path, meta, {"rig.toml": ("application/toml", Path(rig.path).read_bytes()),
-                                               "scenario.toml": ("application/toml", scenario.text.encode())},
-                              start_time_ns=start_ns)
+    try:
+        # in a child process: its encoding never takes the GIL from this loop
+        writer = ProcessLogWriter(log_path, meta, {"rig.toml": ("application/toml", Path(rig.path).read_bytes()),
+                                                   "scenario.toml": ("application/toml", scenario.text.encode())},
+                                  start_time_ns=start_ns)
+        writer.wait_open()  # a disk that is full before the run starts stops it here, valves never driven
+    except BaseException:
+        put_safe(driver)
+        close_quietly(driver)
+        raise
     channels = {schemas.STATE_TOPIC: pipe.fields,
                 **{topic: ("t_s", *f) for topic, f in controller.log_channels.items()},
                 schemas.TIMING_TOPIC: TIMING_FIELDS}
-    for topic, fields in channels.items():
-        writer.add_channel(topic, fields, controller.name if topic.startswith("/controller/") else "")
-    term_index = {topic: np.array([controller.term_names.index(f) for f in fields])
-                  for topic, fields in controller.log_channels.items()}
-    blocks = _Blocks(writer, channels)
-    x_d_term = controller.term_names.index("x_d_m") if "x_d_m" in controller.term_names else None
+    stats = LoopStats(dt)
+    blocks = _Blocks(writer, channels, stats)
     status, reason, code, latency = "success", "completed", 0, None
     snapshot: dict = {}
-    shown = _Display(snapshot) if display else None
-    restore_priority = realtime_priority()  # after the writer process started: it keeps normal priority
+    shown = None
+    restore_priority = None
+    previous_switch = sys.getswitchinterval()
     import gc
 
-    gc.collect()
     gc_was_enabled = gc.isenabled()
-    gc.disable()  # a full collection in a big process pauses for tens of ms: none during the loop
-    previous_switch = sys.getswitchinterval()
-    sys.setswitchinterval(1e-4)  # let the loop thread take the GIL back quickly from the writer
-    # warm up every compiled kernel of the control path outside the paced loop
-    warm = np.full(len(names), 0.0)
-    volts_to_si(warm, table, raw)
-    Interlocks(rig, names).check(warm, pipe.update(raw, 0.0, dt), False, 0)  # a throwaway: state untouched
-    controller.step(pipe.update(raw, 0.0, dt).copy(), dt)
-    controller.reset()
-    pipe.reset()
-    watchdog = getattr(driver, "watchdog", "none (the driver does not say)")
-    writer.event(0.0, schemas.INFO, f"live run of {controller.name} on {rig.name} through {driver.name} started; "
-                                    f"output watchdog: {watchdog}")
-    if str(watchdog).startswith("none:"):
-        writer.event(0.0, schemas.WARNING, f"no hardware output watchdog ({watchdog})")
-    if shown:
-        shown.start()
-    t_prev = None
     t_last = 0.0  # the time of the latest cycle: the shutdown events come at or after it
     try:
+        for topic, fields in channels.items():
+            writer.add_channel(topic, fields, controller.name if topic.startswith("/controller/") else "")
+        term_index = {topic: np.array([controller.term_names.index(f) for f in fields])
+                      for topic, fields in controller.log_channels.items()}
+        x_d_term = controller.term_names.index("x_d_m") if "x_d_m" in controller.term_names else None
+        shown = _Display(snapshot) if display else None
+        restore_priority = realtime_priority()  # after the writer process started: it keeps normal priority
+        gc.collect()
+        gc.disable()  # a full collection in a big process pauses for tens of ms: none during the loop
+        sys.setswitchinterval(1e-4)  # let the loop thread take the GIL back quickly from the writer
+        # warm up every compiled kernel of the control path outside the paced loop
+        warm = np.full(len(names), 0.0)
+        volts_to_si(warm, table, raw)
+        Interlocks(rig, names).check(warm, pipe.update(raw, 0.0, dt), False, 0)  # a throwaway: state untouched
+        controller.step(pipe.update(raw, 0.0, dt).copy(), dt)
+        controller.reset()
+        pipe.reset()
+        watchdog = str(getattr(driver, "watchdog", "none (the driver does not say)"))
+        writer.event(0.0, schemas.INFO, f"live run of {controller.name} on {rig.name} through {driver.name} started; "
+                                        f"output watchdog: {watchdog}")
+        if watchdog.startswith(("none:", "partial:")):
+            writer.event(0.0, schemas.WARNING, f"no hardware output watchdog on every output ({watchdog})"
+                         if watchdog.startswith("partial:") else f"no hardware output watchdog ({watchdog})")
+        if shown:
+            shown.start()
+        t_prev = None
         driver.start(dt)
         t_start = clock()
         while True:
@@ -240,11 +263,12 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
             trip = interlocks.check(volts, meas, cycle.late, cycle.missed)
             if trip is not None:
                 t_trip = clock()
-                driver.safe()
+                tripped = put_safe(driver)
                 latency = clock() - t_trip
                 status, reason, code = "fail", f"interlock: {trip}", 1
-                writer.event(cycle.t_s, schemas.ERROR, f"interlock tripped: {trip}; outputs safe after "
-                                                       f"{latency * 1e6:.0f} us")
+                after = (f"outputs safe after {latency * 1e6:.0f} us" if tripped.ok
+                         else f"outputs NOT confirmed safe ({'; '.join(tripped.refused)})")
+                writer.event(cycle.t_s, schemas.ERROR, f"interlock tripped: {trip}; {after}")
                 break
             command = controller.step(meas, step_dt)
             driver.write(command)
@@ -263,23 +287,27 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
                             late=interlocks.late_total,
                             x_d=float(controller.terms[x_d_term]) if x_d_term is not None else None)
     except WriterDied as exc:
-        status, reason, code = "fail", str(exc), 1
-    except Exception as exc:
-        status, reason, code = "fail", f"{type(exc).__name__}: {exc}", 1
-        writer.event(t_last, schemas.FATAL, reason)
+        status, reason, code = "fail", str(exc), exc.exit_code
+    except BaseException as exc:  # a driver fault, a device gone, a bug: the same stop path
+        status, reason = "fail", (str(exc) if isinstance(exc, PneumactlError) else f"{type(exc).__name__}: {exc}")
+        code = exc.exit_code if isinstance(exc, PneumactlError) else 1
+        _quietly(writer.event, t_last, schemas.FATAL, reason)
     finally:
-        try:
-            driver.safe()  # whatever happened: valves closed before anything else
-        finally:
-            driver.close()
+        # whatever happened: every output safe before anything else, then the driver released
+        outputs = put_safe(driver)
+        notes = close_quietly(driver)
         t_end = max(t_last, blocks.total * dt)
         if status == "abort":
-            writer.event(t_end, schemas.WARNING, reason)
-        writer.event(t_end, schemas.INFO, "outputs safe: " + ", ".join(
-            f"{vb.name} at {vb.safe_voltage_v:g} V" if vb.safe_state is None else f"{vb.name} {vb.safe_state.name.lower()}"
-            for vb in rig.valves if vb.name in driver.outputs))
+            _quietly(writer.event, t_end, schemas.WARNING, reason)
+        _quietly(writer.event, t_end, schemas.INFO if outputs.ok else schemas.ERROR, outputs.text())
+        for note in notes:
+            _quietly(writer.event, t_end, schemas.WARNING, note)
+        if not outputs.ok and code == 0:
+            status, code = "fail", (EXIT_UNAVAILABLE if outputs.device_lost else 1)
+            reason = outputs.text()
         sys.setswitchinterval(previous_switch)
-        restore_priority()
+        if restore_priority is not None:
+            restore_priority()
         if gc_was_enabled:
             gc.enable()
         if shown:
@@ -287,12 +315,28 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
         try:
             blocks.hand_over()
         except WriterDied as exc:
-            status, reason, code = "fail", str(exc), 1
+            if code == 0:
+                status, reason, code = "fail", str(exc), exc.exit_code
         run_end = {"exit_status": status, "reason": reason, "samples": blocks.total,
                    "late_cycles": interlocks.late_total}
         if writer.alive():
-            writer.close(run_end)
+            try:
+                writer.close(run_end)
+            except PneumactlError as exc:
+                if code == 0:
+                    status, reason, code = "fail", str(exc), exc.exit_code
         else:
+            if code == 0:
+                failed = writer.failure()
+                status, reason, code = "fail", str(failed), failed.exit_code
             writer.abandon()
-    timing_rows = np.vstack(blocks.timing) if blocks.timing else np.zeros((0, len(TIMING_FIELDS)))
-    return LiveOutcome(status, reason, code, blocks.total, interlocks.late_total, Path(log_path), latency, timing_rows)
+    return LiveOutcome(status, reason, code, blocks.total, interlocks.late_total, Path(log_path), latency, stats,
+                       outputs)
+
+
+def _quietly(call, *args) -> None:
+    """A log call on the stop path: the writer may be gone; the stop path goes on."""
+    try:
+        call(*args)
+    except Exception:
+        pass

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..hw.base import DeviceLost, DriverFault, put_safe
 from .interlocks import RANGE_MARGIN_V
 
 READ_CYCLES = 5  # readings per sensor shown
@@ -84,9 +85,15 @@ def preflight(rig, driver, clock=time.perf_counter, timed_cycles: int = TIMED_CY
     dt = 1.0 / rig.control_rate_hz
     safe = [vb.safe_voltage_v if vb.safe_state is None else int(vb.safe_state) for vb in rig.valves
             if vb.name in driver.outputs]
+    def confirm_safe(when: str) -> None:
+        outcome = put_safe(driver)
+        if not outcome.ok:
+            cls = DeviceLost if outcome.device_lost else DriverFault
+            raise cls(f"{when}, the outputs' safe values were refused: " + "; ".join(outcome.refused))
+
     driver.open()
     try:
-        driver.safe()
+        confirm_safe("after opening")
         driver.start(dt)
         readings = []
         io, periods, late, missed = [], [], 0, 0
@@ -107,7 +114,7 @@ def preflight(rig, driver, clock=time.perf_counter, timed_cycles: int = TIMED_CY
             t_prev = t0
             late += int(cycle.late)
             missed += cycle.missed
-        driver.safe()
+        confirm_safe("at the end of the check")
     finally:
         driver.close()
     v = np.array(readings)

@@ -11,8 +11,20 @@ import math
 import os
 from typing import Callable, Iterable
 
-from ..errors import PneumactlError, UsageError
+from ..errors import EXIT_DATA_LOSS, EXIT_UNAVAILABLE, PneumactlError, UsageError
 from .evaluate import Job, run_batch
+
+CONNECT_TIMEOUT_S = 10  # to reach a Dask scheduler, handshake included
+PARENT_CHECK_S = 0.5  # how often a local worker checks that the command that started it is alive
+
+
+class StudyLost(PneumactlError):
+    """The cluster went away mid-study; ``done`` holds the samples finished before it did.
+    Exit 3 when some were (kept, marked partial), 69 when none."""
+
+    def __init__(self, message: str, done: dict[int, dict]):
+        super().__init__(message, EXIT_DATA_LOSS if done else EXIT_UNAVAILABLE)
+        self.done = done
 
 Progress = Callable[[int, int, list[tuple[int, dict]]], None]  # done, total, the batch just finished
 
@@ -39,7 +51,8 @@ class LocalExecutor:
 
             ctx = multiprocessing.get_context("forkserver")
             ctx.set_forkserver_preload(["pneumactl.study.evaluate", "pneumactl.sim.engine"])
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_warm)
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_warm,
+                                             initargs=(os.getpid(),))
         return self._pool
 
     def run(self, job: Job, points: list[tuple[int, dict]], progress: Progress | None = None) -> dict[int, dict]:
@@ -49,7 +62,29 @@ class LocalExecutor:
             return _serial(job, points, progress, self.batch)
         pool = self._executor()
         futures = [pool.submit(run_batch, job, b) for b in batches(points, self.workers, self.batch)]
-        return _collect(as_completed(futures), len(points), progress)
+        try:
+            return _collect(as_completed(futures), len(points), progress)
+        except BaseException:  # Ctrl-C, SIGTERM, a failed batch: the workers go now, not after their batch
+            self.terminate()
+            raise
+
+    def terminate(self) -> None:
+        """Stop the workers at once (their batches are abandoned) and forget the pool."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        procs = list(getattr(pool, "_processes", {}).values())  # the pool has no public kill
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            try:
+                proc.kill()
+            except (OSError, ValueError, AttributeError):
+                pass
+        for proc in procs:
+            try:
+                proc.join(timeout=2.0)
+            except (OSError, ValueError, AttributeError, AssertionError):
+                pass
 
     def close(self) -> None:
         if self._pool is not None:
@@ -68,13 +103,26 @@ class DaskExecutor:
             raise PneumactlError("--scheduler needs the Dask distributed package: pip install 'pneumactl[dask]'",
                                  69) from None
         self.batch, self.retries = batch, retries
+        self.address = address
         if client is not None:
             self.client, self._own = client, False
         else:
-            try:
-                self.client, self._own = Client(address, timeout="10s"), True
-            except (OSError, TimeoutError, ValueError) as exc:
-                raise PneumactlError(f"--scheduler {address}: cannot reach the Dask scheduler ({exc})", 69) from None
+            check_scheduler_address(address)
+            import logging
+
+            import dask
+
+            # the client logs a lost or refused connection with its tracebacks; the command says it in one line
+            logging.getLogger("distributed").setLevel(logging.CRITICAL)
+
+            # a port where some other server listens accepts the connection and never answers the
+            # handshake: bound every step of connecting, not only the TCP connect
+            with dask.config.set({"distributed.comm.timeouts.connect": f"{CONNECT_TIMEOUT_S}s"}):
+                try:
+                    self.client, self._own = _client_within(Client, address, CONNECT_TIMEOUT_S), True
+                except (OSError, TimeoutError, ValueError) as exc:
+                    raise PneumactlError(f"--scheduler {address}: cannot reach the Dask scheduler within "
+                                         f"{CONNECT_TIMEOUT_S} s ({exc or type(exc).__name__})", 69) from None
         workers = max(1, len(self.client.scheduler_info().get("workers", {})))
         self.workers = workers
         self.where = f"Dask scheduler {self.client.scheduler.address} ({workers} worker(s))"
@@ -84,16 +132,27 @@ class DaskExecutor:
 
         parts = batches(points, self.workers, self.batch)
         futures = self.client.map(run_batch, [job] * len(parts), parts, retries=self.retries, pure=False)
-        return _collect(as_completed(futures), len(points), progress)
+        done: dict[int, dict] = {}
+        try:
+            return _collect(as_completed(futures), len(points), progress, done)
+        except Exception as exc:
+            if _is_cluster_loss(exc):
+                raise StudyLost(f"--scheduler {self.address}: lost the Dask scheduler after {len(done)} of "
+                                f"{len(points)} samples ({_loss_reason(exc)})", done) from None
+            raise
 
     def close(self) -> None:
         if self._own:
-            self.client.close()
+            try:
+                self.client.close(timeout=CONNECT_TIMEOUT_S)
+            except Exception:  # a scheduler that is gone cannot be told goodbye
+                pass
 
 
-def _collect(finished, total: int, progress: Progress | None) -> dict[int, dict]:
-    """Results of finished batch futures (in the order they finish), keyed by sample index."""
-    out: dict[int, dict] = {}
+def _collect(finished, total: int, progress: Progress | None, out: dict[int, dict] | None = None) -> dict[int, dict]:
+    """Results of finished batch futures (in the order they finish), keyed by sample index;
+    ``out`` keeps what had finished if the collection is cut short."""
+    out = {} if out is None else out
     for fut in finished:
         done = fut.result()
         out.update(done)
@@ -102,9 +161,104 @@ def _collect(finished, total: int, progress: Progress | None) -> dict[int, dict]
     return out
 
 
-def _warm() -> None:
-    """Load (or compile once) the kernels before the first task, so task times are sim times."""
+def _warm(parent_pid: int | None = None) -> None:
+    """Load (or compile once) the kernels before the first task, so task times are sim times;
+    then tie this worker's life to the command's (``parent_pid``): its parent is the pool's
+    forkserver, which a SIGKILLed command leaves behind, so the worker watches the command itself
+    and ends within PARENT_CHECK_S of it. Ctrl-C is the command's to handle: the worker ignores it."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent_pid is not None:
+        _die_with(parent_pid)
     from .evaluate import evaluate  # noqa: F401  (imports the engine and its compiled kernels)
+
+
+def _die_with(parent_pid: int) -> None:
+    import threading
+
+    try:  # Linux: the kernel signals this worker when the thread that forked it (the forkserver) dies
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, 9)  # PR_SET_PDEATHSIG, SIGKILL
+    except (OSError, AttributeError):
+        pass
+
+    def watch() -> None:
+        import time
+
+        while _alive(parent_pid):
+            time.sleep(PARENT_CHECK_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="pneumactl-parent-watch", daemon=True).start()
+
+
+def _alive(pid: int) -> bool:
+    """The process exists and is not a zombie (a killed command its shell has not reaped yet
+    still answers kill(pid, 0))."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            return f.read().rsplit(b")", 1)[1].split()[0] != b"Z"
+    except FileNotFoundError:
+        return False
+    except OSError:  # no /proc: ask the kernel
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            pass
+        return True
+
+
+def check_scheduler_address(address: str) -> None:
+    """tcp://HOST:PORT (or tls://, inproc://, ws://): a malformed one is a usage error, not an
+    unreachable cluster."""
+    import re
+
+    if not re.fullmatch(r"(tcp|tls|ws|wss|ucx)://[^\s:/]+:\d{1,5}|inproc://\S+", address or ""):
+        raise UsageError(f"--scheduler {address!r}: give the scheduler's address as tcp://HOST:PORT")
+
+
+def _client_within(Client, address: str, timeout_s: float):
+    """A Client, or TimeoutError after ``timeout_s`` (a connect that hangs in a handshake). In a
+    daemon thread: one that never returns must not hold the command at its exit."""
+    import threading
+
+    box: dict = {}
+
+    def connect() -> None:
+        try:
+            box["client"] = Client(address, timeout=f"{timeout_s}s")
+        except BaseException as exc:
+            box["error"] = exc
+
+    thread = threading.Thread(target=connect, name="pneumactl-dask-connect", daemon=True)
+    thread.start()
+    thread.join(timeout_s + 2)
+    if "client" in box:
+        return box["client"]
+    if "error" in box:
+        raise box["error"]
+    raise TimeoutError("no answer to the handshake")
+
+
+def _loss_reason(exc: BaseException) -> str:
+    text = str(exc)
+    if "scheduler-connection-lost" in text or type(exc).__name__ in ("CommClosedError", "FutureCancelledError"):
+        return "its connection was lost"
+    return f"{type(exc).__name__}: {text.splitlines()[0] if text else ''}".rstrip(": ")
+
+
+def _is_cluster_loss(exc: BaseException) -> bool:
+    """The scheduler (or the connection to it) went away: not a failed simulation."""
+    import asyncio
+
+    name = type(exc).__name__
+    return (isinstance(exc, (OSError, asyncio.CancelledError, asyncio.TimeoutError, TimeoutError))
+            or name in ("FutureCancelledError", "CancelledError", "CommClosedError", "FuturesCancelledError")
+            or "scheduler-connection-lost" in str(exc))
 
 
 def _serial(job: Job, points, progress, batch) -> dict[int, dict]:

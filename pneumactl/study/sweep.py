@@ -42,6 +42,7 @@ class SweepResult:
     table: object  # pandas DataFrame: sample, the varied values, the metrics, ok, failure
     summary: dict  # per metric: p5, p50, p95, worst, mean; failure rate; sensitivities
     spec: dict
+    lost: object = None  # StudyLost: the cluster went away; the table holds the samples done before
 
 
 HEADLINE = ("mean_rise_time_s", "max_overshoot_pct", "max_steady_state_error_m", "rms_tracking_error_m",
@@ -85,10 +86,20 @@ def run_sweep(job, varies: list[Vary], samples: int, seed: int, requires: list[R
               progress=None) -> SweepResult:
     import pandas as pd
 
+    from .execute import StudyLost
+
     points = sample_points(varies, samples, seed)
-    results = executor.run(job, points, progress)
+    lost = None
+    try:
+        results = executor.run(job, points, progress)
+    except StudyLost as exc:
+        if not exc.done:
+            raise
+        results, lost = exc.done, exc
     rows = []
     for i, values in points:
+        if i not in results:
+            continue
         r = results[i]
         rows.append({"sample": i, **values, **{k: v for k, v in r.items()}})
     frame = pd.DataFrame(rows)
@@ -98,7 +109,9 @@ def run_sweep(job, varies: list[Vary], samples: int, seed: int, requires: list[R
             "scenario_overrides": list(job.scenario_overrides), "rig_overrides": list(job.rig_overrides),
             "vary": [f"{v.key}={v.kind}:{':'.join(map(str, v.args))}" for v in varies], "samples": samples,
             "seed": seed, "require": [str(r) for r in requires], "pneumactl_version": __version__}
-    return SweepResult(frame, summarise(frame, varies, requires), spec)
+    if lost is not None:
+        spec["partial"] = f"{len(rows)} of {len(points)} samples: {lost}"
+    return SweepResult(frame, summarise(frame, varies, requires), spec, lost)
 
 
 def plot_sweep(result: SweepResult, varies: list[Vary], path) -> object:
