@@ -75,6 +75,9 @@ def _gone_within(pids: set[int], seconds: float) -> set[int]:
 @pytest.mark.parametrize("sig,code", [(signal.SIGKILL, -9), (signal.SIGTERM, 143), (signal.SIGINT, 130)],
                          ids=["SIGKILL", "SIGTERM", "SIGINT"])
 def test_a_stopped_sweep_leaves_no_process_behind(tmp_path, sig, code):
+    import glob
+
+    before = set(glob.glob("/tmp/pymp-*"))
     proc = subprocess.Popen([sys.executable, "-m", "pneumactl", *SWEEP, "--samples", "400", "--workers", "2"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV, cwd=tmp_path)
     pool = _wait_for_workers(proc)
@@ -89,6 +92,8 @@ def test_a_stopped_sweep_leaves_no_process_behind(tmp_path, sig, code):
         lines = [ln for ln in err.decode().splitlines() if ln.startswith("pneumactl: error")]
         assert len(lines) == 1 and "Traceback" not in err.decode()
     assert not _gone_within(pool, 3.0), "processes left behind"
+    time.sleep(0.5)
+    assert not set(glob.glob("/tmp/pymp-*")) - before, "multiprocessing's temporary folder left behind"
 
 
 def test_a_tune_killed_leaves_no_process_behind(tmp_path):

@@ -49,10 +49,14 @@ class LocalExecutor:
             import multiprocessing
             from concurrent.futures import ProcessPoolExecutor
 
+            from multiprocessing import util
+
             ctx = multiprocessing.get_context("forkserver")
             ctx.set_forkserver_preload(["pneumactl.study.evaluate", "pneumactl.sim.engine"])
+            # the workers learn the command's pid and multiprocessing's temporary folder (the
+            # forkserver's socket), which a SIGKILLed command cannot remove itself
             self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_warm,
-                                             initargs=(os.getpid(),))
+                                             initargs=(os.getpid(), util.get_temp_dir()))
         return self._pool
 
     def run(self, job: Job, points: list[tuple[int, dict]], progress: Progress | None = None) -> dict[int, dict]:
@@ -161,20 +165,21 @@ def _collect(finished, total: int, progress: Progress | None, out: dict[int, dic
     return out
 
 
-def _warm(parent_pid: int | None = None) -> None:
+def _warm(parent_pid: int | None = None, temp_dir: str | None = None) -> None:
     """Load (or compile once) the kernels before the first task, so task times are sim times;
     then tie this worker's life to the command's (``parent_pid``): its parent is the pool's
     forkserver, which a SIGKILLed command leaves behind, so the worker watches the command itself
-    and ends within PARENT_CHECK_S of it. Ctrl-C is the command's to handle: the worker ignores it."""
+    and ends within PARENT_CHECK_S of it, removing the pool's temporary folder the command could not.
+    Ctrl-C is the command's to handle: the worker ignores it."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if parent_pid is not None:
-        _die_with(parent_pid)
+        _die_with(parent_pid, temp_dir)
     from .evaluate import evaluate  # noqa: F401  (imports the engine and its compiled kernels)
 
 
-def _die_with(parent_pid: int) -> None:
+def _die_with(parent_pid: int, temp_dir: str | None = None) -> None:
     import threading
 
     try:  # Linux: the kernel signals this worker when the thread that forked it (the forkserver) dies
@@ -189,6 +194,10 @@ def _die_with(parent_pid: int) -> None:
 
         while _alive(parent_pid):
             time.sleep(PARENT_CHECK_S)
+        if temp_dir:
+            import shutil
+
+            shutil.rmtree(temp_dir, ignore_errors=True)
         os._exit(1)
 
     threading.Thread(target=watch, name="pneumactl-parent-watch", daemon=True).start()
