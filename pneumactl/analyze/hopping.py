@@ -27,18 +27,18 @@ STEADY_AFTER = 3  # the first hops (or cycles) build up the motion: the steady v
 
 
 def _excursions(t: np.ndarray, up: np.ndarray) -> list[tuple[int, int]]:
-    """(first index up, first index down again) of each run of `up` lasting MIN_FLIGHT_S or more."""
+    """(first index up, first index down again) of each run of `up` lasting MIN_FLIGHT_S or more.
+    Linear in the log: each lift-off's touchdown is the next edge, found by one sorted search
+    (a scan of the later edges per lift-off went quadratic on a noisy foot channel)."""
     edges = np.flatnonzero(np.diff(up.astype(np.int8))) + 1
-    starts = list(edges[~up[edges - 1] & up[edges]]) if len(edges) else []
-    out = []
-    for s in starts:
-        after = edges[edges > s]
-        if not len(after):
-            break  # still in the air at the end of the log
-        e = int(after[0])
-        if t[e] - t[s] >= MIN_FLIGHT_S:
-            out.append((int(s), e))
-    return out
+    if not len(edges):
+        return []
+    starts = edges[~up[edges - 1] & up[edges]]
+    following = np.searchsorted(edges, starts, side="right")
+    landed = following < len(edges)  # the last lift-off may still be in the air at the end of the log
+    starts, ends = starts[landed], edges[following[landed]]
+    long_enough = t[ends] - t[starts] >= MIN_FLIGHT_S
+    return list(zip(starts[long_enough].tolist(), ends[long_enough].tolist()))
 
 
 def flights(t: np.ndarray, y: np.ndarray) -> list[dict]:
