@@ -137,8 +137,10 @@ class _Blocks:
             raise WriterDied(str(failed), failed.exit_code)
         if self.n:
             self.stats.add(self.rows[schemas.TIMING_TOPIC][:self.n])
-            self.writer.append_block({topic: rows[:self.n] for topic, rows in self.rows.items()})  # copies, enqueues
-            self.writer.flush()
+            # copies, enqueues; the writer closes a chunk about once a second of wall time (RunLogWriter),
+            # not at every hand-over: ten chunks a second kept ten chunk indexes a second in the
+            # writer's memory for the summary (+6 MB an hour) and compressed worse
+            self.writer.append_block({topic: rows[:self.n] for topic, rows in self.rows.items()})
         self.n = 0
 
 
