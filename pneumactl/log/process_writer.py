@@ -178,7 +178,7 @@ def _read_frame(stream):
 
 
 def _serve(stream, ready=lambda: None) -> None:
-    from .writer import RunLogWriter
+    from .writer import LIVE_CHUNK_SIZE_BYTES, RunLogWriter
 
     writer = None
     try:
@@ -189,7 +189,7 @@ def _serve(stream, ready=lambda: None) -> None:
             kind = item[0]
             if kind == "open":
                 _, path, meta, attachments, start_ns = item
-                writer = RunLogWriter(path, meta, attachments, start_time_ns=start_ns)
+                writer = RunLogWriter(path, meta, attachments, start_time_ns=start_ns, chunk_size=LIVE_CHUNK_SIZE_BYTES)
                 ready()
             elif kind == "channel":
                 writer.add_channel(*item[1:])

@@ -24,13 +24,17 @@ from ..errors import disk_full, is_disk_full
 from . import schemas
 
 CHUNK_SIZE_BYTES = 256 * 1024
+# a live run's writer is a process of its own, where closing a bigger chunk blocks no control loop:
+# about one chunk a second at 1 kHz (the summary's chunk indexes, kept in memory until the end, grow
+# by ~0.8 MB an hour instead of ~2 MB), and still small enough that a disk filling up loses little
+LIVE_CHUNK_SIZE_BYTES = 512 * 1024
 FLUSH_EVERY_S = 1.0
 QUEUE_ITEMS = 32  # hand-overs (blocks, events, flushes) waiting for the writer thread
 
 
 class RunLogWriter:
     def __init__(self, path: str | Path, run_metadata: dict, attachments: dict[str, tuple[str, bytes]] | None = None,
-                 start_time_ns: int | None = None):
+                 start_time_ns: int | None = None, chunk_size: int = CHUNK_SIZE_BYTES):
         from .mcap_file import McapFile
 
         self.path = Path(path)
@@ -40,7 +44,7 @@ class RunLogWriter:
             self._file = self.path.open("wb")
         except OSError as exc:
             raise (disk_full(self.path, exc) if is_disk_full(exc) else exc) from None
-        self._mcap = McapFile(self._file, chunk_size=CHUNK_SIZE_BYTES)  # zstd chunks, CRCs on
+        self._mcap = McapFile(self._file, chunk_size=chunk_size)  # zstd chunks, CRCs on
         try:
             self._mcap.start(schemas.PROFILE, f"pneumactl {__version__}")
             self._mcap.add_metadata(schemas.RUN_METADATA, {k: _text(v) for k, v in run_metadata.items()})
