@@ -134,7 +134,11 @@ def styled(*parts):
 
 
 def new_app(**kwargs) -> typer.Typer:
-    """A typer app whose help is printed as written (no rich markup: `[s]` and `[kPa]` stay)."""
+    """A typer app whose help is printed as written (no rich markup: `[s]` and `[kPa]` stay); in a
+    command list its whole one-line help is shown (click's own short help stops at the first full
+    stop, which cut "Valve characterisation (ch." mid-citation)."""
+    if "help" in kwargs and "short_help" not in kwargs:
+        kwargs["short_help"] = kwargs["help"]
     return typer.Typer(rich_markup_mode=None, **kwargs)
 
 

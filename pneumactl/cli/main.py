@@ -24,17 +24,22 @@ app.add_typer(valve.app, name="valve")
 app.add_typer(design.app, name="design")
 app.add_typer(scenarios.app, name="scenarios")
 app.add_typer(paper.app, name="paper")
-app.command("sim", help="Simulate a controller on a rig for a scenario; log to MCAP.")(sim.handle_errors(sim.sim))
-app.command("analyze", help="Error and convergence report of run logs; compare several.")(
-    analyze.handle_errors(analyze.analyze))
-app.add_typer(analyze.log_app, name="log")
-app.command("run", help="Run a controller live on a rig through a DAQ driver (default: the simulated rig).")(
-    run.handle_errors(run.run))
-app.command("tune", help="Find gains by optimisation over simulated runs (local cores or a Dask cluster).")(
-    handle_errors(study.tune))
-app.command("sweep", help="Monte-Carlo or grid sweep: how metrics spread as rig and scenario values vary.")(
-    handle_errors(study.sweep))
 
+
+def _command(name: str, help_text: str, fn) -> None:
+    """A top-level command; its whole one-line help in the command list (see new_app)."""
+    app.command(name, help=help_text, short_help=help_text)(fn)
+
+
+_command("sim", "Simulate a controller on a rig for a scenario; log to MCAP.", sim.handle_errors(sim.sim))
+_command("analyze", "Error and convergence report of run logs; compare several.", analyze.handle_errors(analyze.analyze))
+app.add_typer(analyze.log_app, name="log")
+_command("run", "Run a controller live on a rig through a DAQ driver (default: the simulated rig).",
+         run.handle_errors(run.run))
+_command("tune", "Find gains by optimisation over simulated runs (local cores or a Dask cluster).",
+         handle_errors(study.tune))
+_command("sweep", "Monte-Carlo or grid sweep: how metrics spread as rig and scenario values vary.",
+         handle_errors(study.sweep))
 
 def _version(value: bool):
     if value:

@@ -46,6 +46,25 @@ def _job(controller: str, scenario: Optional[str], rig: Optional[str], sets: lis
     return Job(controller, name, rig, tuple(sc_sets), tuple(rig_sets), max_saturation, tuple(keys)), sc
 
 
+def _check_options(seed: int, workers: int | None, batch: int | None, export: Path | None) -> None:
+    """What can be refused before any simulation runs (each a usage error naming the option)."""
+    if seed < 0:
+        raise UsageError(f"--seed must be a non-negative integer, not {seed}")
+    if workers is not None and workers < 1:
+        raise UsageError(f"--workers must be at least 1, not {workers}")
+    if batch is not None and batch < 1:
+        raise UsageError(f"--batch must be at least 1 simulation per task, not {batch}")
+    if export is not None:
+        if export.suffix not in (".csv", ".parquet"):
+            raise UsageError(f"--export {export}: give a .csv or .parquet file name")
+        if export.suffix == ".parquet":
+            import importlib.util
+
+            if importlib.util.find_spec("pyarrow") is None:
+                raise PneumactlError("--export .parquet needs pyarrow: pip install 'pneumactl[parquet]' (or export "
+                                     ".csv)", EXIT_UNAVAILABLE)
+
+
 def _check_baseline(job) -> None:
     """One run with the fixed values before the study: a bad --set or rig value is reported
     here, once, not as thousands of failed samples; and the kernels are compiled (or loaded)
@@ -103,6 +122,7 @@ def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force
     from ..study.spec import Objective, Param, Requirement
     from ..study.tune import run_tune, write_tuned_scenario
 
+    _check_options(seed, workers, batch, export)
     params = [Param.parse(p) for p in param]
     obj = Objective.parse(objective)
     reqs = [Requirement.parse(r) for r in require or []]
@@ -237,6 +257,7 @@ def sweep(controller: Annotated[str, typer.Argument(help="Controller: mrac, forc
     from ..study.spec import Requirement, Vary
     from ..study.sweep import plot_sweep, run_sweep
 
+    _check_options(seed, workers, batch, export)
     varies = [Vary.parse(v) for v in vary]
     reqs = [Requirement.parse(r) for r in require or []]
     if not 1 <= samples <= 1_000_000:

@@ -1,0 +1,32 @@
+"""Options a study cannot use are refused before any simulation runs, in one line with exit 2
+(issue 25); the command list shows each command's whole one-line help."""
+
+import pytest
+
+SWEEP = ["sweep", "mrac", "--vary", "controller.kp=uniform:300:600", "--samples", "2"]
+TUNE = ["tune", "mrac", "--param", "controller.kp=300:600", "--objective", "mean_rise_time_s"]
+
+
+@pytest.mark.parametrize("command", [SWEEP, TUNE], ids=["sweep", "tune"])
+@pytest.mark.parametrize("option,says", [(["--batch", "-1"], "--batch must be at least 1"),
+                                         (["--batch", "0"], "--batch must be at least 1"),
+                                         (["--seed", "-1"], "--seed must be a non-negative integer"),
+                                         (["--workers", "0"], "--workers must be at least 1"),
+                                         (["--export", "out.txt"], "give a .csv or .parquet file name")])
+def test_a_bad_study_option_is_one_line_exit_2_before_any_simulation(runner, app, tmp_path, command, option, says):
+    if option[0] == "--export":
+        option = ["--export", str(tmp_path / option[1])]
+    result = runner.invoke(app, [*command, *option])
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and says in lines[0] and "internal error" not in lines[0]
+    assert "after" not in result.stderr  # no progress line: nothing was simulated
+
+
+def test_the_command_list_shows_whole_help_lines(runner, app):
+    result = runner.invoke(app, ["--help"])
+    assert result.exit_code == 0
+    text = " ".join(result.stdout.split())
+    assert "Valve characterisation (ch. II Addendum A1)." in text
+    assert "Design calculators: hopper (ch. IV §3), oscillator (ch. IV A1), impedance (ch. III A2)." in text
+    assert "(ch." + " " not in text.replace("(ch. II", "").replace("(ch. IV", "").replace("(ch. III", "")
