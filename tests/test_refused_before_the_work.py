@@ -30,3 +30,22 @@ def test_the_command_list_shows_whole_help_lines(runner, app):
     assert "Valve characterisation (ch. II Addendum A1)." in text
     assert "Design calculators: hopper (ch. IV §3), oscillator (ch. IV A1), impedance (ch. III A2)." in text
     assert "(ch." + " " not in text.replace("(ch. II", "").replace("(ch. IV", "").replace("(ch. III", "")
+
+
+def test_every_controller_has_a_default_scenario_for_itself():
+    from pneumactl.cli.sim import DEFAULT_SCENARIO
+    from pneumactl.control.registry import CONTROLLERS
+    from pneumactl.sim.scenario import load_scenario
+
+    assert set(DEFAULT_SCENARIO) == set(CONTROLLERS)
+    for controller, name in DEFAULT_SCENARIO.items():
+        assert load_scenario(name).controller == controller
+
+
+def test_a_controller_without_a_named_scenario_simulates_its_default(runner, app, tmp_path):
+    result = runner.invoke(app, ["sim", "hop-energetic", "--set", "scenario.duration_s=0.5", "-o",
+                                 str(tmp_path / "h.mcap"), "--json"])
+    assert result.exit_code == 0, result.output
+    import json
+
+    assert json.loads(result.stdout)["scenario"] == "hop-case-2"

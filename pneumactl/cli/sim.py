@@ -12,7 +12,12 @@ from ..errors import UsageError
 from .common import styled, console, handle_errors, print_json
 from .report_view import print_chapter2, print_sections
 
-DEFAULT_SCENARIO = {"mrac": "step-60mm", "force-smc": "force-20hz", "teach": "teach-peg", "playback": "playback-peg"}
+# every controller's scenario when none is named: the paper's headline experiment for it, on its rig
+DEFAULT_SCENARIO = {"mrac": "step-60mm", "force-smc": "force-20hz", "teach": "teach-peg", "playback": "playback-peg",
+                    "open-loop": "valve-steps", "hop-energetic": "hop-case-2", "hop-solenoid": "hop-solenoid-case-2",
+                    "hop-raibert": "hop-raibert-case-2", "oscillator": "oscillator-450kpa",
+                    "sigmoid-contact": "contact-sigmoid-90n", "passive-force": "impact-40n-damped",
+                    "pressure-smc": "pressure-10hz", "impedance": "impedance-sine-1.5hz"}
 FROM_HELP = "playback: the teach run's log (MCAP) to replay; the run lasts as long as it."
 
 
