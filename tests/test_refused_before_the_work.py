@@ -49,3 +49,17 @@ def test_a_controller_without_a_named_scenario_simulates_its_default(runner, app
     import json
 
     assert json.loads(result.stdout)["scenario"] == "hop-case-2"
+
+
+@pytest.mark.parametrize("args,says", [
+    (["--refine", "--rig", "festo-slt16"], "rig festo-slt16 has no load.foot_mass: it is not a hopper"),
+    (["--refine", "--rig", "bimba-oscillator"], "rig bimba-oscillator has no load.foot_mass: it is not a hopper"),
+    (["--controller", "hop-solenoid"], "it needs --refine"),
+    (["--refine", "--tair", "0.0001"], "the design cannot be flown"),
+])
+def test_a_hop_design_that_cannot_be_refined_is_refused_before_any_simulation(runner, app, args, says):
+    result = runner.invoke(app, ["design", "hop", *args])
+    assert result.exit_code == 2, result.output
+    lines = [ln for ln in result.stderr.strip().splitlines() if not ln.startswith("pneumactl: compiling")]
+    assert len(lines) == 1 and says in lines[0]
+    assert "iteration" not in result.output  # nothing was simulated

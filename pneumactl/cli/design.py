@@ -47,7 +47,7 @@ def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping
         tair: Annotated[float, typer.Option("--tair", help="Desired flight time T_air [s] (default: Case II).")] = 0.2,
         rig: Annotated[Optional[str], typer.Option(help="Hopper rig name or recipe path (default bimba-hopper; with --refine the controller's: bimba-hopper-proportional for hop-energetic).")] = None,
         refine: Annotated[bool, typer.Option("--refine", help="Correct P_a0 and E_d by simulating the hopper until its steady T_hop and T_air are within --tolerance of the asked ones.")] = False,
-        controller: Annotated[str, typer.Option(help="With --refine: the controller that flies it (hop-energetic or hop-solenoid).")] = "hop-energetic",
+        controller: Annotated[Optional[str], typer.Option(help="With --refine: the controller that flies it (hop-energetic, the default, or hop-solenoid).")] = None,
         tolerance: Annotated[float, typer.Option(help="With --refine: the relative miss of T_hop and T_air accepted.")] = 0.01,
         max_iterations: Annotated[int, typer.Option(help="With --refine: simulations at most.")] = 8,
         as_json: JSON_OPT = False):
@@ -57,8 +57,10 @@ def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping
 
     _require_finite(thop=thop, tair=tair)
     if refine:
-        _refine(thop, tair, rig, controller, tolerance, max_iterations, as_json)
+        _refine(thop, tair, rig, controller or "hop-energetic", tolerance, max_iterations, as_json)
         return
+    if controller is not None:
+        raise UsageError("--controller chooses who flies the design in a simulation: it needs --refine")
     r = load_rig(rig or "bimba-hopper")
     if r.load.foot_mass_kg is None:
         raise UsageError(f"rig {r.name} has no load.foot_mass: it is not a hopper")
@@ -111,6 +113,8 @@ def _refine(thop: float, tair: float, rig: str | None, controller: str, toleranc
     if not 0.0 < tair < thop:
         raise UsageError(f"--tair ({tair:g} s) must be positive and shorter than --thop ({thop:g} s)")
     r = load_rig(rig or {"hop-energetic": "bimba-hopper-proportional", "hop-solenoid": "bimba-hopper"}[controller])
+    if r.load.foot_mass_kg is None:
+        raise UsageError(f"rig {r.name} has no load.foot_mass: it is not a hopper")
     con = console(stderr=as_json)
     bar = ProgressBar("refine", max_iterations)
     rows = []

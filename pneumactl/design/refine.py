@@ -72,6 +72,12 @@ def refine_hop(controller: str, rig, t_hop_s: float, t_air_s: float, *, toleranc
     analytic = design_for(controller, rig, t_hop_s, t_air_s)
     if analytic.warnings:  # an infeasible request is refused before any simulation (exit 2, the limit named)
         raise UsageError(f"the design cannot be built: {analytic.warnings[0]}")
+    from ..analyze.hopping import LIFT_M, MIN_FLIGHT_S
+
+    if analytic.h_m < 2 * LIFT_M or t_air_s < MIN_FLIGHT_S:  # no simulated foot sensor could time such hops
+        raise UsageError(f"the design cannot be flown: a {t_air_s:g} s flight lifts the foot {analytic.h_m * 1e3:.3g} mm, "
+                         f"below what the hop detection sees (a flight of {MIN_FLIGHT_S:g} s and {LIFT_M * 1e3:g} mm "
+                         "of foot clearance at least)")
     target = np.array([t_hop_s, t_air_s])
     q = target.copy()
     jac = np.eye(2)
