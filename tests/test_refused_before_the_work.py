@@ -63,3 +63,17 @@ def test_a_hop_design_that_cannot_be_refined_is_refused_before_any_simulation(ru
     lines = [ln for ln in result.stderr.strip().splitlines() if not ln.startswith("pneumactl: compiling")]
     assert len(lines) == 1 and says in lines[0]
     assert "iteration" not in result.output  # nothing was simulated
+
+
+def test_a_sweep_of_a_hopper_reads_its_valves_by_role_not_by_name(runner, app):
+    """hop-energetic commands two valves (u_a_v, u_b_v): the study's saturation metric reads every
+    valve's volts, where it read mrac's single u_v and failed (tuple.index)."""
+    import json
+
+    result = runner.invoke(app, ["sweep", "hop-energetic", "--scenario", "hop-case-2", "--vary",
+                                 "controller.k2=uniform:5:10", "--samples", "2", "--workers", "1", "--set",
+                                 "scenario.duration_s=1.5", "--json"])
+    assert result.exit_code == 0, result.output
+    summary = json.loads(result.stdout)["summary"]
+    assert summary["samples"] == 2 and "valve_saturated_fraction" in summary["metrics"]
+    assert 0.0 <= summary["metrics"]["valve_saturated_fraction"]["p50"] <= 1.0

@@ -71,16 +71,13 @@ def run_metrics(result, job: Job) -> dict:
     truth = result.data[schemas.TRUTH_TOPIC]
     x, p_a, p_b = result.column(schemas.TRUTH_TOPIC, "x_m"), result.column(schemas.TRUTH_TOPIC, "p_a_pa"), \
         result.column(schemas.TRUTH_TOPIC, "p_b_pa")
-    f_a = result.column(schemas.STATE_TOPIC, "f_a_n")
-    valve = rig.valves[0].valve
-    u = result.column(schemas.COMMAND_TOPIC, "u_v")
+    f_a = result.column(schemas.STATE_TOPIC, "f_a_n") if "f_a_n" in result.channels[schemas.STATE_TOPIC] else None
     m.update({
-        "peak_force_n": float(np.max(np.abs(f_a))) if n else math.nan,
+        "peak_force_n": float(np.max(np.abs(f_a))) if n and f_a is not None else math.nan,
         "max_pressure_pa": float(max(p_a.max(), p_b.max())) if len(truth) else math.nan,
         "x_min_m": float(x.min()) if len(truth) else math.nan,
         "x_max_m": float(x.max()) if len(truth) else math.nan,
-        "valve_saturated_fraction": float(np.mean((u < valve.min_voltage_v) | (u > valve.max_voltage_v))) if n
-        else math.nan,
+        "valve_saturated_fraction": _saturated_fraction(result, rig) if n else math.nan,
     })
     failure = ""
     lim = rig.limits
@@ -98,6 +95,23 @@ def run_metrics(result, job: Job) -> dict:
     m["ok"] = not failure
     m["failure"] = failure
     return m
+
+
+def _saturated_fraction(result, rig) -> float:
+    """Share of samples any proportional valve's command (a controller's `u_..._v` volts, one per
+    valve) lay beyond its valve's range; NaN for a rig of on/off valves, which cannot saturate."""
+    from ..log import schemas
+
+    fields = [f for f in result.channels.get(schemas.COMMAND_TOPIC, ()) if f.startswith("u_") and f.endswith("_v")]
+    valves = [vb.valve for vb in rig.valves if not vb.is_solenoid]
+    if not fields or not valves:
+        return math.nan
+    lo, hi = min(v.min_voltage_v for v in valves), max(v.max_voltage_v for v in valves)
+    out = np.zeros(len(result.data[schemas.COMMAND_TOPIC]), dtype=bool)
+    for f in fields:
+        u = result.column(schemas.COMMAND_TOPIC, f)
+        out |= (u < lo) | (u > hi)
+    return float(np.mean(out))
 
 
 def run_batch(job: Job, batch: list[tuple[int, dict[str, float]]]) -> list[tuple[int, dict]]:
