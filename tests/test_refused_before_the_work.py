@@ -77,3 +77,14 @@ def test_a_sweep_of_a_hopper_reads_its_valves_by_role_not_by_name(runner, app):
     summary = json.loads(result.stdout)["summary"]
     assert summary["samples"] == 2 and "valve_saturated_fraction" in summary["metrics"]
     assert 0.0 <= summary["metrics"]["valve_saturated_fraction"]["p50"] <= 1.0
+
+
+@pytest.mark.parametrize("figure,scenario", [("fig4-21", "oscillator-450kpa"), ("fig4-14", "hop-solenoid-case-2")])
+def test_paper_check_plots_the_claims_of_every_chapter(runner, app, tmp_path, figure, scenario):
+    """ch. III/IV scenarios have neither the MRAC's estimates nor a force reference: their claims are
+    drawn from the rig's measured channels (it was an internal tuple.index error)."""
+    result = runner.invoke(app, ["paper", "check", figure, "--plot", str(tmp_path)])
+    assert result.exit_code in (0, 1), result.output  # 1: a claim missed, which the table says
+    assert "internal error" not in result.stderr
+    png = tmp_path / f"{scenario}.png"
+    assert png.exists() and png.stat().st_size > 20_000
