@@ -362,12 +362,12 @@ def test_labjack_refuses_ni_channel_names(monkeypatch):
     assert lib.calls == []
 
 
-def test_labjack_library_absent_is_exit_69(monkeypatch):
+def test_labjack_library_absent_is_exit_69(monkeypatch, tmp_path):
     import labjack.ljm.ljm as ljm_mod
 
     monkeypatch.setattr(ljm_mod, "_staticLib", None)  # what ljm leaves when libLabJackM.so will not load
     with pytest.raises(HardwareUnavailable, match="LabJack LJM") as info:
-        make_driver("labjack", load_rig("festo-slt20")).open()
+        make_driver("labjack", _labjack_slt16(tmp_path)).open()  # a rig wired for it: the library is looked for
     assert info.value.exit_code == 69
 
 

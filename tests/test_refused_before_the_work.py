@@ -88,3 +88,16 @@ def test_paper_check_plots_the_claims_of_every_chapter(runner, app, tmp_path, fi
     assert "internal error" not in result.stderr
     png = tmp_path / f"{scenario}.png"
     assert png.exists() and png.stat().st_size > 20_000
+
+
+@pytest.mark.parametrize("driver", ["labjack", "uldaq"])
+def test_a_driver_the_rig_is_not_wired_for_is_a_usage_error_before_its_library_is_looked_for(runner, app, driver):
+    result = runner.invoke(app, ["rigs", "check", "festo-slt20", "--driver", driver])
+    assert result.exit_code == 2, result.output
+    assert f"--driver {driver} cannot serve rig festo-slt20" in result.stderr
+
+
+def test_an_impedance_beyond_floating_point_is_a_usage_error(runner, app):
+    for wn in ("1.34e154", "1.4e154"):  # k = m w_n^2 is inf, or raises OverflowError
+        result = runner.invoke(app, ["design", "impedance", "--wn", wn])
+        assert result.exit_code == 2 and "beyond floating point" in result.stderr, result.output

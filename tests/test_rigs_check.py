@@ -46,9 +46,14 @@ def test_rigs_check_sensor_outside_its_range_is_exit_1(runner, app, monkeypatch)
 @pytest.mark.parametrize("driver, text", [("nidaqmx", "NI-DAQmx"), ("labjack", "LabJack LJM"),
                                           ("uldaq", "uldaq"), ("recipe", "uldaq")])
 def test_rigs_check_and_run_without_the_vendor_runtime_are_exit_69(runner, app, tmp_path, driver, text):
-    """This machine has the vendors' Python packages (the test extra) but none of their native runtimes."""
-    for args in (["rigs", "check", "festo-slt16", "--driver", driver],
-                 ["run", "mrac", "--rig", "festo-slt16", "--driver", driver, "-o", str(tmp_path / f"{driver}.mcap")]):
+    """This machine has the vendors' Python packages (the test extra) but none of their native runtimes.
+    The rig is festo-slt16 wired for that vendor alone (as shipped it is NI in, Measurement Computing
+    out, which a single vendor's driver refuses first: exit 2)."""
+    from test_faults import RIGS, _rewired
+
+    rig = "festo-slt16" if driver == "recipe" else str(_rewired(tmp_path, driver, RIGS[driver]))
+    for args in (["rigs", "check", rig, "--driver", driver],
+                 ["run", "mrac", "--rig", rig, "--driver", driver, "-o", str(tmp_path / f"{driver}.mcap")]):
         out = runner.invoke(app, args)
         assert out.exit_code == 69, out.output
         lines = out.stderr.strip().splitlines()

@@ -216,7 +216,9 @@ def test_signals_stop_cleanly(tmp_path, sig, code, background):
 
 def test_missing_vendor_package_is_exit_69(runner, app, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "nidaqmx", None)  # as if not installed
-    result = runner.invoke(app, ["run", "mrac", "--rig", "festo-slt16", "--driver", "nidaqmx", "-o",
+    # festo-slt20 is wired to NI alone (festo-slt16's outputs are on a Measurement Computing board, which
+    # --driver nidaqmx refuses first: exit 2)
+    result = runner.invoke(app, ["run", "passive-force", "--rig", "festo-slt20", "--driver", "nidaqmx", "-o",
                                  str(tmp_path / "x.mcap")])
     assert result.exit_code == 69
     assert "pip install 'pneumactl[ni]'" in result.stderr and "Traceback" not in result.output

@@ -214,7 +214,14 @@ def impedance(fd: Annotated[list[float], typer.Option("--fd", help="Desired actu
     r = load_rig(rig)
     c = r.cylinder
     points = [chamber_setpoints(f, psum, c.a_a_m2, c.a_b_m2, r.air.p_atm_pa) for f in fd]
-    targets = [impedance_target(m, wn, zeta) for m in mass]
+    beyond = UsageError(f"--wn {wn:g} rad/s with --zeta {zeta:g} and --mass {', '.join(f'{m:g}' for m in mass)} kg "
+                        "gives an impedance beyond floating point (k = m w_n^2): give a physical natural frequency")
+    try:
+        targets = [impedance_target(m, wn, zeta) for m in mass]
+    except OverflowError:
+        raise beyond from None
+    if not all(math.isfinite(t.k_n_m) and math.isfinite(t.b_n_s_m) for t in targets):
+        raise beyond
     warnings = []
     for p in points:
         for side, value in (("P_ad", p.p_ad_pa), ("P_bd", p.p_bd_pa)):

@@ -61,8 +61,8 @@ class LabjackDriver:
         return describe_rig_channels(self.rig, self.inputs, self.outputs)
 
     def open(self) -> None:
+        check_rig_channels_for("labjack", self.rig, self.inputs, self.outputs)  # a wiring error first (exit 2)
         self.ljm = ljm = load_ljm()
-        check_rig_channels_for("labjack", self.rig, self.inputs, self.outputs)
         try:
             self.handle = ljm.openS("ANY", "ANY", "ANY")
         except ljm.LJMError as exc:  # no device found, device busy

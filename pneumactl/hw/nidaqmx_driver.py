@@ -84,8 +84,8 @@ class NidaqmxDriver:
         return describe_rig_channels(self.rig, self.inputs, self.outputs)
 
     def open(self) -> None:
+        check_rig_channels_for("nidaqmx", self.rig, self.inputs, self.outputs)  # a wiring error first (exit 2)
         self.nidaqmx = nidaqmx = vendor_import("nidaqmx", "ni")
-        check_rig_channels_for("nidaqmx", self.rig, self.inputs, self.outputs)
         from nidaqmx import constants, errors, stream_readers, stream_writers
 
         self.constants, self.errors = constants, errors

@@ -111,8 +111,8 @@ class UldaqDriver:
         return describe_rig_channels(self.rig, self.inputs, self.outputs)
 
     def open(self) -> None:
+        check_rig_channels_for("uldaq", self.rig, self.inputs, self.outputs)  # a wiring error first (exit 2)
         self.ul = ul = vendor_import("uldaq", "mcc")
-        check_rig_channels_for("uldaq", self.rig, self.inputs, self.outputs)
         channels = ([self.rig.sensors[n].channel for n in self.inputs] + [vb.channel for vb in self.analog]
                     + [line for vb in self.digital for line in (vb.charge_line, vb.exhaust_line)])
         boards = sorted({int(c.split("/")[0].removeprefix("board")) for c in channels})
