@@ -7,7 +7,8 @@ given minutes, samples the resident memory (RSS) of the run process and of its l
 every few seconds, then reads the run's own `/loop/timing` and prints, per minute, RSS and the
 loop period error p50 / p99 and late share — with the first and the last minute side by side.
 Targets (issue 23) for 60 minutes: RSS growth under 5 %, the last minute's p99 and late share
-within 1.5x of the first's.  The rig is festo-slt16 with its late-cycle interlock widened (a
+within 1.5x of the first's.  Leave the machine to it: another live loop (a test run's) on the
+same core at the same real-time priority starves this one, and the piston runs into its stop.  The rig is festo-slt16 with its late-cycle interlock widened (a
 copy in the temporary folder), so that a shared machine's hiccup does not end the soak early.
 """
 
@@ -89,7 +90,9 @@ def main(argv=None) -> int:
         cmd = [sys.executable, "-m", "pneumactl", "run", "mrac", "--scenario", "sine-0.5hz", "--rig", str(tolerant_rig(d)),
                "--duration", f"{seconds:g}", "-o", str(log), "--json"]
         print(f"soak: {' '.join(cmd[2:])}", flush=True)
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        # the run's output to files, read at its end: a pipe nobody reads until then fills and blocks it
+        out_file, err_file = (d / "run.out").open("w+"), (d / "run.err").open("w+")
+        proc = subprocess.Popen(cmd, stdout=out_file, stderr=err_file, text=True)
         t0 = time.monotonic()
         samples = []  # (s since start, run MB, writer MB)
         writer = None
@@ -100,7 +103,12 @@ def main(argv=None) -> int:
             if len(samples) % 12 == 0:
                 s = samples[-1]
                 print(f"  {s[0] / 60:5.1f} min  run {s[1]:6.1f} MB  writer {s[2]:6.1f} MB", flush=True)
-        out, err = proc.communicate()
+        proc.wait()
+        out_file.seek(0)
+        err_file.seek(0)
+        out, err = out_file.read(), err_file.read()
+        out_file.close()
+        err_file.close()
         summary = json.loads(out) if out.strip().startswith("{") else {}
         print(f"run: exit {proc.returncode}, {summary.get('exit_status')} ({summary.get('reason')}), "
               f"{summary.get('samples')} cycles")
