@@ -1,3 +1,4 @@
+import collections
 import math
 from pathlib import Path
 
@@ -30,7 +31,7 @@ def app():
 
 
 # the fuzz campaign's case counter (tests/test_fuzz.py), reported at the end of the session
-FUZZ_CASES: "collections.Counter[str]" = __import__("collections").Counter()
+FUZZ_CASES: collections.Counter = collections.Counter()
 
 
 def pytest_terminal_summary(terminalreporter):

@@ -3,7 +3,6 @@ damaged logs, comparison, plots, and `log recover`."""
 
 import json
 import math
-import shutil
 from pathlib import Path
 
 import numpy as np

@@ -3,7 +3,6 @@
 import math
 from dataclasses import replace
 
-import numpy as np
 import pytest
 
 from pneumactl.design.hopper import HopperInputs, design_hopper

@@ -1,6 +1,5 @@
 """Every shipped recipe loads and cites a source for each value; bad recipes fail clearly (exit 65)."""
 
-import re
 
 import pytest
 

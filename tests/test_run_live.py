@@ -1,15 +1,12 @@
 """Live runs on the `sim` driver: accuracy, timing log, interlocks, signals."""
 
 import json
-import os
 import random
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
-import numpy as np
 import pytest
 
 from pneumactl.analyze.log_report import analyze

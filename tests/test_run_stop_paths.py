@@ -4,7 +4,6 @@ log writer dying.  On the sim driver and a virtual clock, so the test is determi
 
 import os
 import signal
-import threading
 from pathlib import Path
 
 import pytest

@@ -31,11 +31,11 @@ def _command(name: str, help_text: str, fn) -> None:
     app.command(name, help=help_text, short_help=help_text)(fn)
 
 
-_command("sim", "Simulate a controller on a rig for a scenario; log to MCAP.", sim.handle_errors(sim.sim))
-_command("analyze", "Error and convergence report of run logs; compare several.", analyze.handle_errors(analyze.analyze))
+_command("sim", "Simulate a controller on a rig for a scenario; log to MCAP.", handle_errors(sim.sim))
+_command("analyze", "Error and convergence report of run logs; compare several.", handle_errors(analyze.analyze))
 app.add_typer(analyze.log_app, name="log")
 _command("run", "Run a controller live on a rig through a DAQ driver (default: the simulated rig).",
-         run.handle_errors(run.run))
+         handle_errors(run.run))
 _command("tune", "Find gains by optimisation over simulated runs (local cores or a Dask cluster).",
          handle_errors(study.tune))
 _command("sweep", "Monte-Carlo or grid sweep: how metrics spread as rig and scenario values vary.",

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import PneumactlError, UsageError
-from .common import styled, console, handle_errors, print_json
+from .common import styled, console, print_json
 from .report_view import print_chapter2, print_sections
 from .sim import DEFAULT_SCENARIO, FROM_HELP, recording_overrides
 

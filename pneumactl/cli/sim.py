@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import UsageError
-from .common import styled, console, handle_errors, print_json
+from .common import styled, console, print_json
 from .report_view import print_chapter2, print_sections
 
 # every controller's scenario when none is named: the paper's headline experiment for it, on its rig

@@ -181,7 +181,7 @@ def _read_section(path: Path, prefix: str, table, section: Section) -> list[Entr
         value = item.unwrap() if hasattr(item, "unwrap") else item
         f = fields.get(key)
         if f is not None and f.kind == "quantity":
-            raise RecipeError(path, full, f"a quantity needs its unit in the key; " + _expected(f, _dim(f, raw_choice, section)))
+            raise RecipeError(path, full, "a quantity needs its unit in the key; " + _expected(f, _dim(f, raw_choice, section)))
         if f is None:
             split = split_suffix(key, quantity_bases)
             if split is None:
