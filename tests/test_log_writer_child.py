@@ -50,7 +50,9 @@ def test_a_frame_cut_short_ends_the_writer_with_the_file_closed_and_indexed(tmp_
     assert len(run.channels[schemas.STATE_TOPIC].rows) == 100  # every row it received whole
     end = run.metadata[schemas.RUN_END_METADATA]
     assert end["run_finished"] == "False" and "run process died" in end["reason"]
-    assert [e["message"] for e in run.events] == ["half way"]
+    # the Log panel of a viewer says why the log ends, at the last time the run reached
+    assert [e["message"] for e in run.events] == ["half way", "the run process died; log closed by its writer"]
+    assert run.events[-1]["level"] == schemas.FATAL
 
 
 def test_a_garbled_frame_is_the_end_of_the_stream_too(tmp_path):
@@ -75,3 +77,18 @@ def test_a_full_disk_is_exit_74_with_one_line(tmp_path):
     lines = err.decode().strip().splitlines()
     assert lines == [f"disk full: {full}: No space left on device"]
     assert out == b""  # never said it was open
+
+
+def test_events_carry_increasing_sequence_numbers(tmp_path):
+    """A viewer (Foxglove's Log panel) orders and de-duplicates events by their sequence."""
+    from mcap.reader import make_reader
+
+    path = tmp_path / "seq.mcap"
+    frames = _start(path)[:3] + [_frame(("event", 0.01 * k, schemas.INFO, f"e{k}")) for k in range(5)]
+    frames.append(_frame(("end", {"exit_status": "success", "reason": "completed"})))
+    proc = _child()
+    proc.communicate(b"".join(frames), timeout=60)
+    assert proc.returncode == 0
+    with path.open("rb") as f:
+        seq = [m.sequence for _, ch, m in make_reader(f).iter_messages() if ch.topic == schemas.EVENTS_TOPIC]
+    assert seq == [1, 2, 3, 4, 5]

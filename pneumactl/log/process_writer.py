@@ -28,6 +28,7 @@ import sys
 import threading
 
 from ..errors import EXIT_IO_ERROR, DiskFull, PneumactlError
+from .schemas import FATAL
 
 _FRAME = struct.Struct("<Q")
 READY = b"o"  # the child's stdout once the file is open and its header on disk
@@ -211,7 +212,8 @@ def _serve(stream, ready=lambda: None) -> None:
             except BaseException:
                 pass
         raise
-    if writer is not None:  # the run process went away without the end record
+    if writer is not None:  # the run process went away without the end record: the Log panel says so too
+        writer.event(None, FATAL, DIED["reason"])
         writer.close(DIED)
 
 

@@ -64,6 +64,8 @@ class RunLogWriter:
         log_schema = self._mcap.register_schema("foxglove.Log", "jsonschema",
                                                 json.dumps(schemas.FOXGLOVE_LOG_SCHEMA).encode())
         self._events_channel = self._mcap.register_channel(schemas.EVENTS_TOPIC, "json", log_schema)
+        self._event_sequence = 0
+        self.last_time_ns = self.start_time_ns  # the latest log time written: where a closing event goes
         # bounded: a producer faster than compression and disk (an offline simulation runs ~200x real
         # time) waits here instead of piling blocks up in memory; a live run never waits on it, it
         # hands over to the writer process's feeder (log/process_writer.py)
@@ -91,7 +93,7 @@ class RunLogWriter:
         log-time order, together with any events that fall inside it."""
         self._put(("block", {t: np.array(r, dtype=float, copy=True) for t, r in rows_by_topic.items()}))
 
-    def event(self, t_s: float, level: int, message: str) -> None:
+    def event(self, t_s: float | None, level: int, message: str) -> None:
         self._put(("event", t_s, level, message))
 
     def flush(self) -> None:
@@ -146,7 +148,8 @@ class RunLogWriter:
                 elif kind == "event":
                     # held until the rows of its time are written, so the file stays in log-time order
                     _, t_s, level, message = item
-                    self._events.append(self.start_time_ns + int(round(t_s * 1e9)))
+                    # t_s None: at the latest time written so far (a closing word, e.g. from the writer child)
+                    self._events.append(self.last_time_ns if t_s is None else self.start_time_ns + int(round(t_s * 1e9)))
                     self._event_text.append((level, message))
                 elif kind == "flush":
                     self._flush()
@@ -181,6 +184,7 @@ class RunLogWriter:
             self.samples_written[topic] += len(rows)
             t_end = int(times[-1]) if t_end is None else max(t_end, int(times[-1]))
         if t_end is not None:
+            self.last_time_ns = max(self.last_time_ns, t_end)
             parts += self._event_parts(t_end)
         self._mcap.add_records(parts)
         if time.monotonic() - self._last_flush_wall >= FLUSH_EVERY_S:
@@ -191,9 +195,11 @@ class RunLogWriter:
         n = len(self._events) if until_ns is None else sum(1 for t in self._events if t <= until_ns)
         parts = []
         for t_ns, (level, message) in sorted(zip(self._events, self._event_text), key=lambda e: e[0])[:n]:
+            self._event_sequence += 1  # increasing, as a viewer's Log panel orders and de-duplicates by it
             parts.append((self._events_channel, np.array([t_ns], dtype=np.uint64),
                           self._mcap.message_record(self._events_channel, t_ns,
-                                                    schemas.log_event_json(t_ns, level, message), t_ns)))
+                                                    schemas.log_event_json(t_ns, level, message), t_ns,
+                                                    self._event_sequence)))
         kept = sorted(zip(self._events, self._event_text), key=lambda e: e[0])[n:]
         self._events = [t for t, _ in kept]
         self._event_text = [e for _, e in kept]
