@@ -86,8 +86,8 @@ def test_a_stopped_sweep_leaves_no_process_behind(tmp_path, sig, code):
     _, err = proc.communicate(timeout=30)
     took = time.monotonic() - t0
     assert proc.returncode == code, err.decode()
-    if sig == signal.SIGINT:
-        assert took < 2.0  # Ctrl-C stops the workers now, not after their batches
+    if sig == signal.SIGINT:  # the workers are stopped, not waited for: a batch here runs for tens of seconds
+        assert took < 5.0  # (measured 0.8 s; a bound on behaviour, not a benchmark)
     if sig != signal.SIGKILL:
         lines = [ln for ln in err.decode().splitlines() if ln.startswith("pneumactl: error")]
         assert len(lines) == 1 and "Traceback" not in err.decode()

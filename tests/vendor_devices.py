@@ -45,9 +45,10 @@ class NiBoard:
     ``refuse_writes_at`` (every output write fails), ``expire_at`` (the watchdog has expired:
     the outputs are at their expiration states and writes fail with -200678), ``block_at``
     (that read waits out its timeout and fails, as a read of a stalled clock does);
-    ``clock_refused``: hardware-timed single point is refused.  The watchdog also expires by
-    itself when it is running and not reset for its timeout.  ``outputs`` holds the value each
-    physical channel last received (by a write or an expiry)."""
+    ``clock_refused``: hardware-timed single point is refused.  Once a fault has come, the
+    watchdog also expires by itself when it runs and is not reset for its timeout (before it, a
+    test machine's pause would expire it at random).  ``outputs`` holds the value each physical
+    channel last received (by a write or an expiry)."""
 
     def __init__(self, volts=None, late=None, watchdog=True, present=True, unplug_at=None, refuse_writes_at=None,
                  expire_at=None, block_at=None, clock_refused=False, do_states_refused=False):
@@ -60,6 +61,7 @@ class NiBoard:
         self.unplug_at, self.refuse_writes_at, self.expire_at = unplug_at, refuse_writes_at, expire_at
         self.block_at, self.clock_refused, self.do_states_refused = block_at, clock_refused, do_states_refused
         self.unplugged = False
+        self.faulted = False  # a fault has come: from now on the watchdog's timer is watched
         self.outputs: dict[str, float] = {}  # physical channel -> the value it holds now
         self.expiration: dict[str, float] = {}  # physical channel -> its watchdog expiration state
         self.watchdog_handle = None
@@ -164,7 +166,7 @@ class NiBoard:
         import time
 
         t = self.tasks.get(self.watchdog_handle, {})
-        if (self.watchdog_running and not self.watchdog_expired and self.last_reset is not None
+        if (self.faulted and self.watchdog_running and not self.watchdog_expired and self.last_reset is not None
                 and time.monotonic() - self.last_reset > t.get("timeout", float("inf"))):
             self._expire()
         return self.watchdog_expired
@@ -239,7 +241,7 @@ class NiBoard:
         k = self.reads
         self.read_timeouts.append(timeout)
         if self.unplug_at is not None and k >= self.unplug_at:
-            self.unplugged = True
+            self.unplugged = self.faulted = True
             raise DaqReadError("Device cannot be accessed.", DEV_CANNOT_BE_ACCESSED, 0)
         if self.expire_at is not None and k >= self.expire_at and not self.watchdog_expired:
             self._expire()
@@ -270,6 +272,7 @@ class NiBoard:
             if self._expired_now():
                 raise DaqWriteError("Write failed because the watchdog timer expired.", WRITE_FAILED_WATCHDOG_EXPIRED, 0)
             if self.refuse_writes_at is not None and self.reads >= self.refuse_writes_at:
+                self.faulted = True
                 self.log.append(("refused_write", self.tasks[h]["name"], None))
                 raise DaqWriteError("The specified resource is reserved.", RESOURCE_RESERVED, 0)
             self.log.append((f"write_{kind}", self.tasks[h]["name"], tuple(array.tolist())))

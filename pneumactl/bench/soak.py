@@ -119,9 +119,11 @@ def main(argv=None) -> int:
             kept = Path.cwd() / log.name
             log.replace(kept)
             print(f"log kept: {kept}")
-    live = [s for s in samples if not np.isnan(s[1])]
+    # the loop's own first and last minute: the run's read-back of its log afterwards (the report)
+    # is not the loop's memory
+    live = [s for s in samples if not np.isnan(s[1]) and s[0] <= seconds]
     first = [s for s in live if 60.0 <= s[0] < 120.0] or live[:1]
-    last = live[-3:] if len(live) >= 3 else live
+    last = [s for s in live if s[0] >= seconds - 60.0] or live[-1:]
     rss_first = float(np.median([s[1] for s in first]))
     rss_last = float(np.median([s[1] for s in last]))
     wr_first = float(np.nanmedian([s[2] for s in first]))

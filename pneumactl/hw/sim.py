@@ -65,6 +65,7 @@ class SimDriver:
         self.first_fault_read: int | None = None  # the read that first carried an injected sensor fault
         self.opened = self.started = False
         self._stuck: dict[int, float] = {}
+        self._safe_labels = [safe_label(vb) for vb in rig.valves]  # formatted once: the trip path is timed
 
     def describe(self):
         return describe_rig_channels(self.rig, self.inputs, self.outputs)
@@ -167,7 +168,7 @@ class SimDriver:
             self._advance()
         self.command = self.valves.safe.copy()  # each valve's safe state: closed volts, sealed or exhaust
         self._record(self.command)
-        return SafeOutcome(confirmed=[safe_label(vb) for vb in self.rig.valves])
+        return SafeOutcome(confirmed=list(self._safe_labels))
 
     def _record(self, command) -> None:
         self.writes += 1

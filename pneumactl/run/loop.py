@@ -186,15 +186,16 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
     interlocks = Interlocks(rig, names)
     raw = np.zeros(len(names))
     driver.open()
-    start_ns = time.time_ns()
-    meta = {"controller": controller.name, "rig": rig.name, "scenario": scenario.name, "driver": driver.name,
-            "pneumactl_version": __version__,
-            "start_time": _dt.datetime.fromtimestamp(start_ns / 1e9, _dt.timezone.utc).isoformat(),
-            "start_time_ns": start_ns, "control_rate_hz": rig.control_rate_hz, "seed": scenario.seed,
-            "duration_s": duration_s,
-            "parameters": {"controller": controller.describe(), "scenario": {e.key: e.value for e in scenario.entries},
-                           "rig": {e.key: e.value for e in rig.entries}}}
-    try:
+    try:  # from here on the device is open: whatever fails, it is put safe and closed before the error goes up
+        start_ns = time.time_ns()
+        meta = {"controller": controller.name, "rig": rig.name, "scenario": scenario.name, "driver": driver.name,
+                "pneumactl_version": __version__,
+                "start_time": _dt.datetime.fromtimestamp(start_ns / 1e9, _dt.timezone.utc).isoformat(),
+                "start_time_ns": start_ns, "control_rate_hz": rig.control_rate_hz, "seed": scenario.seed,
+                "duration_s": duration_s,
+                "parameters": {"controller": controller.describe(),
+                               "scenario": {e.key: e.value for e in scenario.entries},
+                               "rig": {e.key: e.value for e in rig.entries}}}
         # in a child process: its encoding never takes the GIL from this loop
         writer = ProcessLogWriter(log_path, meta, {"rig.toml": ("application/toml", Path(rig.path).read_bytes()),
                                                    "scenario.toml": ("application/toml", scenario.text.encode())},
