@@ -420,7 +420,7 @@ def test_uldaq_errors_reach_the_adapter_as_ulexception(monkeypatch):
     from pneumactl.hw.base import DeviceLost
 
     lib = UlLibrary(unplug_at=2)
-    ul = import_uldaq_with(lib, monkeypatch)
+    import_uldaq_with(lib, monkeypatch)
     drv = make_driver("recipe", load_rig("festo-slt16")).o  # the PCIM-DDA06/16 alone
     drv.open()
     drv.start(1e-3)
@@ -430,5 +430,5 @@ def test_uldaq_errors_reach_the_adapter_as_ulexception(monkeypatch):
     assert info.value.exit_code == 69
     outcome = drv.safe()
     assert not outcome.ok and "write refused by board0" in outcome.refused[0] and outcome.device_lost
-    assert issubclass(ul.ULException, Exception)
+    assert any(c == ("refused_unplugged", "ulAOut") for c in lib.calls)  # the fault came from the library
     drv.close()
