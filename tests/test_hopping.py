@@ -56,8 +56,14 @@ def test_hop_energetic_holds_eq44_in_stance_seals_in_flight_and_hops():
 
 def test_the_energetic_oscillator_reaches_its_40_mm_at_a_regular_period():
     """ch. IV A1 (Fig. 4-21): P_a0 = 450 kPa, x_max = 40 mm on the 5.7 kg cart: the amplitude is
-    40 mm within 10 % and the period spreads under 2 % (the issue's targets), from the truth."""
-    res = simulate(build(load_scenario("oscillator-450kpa")))
+    40 mm within 10 % and the period spreads under 2 % (the issue's targets), from the truth, on the
+    law's model of the rig. (On the shipped, leaking plant the mean pressures drift and the period
+    with them, 0.680 to 0.664 s over five cycles; paper check reports fig4-21 there.)"""
+    from pneumactl.rig.differences import law_model_overrides
+    from pneumactl.rig.recipe import load_rig
+
+    sc = load_scenario("oscillator-450kpa")
+    res = simulate(build(sc, load_rig(sc.rig, law_model_overrides(load_rig(sc.rig)))))
     assert res.fault is None
     t, x = res.column("/sim/truth", "t_s"), res.column("/sim/truth", "x_m")
     late = t > 2.0  # after the energy has been brought up
@@ -134,8 +140,13 @@ def test_oscillation_report_reads_amplitude_and_period():
 def test_hop_raibert_thrusts_from_the_bottom_exhausts_in_flight_and_servos_the_height():
     """The baseline's sequence: chamber a charged only in stance after the bottom (x' >= 0), only
     exhausted in flight, b never moved; its height loop brings the housing apex to the asked 70 mm
-    (within 10 %, the issue's band for comparing it at the energetic hopper's height)."""
-    res = simulate(build(load_scenario("hop-raibert-case-2", ["scenario.duration_s=5"])))
+    (within 10 %, the issue's band for comparing it at the energetic hopper's height). On the laws'
+    model of the rig: the shipped plant's leaks vent chamber a below p_vent in flight by themselves."""
+    from pneumactl.rig.differences import law_model_overrides
+    from pneumactl.rig.recipe import load_rig
+
+    sc = load_scenario("hop-raibert-case-2", ["scenario.duration_s=5"])
+    res = simulate(build(sc, load_rig(sc.rig, law_model_overrides(load_rig(sc.rig)))))
     assert res.fault is None
     rig = res.setup.rig
     valve_a = next(vb for vb in rig.valves if vb.connection == "3-way-a")

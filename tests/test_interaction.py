@@ -6,12 +6,24 @@ import numpy as np
 import pytest
 
 from pneumactl.analyze.contact import contact_report, passivity_report
+from pneumactl.rig.differences import law_model_overrides
+from pneumactl.rig.recipe import load_rig
 from pneumactl.sim.engine import build, simulate
 from pneumactl.sim.scenario import load_scenario
 
 
 def _run(name, *overrides):
     res = simulate(build(load_scenario(name, list(overrides))))
+    assert res.fault is None
+    return res
+
+
+def _on_the_laws_model(name, *overrides):
+    """The scenario on its rig with every [simulated_plant] difference undone: the law against the
+    plant it was designed for. (`paper check` measures the same claims on the shipped, non-model
+    plant and says which difference explains a miss: docs/fidelity.md.)"""
+    sc = load_scenario(name, list(overrides))
+    res = simulate(build(sc, load_rig(sc.rig, law_model_overrides(load_rig(sc.rig)))))
     assert res.fault is None
     return res
 
@@ -39,10 +51,10 @@ def test_the_spool_follows_eq42_on_the_pressure_force():
 
 
 def test_damped_impact_holds_40_n_and_its_command_settles_far_faster_than_without_kd():
-    """ch. III §4 (Figs. 3-8, 3-9, lines 841-861): F_d = 40 N; approach about 0.15 m/s; with k_d the
+    """ch. III §4 (Figs. 3-8, 3-9, lines 841-861), on the law's model: F_d = 40 N; approach about 0.15 m/s; with k_d the
     final contact force is 40 N within 10 % and the valve command's swing decays at least 3x
     faster than with Eq. (39) alone, whose command is still swinging after 1.5 s."""
-    damped, plain = _contact(_run("impact-40n-damped")), _contact(_run("impact-40n"))
+    damped, plain = _contact(_on_the_laws_model("impact-40n-damped")), _contact(_on_the_laws_model("impact-40n"))
     c = damped["contacts"][0]
     assert c["final_force_n"] == pytest.approx(40.0, rel=0.10)
     assert c["approach_velocity_m_s"] == pytest.approx(0.15, rel=0.35)
@@ -122,24 +134,24 @@ def test_impedance_set_points_keep_the_pressure_sum_and_make_f_d():
 
 
 def test_impedance_tracks_a_1_5_hz_sine_in_free_space():
-    """ch. III A3 B (Fig. 3-14, line 981): +-50 mm at 1.5 Hz, the error after the first period under
-    5 mm (the issue's band)."""
+    """ch. III A3 B (Fig. 3-14, line 981), on the law's model: +-50 mm at 1.5 Hz, the error after the
+    first period under 5 mm (the issue's band)."""
     from pneumactl.analyze import metrics
 
-    res = _run("impedance-sine-1.5hz")
+    res = _on_the_laws_model("impedance-sine-1.5hz")
     m = metrics.tracking_error(res.column("/rig/state", "t_s"), res.column("/controller/reference", "x_d_m"),
                                res.column("/rig/state", "x_m"), after_s=1 / 1.5)
     assert m.max_error_m < 5e-3
 
 
 def test_impedance_contact_force_rises_with_the_target_inertia():
-    """ch. III A3 C (Figs. 3-15 ... 3-17, line 992): the peak contact force rises with m (paper
+    """ch. III A3 C (Figs. 3-15 ... 3-17, line 992), on the law's model: the peak contact force rises with m (paper
     17 / 23 / 44 N); with m = 2 kg it is within 35 % of 44 N and the final force within 20 % of
     k (60 - 55.6 mm), the paper's explanation of why it is not zero. (m = 0.5 and 1 kg miss those
     bands on this plant: see docs/fidelity.md, where paper check reports all three.)"""
     reps = {}
     for m in ("0.5", "1", "2"):
-        res = _run(f"impedance-contact-m{m}")
+        res = _on_the_laws_model(f"impedance-contact-m{m}")
         reps[m] = contact_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "f_ext_n"),
                                  res.column("/rig/state", "x_m"))["contacts"][0]
     peaks = [reps[m]["peak_force_n"] for m in ("0.5", "1", "2")]
@@ -231,11 +243,14 @@ def test_teach_mode_cancels_x_friction_and_doubles_the_load_cell_on_z():
     x, z = rows[:, plant.truth_index("x_m")], rows[:, plant.truth_index("z_m")]
     assert z[x < -20e-3].min() < -15e-3 and z[x > 20e-3].min() < -15e-3  # into each hole (surface at -10 mm)
     # the load cell joins the handle to the slide: pressed on a hole's bottom, the peg pushes with the
-    # hand's force and Z's twice that, 3 x the hand's less the Z slide's friction (3.2 N, festo-2dof-arm)
+    # hand's force and Z's twice that, 3 x the hand's less the Z slide's friction: the plant's, held
+    # still between its sliding Coulomb level and its breakaway (Eq. 1, [simulated_plant] of festo-2dof-arm)
     s_z, h_z = rows[:, plant.truth_index("f_surface_z_n")], rows[:, plant.truth_index("f_z_n")]
     pressed = s_z > 0.8 * s_z.max()
     assert pressed.sum() > 1000
-    assert np.median(s_z[pressed]) == pytest.approx(-3.0 * np.median(h_z[pressed]) - 3.2, abs=1.0)
+    sp = res.setup.rig.simulated_plant
+    pushed = -3.0 * np.median(h_z[pressed])
+    assert pushed - sp.axis_z_coulomb_n - sp.axis_z_stribeck_n - 0.5 <= np.median(s_z[pressed]) <= pushed - sp.axis_z_coulomb_n + 0.5
     free = (rows[:, 0] > 0.2) & (rows[:, 0] < 0.9)  # moving along X in free space
     hand_teach = np.abs(rows[free, plant.truth_index("f_hand_x_n")]).mean()
     import tempfile

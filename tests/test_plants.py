@@ -11,6 +11,7 @@ import pytest
 from pneumactl.physics.energy import Oscillator, chamber_potential_energy, stiffness
 from pneumactl.plant.base import OPENING, POLY, build_plant
 from pneumactl.plant.valve_set import V_POS, ValveSet
+from pneumactl.rig.differences import law_model_overrides
 from pneumactl.rig.recipe import load_rig
 from pneumactl.sim.engine import build, simulate
 from pneumactl.sim.scenario import load_scenario
@@ -48,7 +49,9 @@ def hopper_energy(rig, plant, rows):
 
 
 def test_sealed_frictionless_hopper_on_its_foot_conserves_eq3_energy_and_oscillates_at_eq13():
-    rig = load_rig("bimba-hopper", ["ground.damping_n_s_m=0"])  # lossless: no ground damping ...
+    # the law's model (tight, its ground), lossless: no ground damping ...
+    rig = load_rig("bimba-hopper", [*law_model_overrides(load_rig("bimba-hopper")), "ground.damping_n_s_m=0",
+                                    "simulated_plant.ground_damping_n_s_m=0"])
     plant = _sealed(rig, 20, {"friction": False, "x0_m": 1e-3})  # ... no seal friction (b = 0), 1 mm off
     rows = _integrate(plant, 10.0)
     e = hopper_energy(rig, plant, rows)
@@ -68,8 +71,10 @@ def test_sealed_frictionless_hopper_on_its_foot_conserves_eq3_energy_and_oscilla
 
 
 def _drop(overrides=(), rig_overrides=()):
+    """The drop on the law's model of the hopper (tight chambers, Eq. 62's ground), whose energy is Eq. 3's."""
     sc = load_scenario("hopper-drop", list(overrides))
-    setup = build(sc, load_rig("bimba-hopper", list(rig_overrides)))
+    law_model = law_model_overrides(load_rig("bimba-hopper"))
+    setup = build(sc, load_rig("bimba-hopper", [*law_model, *rig_overrides]))
     res = simulate(setup)
     assert res.fault is None
     rows = res.data["/sim/truth"]
@@ -120,7 +125,8 @@ def test_launched_hopper_reaches_the_apex_and_lands_when_gravity_says():
 
 
 def test_sealed_lossless_oscillator_keeps_eq73_energy_and_eq13_period():
-    rig = load_rig("bimba-oscillator", ["friction.coulomb_pos_n=0", "friction.coulomb_neg_n=0"])
+    rig = load_rig("bimba-oscillator", [*law_model_overrides(load_rig("bimba-oscillator")),
+                                        "friction.coulomb_pos_n=0", "friction.coulomb_neg_n=0"])
     plant = _sealed(rig, 5, {"friction": False, "x0_m": 2e-3, "p_a0_pa": 3e5, "polytropic_index": 1.4})
     rows = _integrate(plant, 10.0)
     c, gamma, p_atm = rig.cylinder, 1.4, rig.air.p_atm_pa

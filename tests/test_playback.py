@@ -31,10 +31,19 @@ def teach_log(tmp_path_factory):
     return path
 
 
-def _replay(teach_log, tmp_path, *overrides):
+@pytest.fixture(scope="module")
+def laws_model_arm():
+    """festo-2dof-arm with every [simulated_plant] difference undone: the plant the laws assume."""
+    from pneumactl.rig.differences import law_model_overrides
+    from pneumactl.rig.recipe import load_rig
+
+    return load_rig("festo-2dof-arm", law_model_overrides(load_rig("festo-2dof-arm")))
+
+
+def _replay(teach_log, tmp_path, *overrides, rig=None):
     path = tmp_path / "play.mcap"
     sc = load_scenario("playback-peg", [f"controller.recording={json.dumps(str(teach_log))}", *overrides])
-    outcome = run_simulation(sc, None, path, keep=False)
+    outcome = run_simulation(sc, rig, path, keep=False)
     assert outcome.exit_status == "success"
     return path
 
@@ -92,11 +101,15 @@ def test_playback_repeats_the_taught_x_position_and_z_force(teach_log, tmp_path)
     assert "steps" not in analyze(read_log(play)).get("chapter2", {})  # a taught path is not a step response
 
 
-def test_the_papers_literal_z_law_leaves_out_the_hands_push(teach_log, tmp_path):
-    """law = "paper": Z replays the taught set-point alone (2 x the load cell + the weight), so the
-    peg presses with its actuator's share only, about two thirds of the taught push, and cannot lift
-    out of the first hole against the Z slide's friction: X, held by the hole's wall, falls behind."""
-    play = _replay(teach_log, tmp_path, "controller.law=paper")
+def test_the_papers_literal_z_law_leaves_out_the_hands_push(laws_model_arm, tmp_path):
+    """law = "paper", taught and replayed on the laws' model of the arm: Z replays the taught
+    set-point alone (2 x the load cell + the weight), so the peg presses with its actuator's share
+    only, about two thirds of the taught push, and cannot lift out of the first hole against the Z
+    slide's friction: X, held by the hole's wall, falls behind. (On the shipped plant, whose Z
+    friction is larger, paper check's fig2-16 rows measure both laws.)"""
+    teach_log = tmp_path / "teach.mcap"
+    assert run_simulation(load_scenario("teach-peg"), laws_model_arm, teach_log, keep=False).exit_status == "success"
+    play = _replay(teach_log, tmp_path, "controller.law=paper", rig=laws_model_arm)
     T, P = _columns(teach_log), _columns(play)
     n = min(len(T["/rig/state:t_s"]), len(P["/rig/state:t_s"]))
     s_t, s_p = T["/sim/truth:f_surface_z_n"][:n], P["/sim/truth:f_surface_z_n"][:n]
@@ -151,7 +164,9 @@ def test_live_playback_on_the_simulated_arm(runner, app, teach_log, tmp_path):
     pb = summary["report"]["playback"]
     assert summary["exit_status"] == "success" and summary["driver"] == "sim"
     assert pb["duration_s"] == pytest.approx(2.0, abs=0.01) and pb["x_rms_error_m"] < 1e-3
-    assert pb["z_force_rms_error_ratio"] < 0.10
+    # the first 2 s hold the approach, where the plant's Z breakaway (not the laws' friction) shows most;
+    # the whole replay's figure is paper check's fig2-16.z-force
+    assert pb["z_force_rms_error_ratio"] < 0.15
 
 
 def test_analyze_plots_a_teach_log_beside_its_playback(runner, app, teach_log, tmp_path):

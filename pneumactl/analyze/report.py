@@ -137,7 +137,7 @@ def from_result(result) -> dict:
 
 def plant_friction(rig) -> dict[str, float]:
     """What each adaptive estimate estimates, as the simulated plant has it (Eq. 2, ch. II)."""
-    fr = rig.friction
+    fr = rig.plant_friction
     return friction_truth(fr.model, fr.viscous_n_s_m, fr.coulomb_pos_n, fr.coulomb_neg_n, fr.coulomb_n)
 
 

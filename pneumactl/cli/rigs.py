@@ -33,6 +33,7 @@ def list_rigs(as_json: Annotated[bool, typer.Option("--json", help="One JSON obj
 def show(rig: Annotated[str, typer.Argument(help="Rig name or path to a rig recipe (.toml).")],
          as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False):
     """Every value of a rig recipe resolved to SI, with its source."""
+    from ..rig.differences import plant_differences
     from ..rig.recipe import derived_values, load_rig
     from ..units import unit_symbol
 
@@ -47,6 +48,7 @@ def show(rig: Annotated[str, typer.Argument(help="Rig name or path to a rig reci
             "values": [{"key": k, "value": v, "unit": u, "source": s, "written_as": w} for k, v, u, s, w in rows],
             "valves": [{"key": k, "value": v, "unit": u, "source": s, "written_as": w} for k, v, u, s, w in valve_rows],
             "derived": [{"key": k, "value": v, "unit": u, "how": h} for k, v, u, h in derived],
+            "simulated_plant_differences": [{k: d[k] for k in ("what", "plant", "law")} for d in plant_differences(r)],
         })
         return
     t = table(f"{r.name}: {r.title}\n{r.path}", ["key", "value", "unit", "source"])
@@ -55,6 +57,16 @@ def show(rig: Annotated[str, typer.Argument(help="Rig name or path to a rig reci
     for k, v, u, h in derived:
         t.add_row(styled((k, "cyan")), fmt(v), unit_symbol(u), styled((f"derived: {h}", "cyan")))
     console().print(t)
+    differences = plant_differences(r)
+    if differences:
+        d = table("the simulated plant beyond what the laws are told", ["", "plant", "laws"])
+        for row in differences:
+            d.add_row(row["what"], row["plant"], row["law"])
+        console().print(d)
+    else:
+        from rich.markup import escape
+
+        console().print(escape("the simulated plant is the laws' own model (no [simulated_plant] differences)"))
 
 
 @app.command("check")

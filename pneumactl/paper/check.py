@@ -12,14 +12,11 @@ from .claims import Claim
 LAW_OVERRIDES = {"pneumactl": [], "paper": ["controller.law=paper"]}
 
 
-# each way the simulated plant differs from the controller's model, undone one at a time: a
-# missed claim says which of them (alone) would let it meet, so "why" is measured, not argued
-ABLATIONS = {
-    "ideal spool": ["simulated_plant.spool_time_constant_ms=0"],
-    "catalogue valve": ['simulated_plant.valve_characteristic="catalogue"'],
-    "isothermal air": ["simulated_plant.polytropic_index=1.0"],
-    "no Stribeck friction": ["friction.stribeck_n=0"],
-}
+# each way the simulated plant differs from the controller's model (`rig.differences`), undone
+# one at a time: a missed claim says which of them (alone) would let it meet, so "why" is
+# measured, not argued. These are the names; each rig's overrides come from its recipe.
+ABLATIONS = ("the law's friction", "no Stribeck friction", "the law's Z friction", "the law's air",
+             "catalogue valve", "ideal spool", "no leakage", "the law's ground")
 
 
 # a playback scenario replays the log of this teach scenario (simulated first, with our law)
@@ -64,8 +61,12 @@ def _why(claim: Claim, duration_s: float | None) -> dict[str, float]:
     """The claim measured with each plant difference undone (our law)."""
     from ..errors import PneumactlError
 
+    from ..rig.differences import ablations
+    from ..rig.recipe import load_rig
+    from ..sim.scenario import load_scenario
+
     out = {}
-    for name, over in ABLATIONS.items():
+    for name, over in ablations(load_rig(load_scenario(claim.scenario).rig)).items():
         try:
             out[name] = float(claim.measure(_simulate(claim.scenario, "pneumactl", duration_s, over)))
         except (PneumactlError, ValueError, IndexError):
@@ -114,53 +115,29 @@ def _fmt(v) -> str:
     return f"{v:.6g}"
 
 
-PAPER_COULOMB_N = (4.2, 4.1)  # ch. II §5 (line 328): the converged F_cpos, F_cneg of Fig. 2-6g/h
-
 
 def plant_summary() -> dict:
-    """What the simulated festo-slt16 plant is, for the report: is it the controller's model?"""
-    from ..rig.recipe import load_rig
+    """Every shipped rig's simulated plant beyond what its laws are told (`rig.differences`): the
+    claims are measured on these plants, never on the laws' own models."""
+    from ..rig.differences import plant_differences
+    from ..rig.recipe import list_names, load_rig
 
-    r = load_rig("festo-slt16")
-    fr = r.friction
-    return {"rig": r.name, "friction_model": fr.model, "viscous_n_s_m": fr.viscous_n_s_m,
-            "coulomb_pos_n": fr.coulomb_pos_n, "coulomb_neg_n": fr.coulomb_neg_n,
-            "polytropic_index": r.simulated_plant.polytropic_index or r.air.polytropic_index,
-            "spool_time_constant_s": getattr(r.valves[0].valve, "spool_time_constant_s", None),
-            "friction_is_the_papers_estimates": (fr.coulomb_pos_n, fr.coulomb_neg_n) == PAPER_COULOMB_N,
-            "differences": _differences(r)}
-
-
-def _differences(r) -> list[str]:
-    sp, valve = r.simulated_plant, r.valves[0].valve
-    out = []
-    if sp.polytropic_index and sp.polytropic_index != r.air.polytropic_index:
-        out.append(f"polytropic index {sp.polytropic_index:g} (the controller's Eq. 5 uses {r.air.polytropic_index:g})")
-    if sp.valve_characteristic:
-        from pathlib import Path
-
-        out.append(f"its valve is the measured characteristic {Path(sp.valve_characteristic).name} (the controller uses "
-                   f"the catalogue C_f {valve.discharge_coefficient:.4g} and the ideal spool geometry)")
-    if sp.spool_time_constant_s:
-        out.append(f"a {sp.spool_time_constant_s * 1e3:g} ms spool lag (the controller assumes none)")
-    if r.friction.model == "stribeck-asymmetric":
-        out.append(f"Stribeck friction ({r.friction.stribeck_n:g} N breakaway excess) beside Eq. (2)'s terms")
-    return out
+    return {"rigs": {name: [{k: d[k] for k in ("what", "plant", "law")} for d in plant_differences(load_rig(name))]
+                     for name in list_names("rigs")}}
 
 
 def _plant_sentence(plant: dict) -> str:
-    if not plant:
+    """The per-rig table of what each simulated plant is beyond its laws' model."""
+    rigs = plant.get("rigs")
+    if not rigs:
         return ""
-    text = (f"The simulated {plant['rig']} plant: {plant['friction_model']} friction, viscous "
-            f"{plant['viscous_n_s_m']:g} N s/m, Coulomb {plant['coulomb_pos_n']:g} / {plant['coulomb_neg_n']:g} N; "
-            f"polytropic index {plant['polytropic_index']:g}.")
-    if plant.get("differences"):
-        text += " It differs from the controller's model in: " + "; ".join(plant["differences"]) + "."
-    if plant.get("friction_is_the_papers_estimates"):
-        text += (" Its Coulomb friction equals the paper's converged estimates (4.2 / 4.1 N), so the estimate rows "
-                 "are circular, and the plant shares the controller's flow model: these verdicts are of the controller "
-                 "against its own model (issue 13 replaces the plant with one that is not the model).")
-    return text
+    lines = ["Every claim runs on its rig's simulated plant, which is not its controller's model "
+             "(`[simulated_plant]` of each rig recipe; `pneumactl rigs show NAME`):", "",
+             "| rig | aspect | the simulated plant | what the laws are told |", "|---|---|---|---|"]
+    for name, rows in rigs.items():
+        for d in rows or [{"what": "—", "plant": "the laws' own model", "law": "—"}]:
+            lines.append(f"| {name} | {d['what']} | {d['plant']} | {d['law']} |")
+    return "\n".join(lines)
 
 
 def fidelity_markdown(result: dict) -> str:

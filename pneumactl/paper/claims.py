@@ -248,10 +248,13 @@ def _hop_claims(fig: str, case: str, line: int, scenario: str, t_hop: float, t_a
               "regular hops in the figure (no number; issue 10 asks under 3 % of the simulations)", line, scenario,
               None, "report", 0.0, "no number claimed", hop_spread_percent),
         Claim(f"{fig}.bounces", f"Fig. {fig[3:]}", f"{case}: foot bounces per hop",
-              "the foot leaves the ground once a hop (no number)", line, scenario, None, "report", 0.0,
+              "since the foot generally bounces slightly when it lands on the ground (no number)", BOUNCE_LINE,
+              scenario, None, "report", 0.0,
               "no number claimed", bounces_per_hop),
     ]
 
+
+BOUNCE_LINE = 1242  # ch. IV §3: the foot bounces slightly on landing, why T_3 is not T_1
 
 ABOUT = (0.25, "'about' in the text; read as +-25 % (our reading: the paper states no band)")
 EXACTLY = (0.15, "'exactly' in the text, read off a figure: +-15 % (our reading)")

@@ -40,6 +40,9 @@ def sgn(v):
     return 0.0
 
 
+STRIBECK_NEGLIGIBLE = 50.0  # (v / v_s)^2 beyond which exp(-(v / v_s)^2) < 2e-22
+
+
 @njit(cache=True, fastmath=True)
 def sliding_friction(v, model, viscous, coulomb_pos, coulomb_neg, stribeck, stribeck_velocity):
     """Friction force [N] while sliding: Eq. (2), ch. II (model 0), Eq. (1), ch. II (model 1), or
@@ -47,11 +50,14 @@ def sliding_friction(v, model, viscous, coulomb_pos, coulomb_neg, stribeck, stri
 
     For Eq. (1) the Coulomb level is ``coulomb_pos`` (symmetric)."""
     s = sgn(v)
+    if model == 0:
+        return viscous * v + coulomb_pos * max(s, 0.0) + coulomb_neg * min(s, 0.0)  # Eq. (2), ch. II
+    u2 = (v / stribeck_velocity) ** 2
+    # beyond ~7 v_s the Stribeck excess is below 1e-21 of itself: skip the exponential (every derivative)
+    excess = stribeck * math.exp(-u2) if u2 < STRIBECK_NEGLIGIBLE else 0.0
     if model == 1:
-        return (coulomb_pos * s + stribeck * math.exp(-((v / stribeck_velocity) ** 2)) * s
-                + viscous * v)  # Eq. (1), ch. II
+        return coulomb_pos * s + excess * s + viscous * v  # Eq. (1), ch. II
     if model == 2:  # Eq. (1) with the direction-dependent Coulomb levels of Eq. (2), ch. II
-        excess = stribeck * math.exp(-((v / stribeck_velocity) ** 2))
         return viscous * v + (coulomb_pos + excess) * max(s, 0.0) + (coulomb_neg + excess) * min(s, 0.0)
     return viscous * v + coulomb_pos * max(s, 0.0) + coulomb_neg * min(s, 0.0)  # Eq. (2), ch. II
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from .._jit import njit
 from .base import (ADVANCE_SIG, N_AIR, P_ATM, POLY, R_GAS, TEMP, TRUTH_SIG, V_MIN, Plant, air_block, chamber_flow,
+                   LEAK_IN, hold_leaks,
                    range_fault_from, rk4_stage, rk4_update, stop_force, supply_draw)
 from .cylinder import (END_STOP_PENETRATION_M, STICK_VELOCITY_M_S, TINY_VELOCITY_M_S, holding_pressures,
                        plant_polytropic_index, slide_acceleration)
@@ -116,9 +117,9 @@ def _derivatives(t, s, p, cin, out):
         out[ix] = v
         out[iv] = slide_acceleration(v, f, p[o + MASS], p[o + MODEL], p[o + F_V], p[o + F_CPOS], p[o + F_CNEG],
                                      p[o + F_STRIBECK], p[o + V_STRIBECK], p[o + V_STICK], TAU_STICK_S)
-        out[ipa] = r_t / va * mdot_a - p[POLY] * pa * p[o + A_A] * v / va  # Eq. (5), ch. II
-        out[ipb] = r_t / vb * mdot_b + p[POLY] * pb * p[o + A_B] * v / vb
         supply += supply_draw(mdot_a, cin[2 * k, 0]) + supply_draw(mdot_b, cin[2 * k + 1, 0])
+        out[ipa] = r_t / va * (mdot_a + cin[2 * k, LEAK_IN]) - p[POLY] * pa * p[o + A_A] * v / va  # Eq. (5), ch. II
+        out[ipb] = r_t / vb * (mdot_b + cin[2 * k + 1, LEAK_IN]) + p[POLY] * pb * p[o + A_B] * v / vb
     out[M_SUPPLY] = supply
 
 
@@ -127,6 +128,8 @@ def advance(t, s, p, cin, dt, n_sub, scratch):
     """RK4 over dt in n_sub steps, valve openings held, the hand moving along its path."""
     h = dt / n_sub
     k1, k2, k3, k4, tmp = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4]
+    hold_leaks(cin, 0, 1, s[P_A], s[P_B], p)  # each axis's leaks, held over the step
+    hold_leaks(cin, 2, 3, s[P_C], s[P_D], p)
     for i in range(n_sub):
         t0 = t + i * h
         _derivatives(t0, s, p, cin, k1)
@@ -168,6 +171,17 @@ def _axis_block(p, o, *, mass, g, cyl, friction, stops, use_friction):
     p[o + STOP_K], p[o + STOP_B] = stops.stiffness_n_m, stops.damping_n_s_m
 
 
+def _z_friction(rig) -> tuple:
+    """Z's friction as the plant has it: [simulated_plant] axis_z_* (a Stribeck excess on the
+    Coulomb level, Eq. 1) over [axis_z]'s, which are what the laws know."""
+    z, sp = rig.axis_z, rig.simulated_plant
+    viscous = z.viscous_n_s_m if sp.axis_z_viscous_n_s_m is None else sp.axis_z_viscous_n_s_m
+    coulomb = z.coulomb_n if sp.axis_z_coulomb_n is None else sp.axis_z_coulomb_n
+    if sp.axis_z_stribeck_n:
+        return (1.0, viscous, coulomb, coulomb, sp.axis_z_stribeck_n, sp.axis_z_stribeck_velocity_m_s)
+    return (0.0, viscous, coulomb, coulomb, 0.0, 1.0)
+
+
 def build(rig, substeps: int, options: dict) -> Plant:
     """Both slides at rest holding themselves (Z against gravity), at options x0_m / z0_m; the
     hand (options["hand"] = (k, b, ((t, x, z), ...))) pulls from the first point of its path."""
@@ -176,13 +190,13 @@ def build(rig, substeps: int, options: dict) -> Plant:
     if rig.axis_z is None:
         raise UsageError(f"rig {rig.name}: the arm plant needs an [axis_z] section")
     z_axis = rig.axis_z
-    use = options.get("friction", True) and rig.friction.model != "none"
+    use = options.get("friction", True) and rig.plant_friction.model != "none"
     n_hand = len(options["hand"][2]) if options.get("hand") else 0
     surface = options.get("surface")  # (z, stiffness, damping, ((x_min, x_max, depth), ...)) or None
     holes = surface[3] if surface else ()
     p = np.zeros(PATH + 3 * n_hand + 3 * len(holes))
     p[:N_AIR] = air_block(rig, plant_polytropic_index(rig, options))
-    fr = rig.friction
+    fr = rig.plant_friction  # the plant's own ([simulated_plant]), not the one teach cancels
     model = {"stribeck": 1.0, "stribeck-asymmetric": 2.0}.get(fr.model, 0.0)
     v_s = fr.stribeck_velocity_m_s if math.isfinite(fr.stribeck_velocity_m_s) else 1.0
     x_mass = rig.load.total_mass_kg + z_axis.moving_mass_kg  # X carries the Z slide
@@ -191,7 +205,7 @@ def build(rig, substeps: int, options: dict) -> Plant:
                           fr.coulomb_n if model == 1 else fr.coulomb_neg_n, fr.stribeck_n, v_s))
     g_z = -rig.gravity_m_s2 if rig.gravity_m_s2 else -9.81  # Z is vertical, +z up, whatever X is
     _axis_block(p, AX_Z, mass=z_axis.moving_mass_kg, g=g_z, cyl=z_axis.cylinder, stops=rig.end_stops,
-                use_friction=use, friction=(0.0, z_axis.viscous_n_s_m, z_axis.coulomb_n, z_axis.coulomb_n, 0.0, 1.0))
+                use_friction=use, friction=_z_friction(rig))
     if n_hand:
         k_h, b_h, points = options["hand"]
         p[HAND_K], p[HAND_B], p[N_POINTS] = k_h, b_h, n_hand

@@ -33,12 +33,16 @@ ADVANCE_SIG = types.void(F8, VEC, VEC, MAT, F8, I8, MAT)
 # alone (the engine records the row a measurement was taken from as the next step's truth)
 TRUTH_SIG = types.void(F8, VEC, VEC, MAT, VEC)
 
-# the air block at the start of every plant's parameters
-P_S, P_ATM, TEMP, R_GAS, POLY, K_HEAT, C1, C2, CR, V_MIN, N_AIR = range(11)
-# chamber_in columns: opening (signed: + charge, - exhaust), flow law, law coefficients
-OPENING, LAW, COEF, ISO_B, ISO_M, N_CHAMBER_IN = range(6)
+# the air block at the start of every plant's parameters (LEAK_*: the chambers' leaks, sonic
+# conductances [m^3/(s Pa)] of [simulated_plant]: chamber a and b to atmosphere, a to b across the piston)
+P_S, P_ATM, TEMP, R_GAS, POLY, K_HEAT, C1, C2, CR, V_MIN, LEAK_A, LEAK_B, LEAK_AB, LEAKS, N_AIR = range(15)
+# chamber_in columns: opening (signed: + charge, - exhaust), flow law, law coefficients, and the
+# leak flow into the chamber [kg/s] held over the control step (`hold_leaks`)
+OPENING, LAW, COEF, ISO_B, ISO_M, LEAK_IN, N_CHAMBER_IN = range(7)
 LAW_ORIFICE, LAW_ISO6358 = 0.0, 1.0  # Eq. (6)-(9), ch. II (opening in m^2) | ISO 6358 (opening -1 ... 1)
 ISO_CHOKED = RHO0_KG_M3 * math.sqrt(T0_K)  # q = C Pu rho0 sqrt(T0/T)
+# a leak is a small sharp-edged orifice: ISO 6358 with b near the ideal nozzle's 0.528 and the default m = 0.5
+LEAK_CRITICAL_RATIO = 0.5
 
 
 def air_block(rig, polytropic_index: float) -> np.ndarray:
@@ -48,6 +52,9 @@ def air_block(rig, polytropic_index: float) -> np.ndarray:
     out[P_S], out[P_ATM], out[TEMP], out[R_GAS] = air.p_supply_pa, air.p_atm_pa, air.temperature_k, air.gas_constant_j_kg_k
     out[POLY], out[K_HEAT], out[C1], out[C2], out[CR] = polytropic_index, air.heat_capacity_ratio, c1, c2, cr
     out[V_MIN] = 1e-9  # keeps a chamber volume positive at a stop
+    sp = rig.simulated_plant
+    out[LEAK_A], out[LEAK_B], out[LEAK_AB] = sp.leak_a_m3_s_pa, sp.leak_b_m3_s_pa, sp.leak_across_piston_m3_s_pa
+    out[LEAKS] = 1.0 if sp.leaks else 0.0  # a tight plant skips `hold_leaks`
     return out
 
 
@@ -90,6 +97,59 @@ def chamber_flow(cin, c, p_chamber, p):
         return kernels.plant_mass_flow(opening, p_chamber, p[P_S], p[P_ATM], cin[c, COEF], p[TEMP], p[K_HEAT],
                                        p[C1], p[C2], p[CR])
     return _solenoid_flow(opening, p_chamber, cin[c, COEF], cin[c, ISO_B], cin[c, ISO_M], p[P_S], p[P_ATM], p[TEMP])
+
+
+@njit(cache=True, fastmath=True)
+def _leak_orifice(p_up, p_down, c, temperature):
+    """ISO 6358-1 mass flow [kg/s] of a leak, b = 0.5 and m = 0.5 (`_iso6358` with the power
+    written as a square root: the leaks are evaluated in every derivative of a leaking plant)."""
+    r = p_down / p_up
+    q = c * p_up * ISO_CHOKED / math.sqrt(temperature)
+    if r <= LEAK_CRITICAL_RATIO:
+        return q
+    if r > LAMINAR_RATIO:
+        x = (LAMINAR_RATIO - LEAK_CRITICAL_RATIO) / (1.0 - LEAK_CRITICAL_RATIO)
+        return q * math.sqrt(1.0 - x * x) * (1.0 - r) / (1.0 - LAMINAR_RATIO)
+    x = (r - LEAK_CRITICAL_RATIO) / (1.0 - LEAK_CRITICAL_RATIO)
+    return q * math.sqrt(1.0 - x * x)
+
+
+@njit(cache=True, fastmath=True)
+def _orifice_between(p_1, p_2, c, temperature):
+    """Mass flow [kg/s] from p_1 to p_2 (negative when it runs back) through a leak of sonic
+    conductance c."""
+    if p_1 > p_2:
+        return _leak_orifice(p_1, p_2, c, temperature)
+    if p_2 > p_1:
+        return -_leak_orifice(p_2, p_1, c, temperature)
+    return 0.0
+
+
+@njit(cache=True, fastmath=True)
+def leak_flows(pa, pb, p):
+    """Mass flows [kg/s] into chambers a and b through their leaks: each to atmosphere (fittings,
+    the rod seal) and a to b across the piston seal. The laws know of none; ch. IV's rig leaks
+    (§6: "the control of side a is compensating mostly for leakage")."""
+    into_a = into_b = 0.0
+    if p[LEAK_A] > 0.0:
+        into_a -= _orifice_between(pa, p[P_ATM], p[LEAK_A], p[TEMP])
+    if p[LEAK_B] > 0.0:
+        into_b -= _orifice_between(pb, p[P_ATM], p[LEAK_B], p[TEMP])
+    if p[LEAK_AB] > 0.0:
+        across = _orifice_between(pa, pb, p[LEAK_AB], p[TEMP])
+        into_a -= across
+        into_b += across
+    return into_a, into_b
+
+
+@njit(cache=True, fastmath=True)
+def hold_leaks(cin, c_a, c_b, pa, pb, p):
+    """The leak flows into chambers c_a, c_b at the start of a control step, written into
+    chamber_in and held over it as the valve openings are: a leak empties a chamber in seconds, so
+    a 1 ms hold is exact to a part in 10^4, and the derivatives do not evaluate three orifices
+    each (a third of a leaking hopper's time)."""
+    if p[LEAKS] > 0.0:
+        cin[c_a, LEAK_IN], cin[c_b, LEAK_IN] = leak_flows(pa, pb, p)
 
 
 @njit(cache=True, fastmath=True)

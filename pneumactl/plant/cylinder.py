@@ -23,7 +23,7 @@ from .._jit import njit
 
 from ..physics import kernels
 from .base import (ADVANCE_SIG, N_AIR, P_ATM, POLY, R_GAS, TEMP, TRUTH_SIG, V_MIN, Plant, air_block,
-                   chamber_flow, range_fault_from, rk4_stage, rk4_update, stop_force, supply_draw)
+                   chamber_flow, LEAK_IN, hold_leaks, range_fault_from, rk4_stage, rk4_update, stop_force, supply_draw)
 
 # state indices
 X, XDOT, P_A, P_B, M_SUPPLY = range(5)
@@ -67,9 +67,9 @@ def _derivatives(s, p, cin, out):
     out[X] = v
     out[XDOT] = acc
     r_t = p[POLY] * p[R_GAS] * p[TEMP]
-    out[P_A] = r_t / va * mdot_a - p[POLY] * pa * p[A_A] * v / va  # Eq. (5), ch. II
-    out[P_B] = r_t / vb * mdot_b + p[POLY] * pb * p[A_B] * v / vb  # Eq. (5), ch. II (dV_b/dt = -A_b xdot)
     out[M_SUPPLY] = supply_draw(mdot_a, cin[0, 0]) + supply_draw(mdot_b, cin[1, 0])
+    out[P_A] = r_t / va * (mdot_a + cin[0, LEAK_IN]) - p[POLY] * pa * p[A_A] * v / va  # Eq. (5), ch. II
+    out[P_B] = r_t / vb * (mdot_b + cin[1, LEAK_IN]) + p[POLY] * pb * p[A_B] * v / vb  # Eq. (5), ch. II (dV_b/dt = -A_b xdot)
 
 
 @njit(cache=True, fastmath=True)
@@ -102,6 +102,7 @@ def advance(t, s, p, cin, dt, n_sub, scratch):
     """Integrate the state over dt with n_sub RK4 steps, inputs held (zero-order hold)."""
     h = dt / n_sub
     k1, k2, k3, k4, tmp = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4]
+    hold_leaks(cin, 0, 1, s[P_A], s[P_B], p)
     for _ in range(n_sub):
         _derivatives(s, p, cin, k1)
         rk4_stage(s, k1, 0.5 * h, tmp)
@@ -146,8 +147,8 @@ def truth(t, s, p, cin, out):
 
 def parameters(rig, *, polytropic_index: float, fixed_rod: bool = False, friction: bool = True,
                gravity_along_x_m_s2: float | None = None) -> np.ndarray:
-    """The parameter vector of a rig's cylinder (air block first)."""
-    fr, c = rig.friction, rig.cylinder
+    """The parameter vector of a rig's cylinder (air block first), with the plant's own friction."""
+    fr, c = rig.plant_friction, rig.cylinder
     use = friction and fr.model != "none"
     model = {"stribeck": 1, "stribeck-asymmetric": 2}.get(fr.model, 0)
     p = np.zeros(N_PARAM)

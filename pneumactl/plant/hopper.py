@@ -22,16 +22,19 @@ import numpy as np
 
 from .._jit import njit
 from .base import (ADVANCE_SIG, N_AIR, P_ATM, R_GAS, POLY, TEMP, TRUTH_SIG, V_MIN, Plant, air_block, chamber_flow,
-                   range_fault_from, rk4_stage, rk4_update, stop_force, supply_draw)
+                   LEAK_IN, hold_leaks, range_fault_from, rk4_stage, rk4_update, stop_force, supply_draw)
 from .cylinder import END_STOP_PENETRATION_M, plant_polytropic_index
 
 X, XDOT, Y, YDOT, P_A, P_B, M_SUPPLY = range(7)
 N_STATE = 7
 (M_HOUSING, M_FOOT, G, A_A, A_B, V_MID_A, V_MID_B, R_MIN, R_MAX, B_SEAL, K_GROUND, B_GROUND, STOP_K, STOP_B,
- F_EXTERNAL, N_PARAM) = range(N_AIR, N_AIR + 16)
+ F_EXTERNAL, F_C_SEAL, N_PARAM) = range(N_AIR, N_AIR + 17)
 
 TRUTH_FIELDS = ("t_s", "x_m", "y_m", "xdot_m_s", "ydot_m_s", "p_a_pa", "p_b_pa", "f_ground_n", "m_supply_kg")
 GROUND_PENETRATION_M = 5e-3  # deeper than this into the ground, the plant is outside what it models
+# the seals' Coulomb friction is smoothed over this relative speed: two bodies sliding on each
+# other never stick for long enough between hops for stiction to matter, and a smooth sign keeps RK4 steady
+SEAL_COULOMB_VELOCITY_M_S = 2e-3
 
 
 @njit(cache=True, fastmath=True)
@@ -50,17 +53,17 @@ def _derivatives(s, p, cin, out):
     vb = max(p[V_MID_B] - p[A_B] * r, p[V_MIN])  # Eq. (11), ch. IV
     f_p = pa * p[A_A] - pb * p[A_B] - p[P_ATM] * (p[A_A] - p[A_B])  # the air springs' push on the housing
     f_stop = stop_force(r, rdot, p[R_MIN], p[R_MAX], p[STOP_K], p[STOP_B])
-    f_seal = p[B_SEAL] * rdot
+    f_seal = p[B_SEAL] * rdot + p[F_C_SEAL] * rdot / (abs(rdot) + SEAL_COULOMB_VELOCITY_M_S)  # Eq. (60): b, + the plant's seals
     out[X] = s[XDOT]
     out[Y] = s[YDOT]
     out[XDOT] = (f_p - p[M_HOUSING] * p[G] - f_seal + f_stop + p[F_EXTERNAL]) / p[M_HOUSING]  # Eq. (60), ch. IV
     out[YDOT] = (-f_p + ground_force(s[Y], s[YDOT], p[K_GROUND], p[B_GROUND]) - p[M_FOOT] * p[G] + f_seal - f_stop) / p[M_FOOT]  # Eq. (61)
     mdot_a = chamber_flow(cin, 0, pa, p)
     mdot_b = chamber_flow(cin, 1, pb, p)
-    r_t = p[POLY] * p[R_GAS] * p[TEMP]
-    out[P_A] = r_t / va * mdot_a - p[POLY] * pa * p[A_A] * rdot / va  # Eq. (41), ch. IV (V_a' = A_a r')
-    out[P_B] = r_t / vb * mdot_b + p[POLY] * pb * p[A_B] * rdot / vb  # Eq. (42), ch. IV (V_b' = -A_b r')
     out[M_SUPPLY] = supply_draw(mdot_a, cin[0, 0]) + supply_draw(mdot_b, cin[1, 0])
+    r_t = p[POLY] * p[R_GAS] * p[TEMP]
+    out[P_A] = r_t / va * (mdot_a + cin[0, LEAK_IN]) - p[POLY] * pa * p[A_A] * rdot / va  # Eq. (41), ch. IV (V_a' = A_a r')
+    out[P_B] = r_t / vb * (mdot_b + cin[1, LEAK_IN]) + p[POLY] * pb * p[A_B] * rdot / vb  # Eq. (42), ch. IV (V_b' = -A_b r')
 
 
 @njit(ADVANCE_SIG, cache=True, fastmath=True)
@@ -68,6 +71,7 @@ def advance(t, s, p, cin, dt, n_sub, scratch):
     """RK4 over dt in n_sub steps, valve openings held."""
     h = dt / n_sub
     k1, k2, k3, k4, tmp = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4]
+    hold_leaks(cin, 0, 1, s[P_A], s[P_B], p)
     for _ in range(n_sub):
         _derivatives(s, p, cin, k1)
         rk4_stage(s, k1, 0.5 * h, tmp)
@@ -115,8 +119,11 @@ def parameters(rig, polytropic_index: float, friction: bool = True) -> np.ndarra
     p[M_HOUSING], p[M_FOOT], p[G] = rig.load.total_mass_kg, rig.load.foot_mass_kg, rig.gravity_m_s2
     p[A_A], p[A_B], p[V_MID_A], p[V_MID_B] = c.a_a_m2, c.a_b_m2, c.v_mid_a_m3, c.v_mid_b_m3
     p[R_MIN], p[R_MAX] = c.x_min_m, c.x_max_m
-    p[B_SEAL] = rig.friction.viscous_n_s_m if friction and rig.friction.model != "none" else 0.0  # ch. IV §5: b
-    p[K_GROUND], p[B_GROUND] = rig.ground.stiffness_n_m, rig.ground.damping_n_s_m  # Eq. (62), ch. IV
+    fr, ground = rig.plant_friction, rig.plant_ground
+    use = friction and fr.model != "none"
+    p[B_SEAL] = fr.viscous_n_s_m if use else 0.0  # ch. IV §5: b (the plant's seals: [simulated_plant])
+    p[F_C_SEAL] = max(fr.coulomb_pos_n, fr.coulomb_neg_n, fr.coulomb_n) + fr.stribeck_n if use else 0.0
+    p[K_GROUND], p[B_GROUND] = ground.stiffness_n_m, ground.damping_n_s_m  # Eq. (62), ch. IV
     p[STOP_K], p[STOP_B] = rig.end_stops.stiffness_n_m, rig.end_stops.damping_n_s_m
     return p
 

@@ -27,14 +27,17 @@ KIND_PROPORTIONAL, KIND_SOLENOID = 0.0, 1.0
 (V_POS, V_RATE, V_LEFT, N_VSTATE) = range(4)
 LUT_POINTS = 4001
 SECOND_ORDER_SUBSTEPS = 8
+# a first-order spool this close to its command (0.4 pm of an MPYE's 2 mm travel) has arrived: without
+# it the lag approaches the null forever and a closed valve's orifice law runs in every derivative
+SPOOL_SETTLED_V = 1e-9
 
 
 @njit(cache=True)
 def spool_lag(u_cmd, u_state, dt, tau):
     """A first-order spool (time constant tau) driven by a command held over dt: the step's mean
     input (what the orifice sees on average) and the input at its end. tau = 0: no lag."""
-    if tau <= 0.0:
-        return u_cmd, u_cmd
+    if tau <= 0.0 or abs(u_state - u_cmd) < SPOOL_SETTLED_V:
+        return u_cmd, u_cmd  # settled: exactly at the command (a closed valve then passes nothing at all)
     e = math.exp(-dt / tau)
     return u_cmd + (u_state - u_cmd) * tau / dt * (1.0 - e), u_cmd + (u_state - u_cmd) * e
 

@@ -150,6 +150,22 @@ RIG_SCHEMA: dict[str, Section] = {
         N("polytropic_index", required=False, check=lambda v: v >= 1.0, check_text="a >= 1"),
         S("valve_characteristic", required=False),
         within("spool_time_constant", "time", 0.0, 1.0, "0 ... 1 s", required=False),
+        # the plant's own friction, in [friction]'s terms ("law": [friction]'s, which the laws know)
+        C("friction_model", ["asymmetric", "stribeck", "stribeck-asymmetric", "none", "law"], required=False),
+        non_negative("viscous", "damping", required=False),
+        non_negative("coulomb_pos", "force", required=False), non_negative("coulomb_neg", "force", required=False),
+        non_negative("coulomb", "force", required=False), non_negative("stribeck", "force", required=False),
+        positive("stribeck_velocity", "velocity", required=False),
+        # leaks (ISO 6358 sonic conductances): chamber a and b to atmosphere, a to b across the piston
+        within("leak_a", "sonic_conductance", 0.0, 1e-6, "0 ... 100 l/(s bar)", required=False),
+        within("leak_b", "sonic_conductance", 0.0, 1e-6, "0 ... 100 l/(s bar)", required=False),
+        within("leak_across_piston", "sonic_conductance", 0.0, 1e-6, "0 ... 100 l/(s bar)", required=False),
+        positive("ground_stiffness", "stiffness", required=False),  # the floor under a hopper's foot
+        non_negative("ground_damping", "damping", required=False),
+        non_negative("axis_z_viscous", "damping", required=False),  # a 2-DOF rig's Z slide
+        non_negative("axis_z_coulomb", "force", required=False),
+        non_negative("axis_z_stribeck", "force", required=False),
+        positive("axis_z_stribeck_velocity", "velocity", required=False),
     ), required=False),
     "limits": Section((
         Q("x_min", "length"), Q("x_max", "length"), positive("p_max", "pressure"),
@@ -313,6 +329,20 @@ class Rig:
     axis_z: "AxisZ | None" = None  # the vertical axis of a 2-DOF rig
 
     @property
+    def plant_friction(self) -> Friction:
+        """The simulated plant's friction: [simulated_plant]'s, else [friction] (what the laws know)."""
+        return self.simulated_plant.friction or self.friction
+
+    @property
+    def plant_ground(self) -> "Contact | None":
+        """The floor the simulated plant stands on: [simulated_plant] ground_*, else [ground]."""
+        sp, g = self.simulated_plant, self.ground
+        if g is None or (sp.ground_stiffness_n_m is None and sp.ground_damping_n_s_m is None):
+            return g
+        return Contact(g.stiffness_n_m if sp.ground_stiffness_n_m is None else sp.ground_stiffness_n_m,
+                       g.damping_n_s_m if sp.ground_damping_n_s_m is None else sp.ground_damping_n_s_m)
+
+    @property
     def gravity_m_s2(self) -> float:
         """Magnitude of gravity along the axis: 9.81 for a vertical rig, 0 for a horizontal one."""
         return 0.0 if self.orientation == "horizontal" else G_M_S2
@@ -342,6 +372,20 @@ class SimulatedPlant:
     polytropic_index: float | None = None  # the plant's air (the controller keeps rig.polytropic_index)
     valve_characteristic: str | None = None  # a measured flow table: the plant's true valve (path)
     spool_time_constant_s: float | None = None  # the plant's spool lag (None: the valve recipe's)
+    friction: Friction | None = None  # the plant's friction (None: [friction], the laws' model)
+    leak_a_m3_s_pa: float = 0.0  # sonic conductance of chamber a's leak to atmosphere
+    leak_b_m3_s_pa: float = 0.0  # chamber b to atmosphere
+    leak_across_piston_m3_s_pa: float = 0.0  # a to b past the piston seal
+    ground_stiffness_n_m: float | None = None  # the hopper's floor (None: [ground], the law's Eq. 62)
+    ground_damping_n_s_m: float | None = None
+    axis_z_viscous_n_s_m: float | None = None  # a 2-DOF rig's Z slide (None: [axis_z])
+    axis_z_coulomb_n: float | None = None
+    axis_z_stribeck_n: float = 0.0
+    axis_z_stribeck_velocity_m_s: float = 1.0
+
+    @property
+    def leaks(self) -> bool:
+        return bool(self.leak_a_m3_s_pa or self.leak_b_m3_s_pa or self.leak_across_piston_m3_s_pa)
 
 
 @dataclass(frozen=True)
@@ -469,16 +513,7 @@ def _load_rig(path: Path, doc) -> Rig:
                                        or lim["x_max"] > cyl["stroke"] / 2 + 1e-12):
         raise RecipeError(path, "limits.x_max", "expected position limits inside the stroke (x = 0 at mid-stroke)")
 
-    friction = Friction(fr["model"], fr["viscous"], fr.get("coulomb_pos", 0.0), fr.get("coulomb_neg", 0.0),
-                        fr.get("coulomb", 0.0), fr.get("stribeck", 0.0), fr.get("stribeck_velocity", math.inf))
-    if fr["model"] == "asymmetric" and ("coulomb_pos" not in fr or "coulomb_neg" not in fr):
-        raise RecipeError(path, "friction.coulomb_pos", "the asymmetric model (Eq. 2, ch. II) needs coulomb_pos and coulomb_neg")
-    if fr["model"] == "stribeck-asymmetric" and not {"coulomb_pos", "coulomb_neg", "stribeck",
-                                                    "stribeck_velocity"} <= set(fr):
-        raise RecipeError(path, "friction.stribeck", "the stribeck-asymmetric model needs coulomb_pos, coulomb_neg, "
-                          "stribeck and stribeck_velocity")
-    if fr["model"] == "stribeck" and not {"coulomb", "stribeck", "stribeck_velocity"} <= set(fr):
-        raise RecipeError(path, "friction.stribeck", "the Stribeck model (Eq. 1, ch. II) needs coulomb, stribeck and stribeck_velocity")
+    friction = _friction(path, "friction", fr, fr["model"])
 
     valves = []
     n_valves = sum(1 for e in entries if e.key.startswith("valve[") and e.key.endswith("].name"))
@@ -545,6 +580,24 @@ def _load_rig(path: Path, doc) -> Rig:
         plant=_plant_name(path, r), axis_z=_axis_z(path, entries, valves))
 
 
+def _friction(path, section: str, fr: dict, model: str) -> Friction:
+    """A friction model from its recipe values (SI), each model's terms required."""
+    if model == "asymmetric" and ("coulomb_pos" not in fr or "coulomb_neg" not in fr):
+        raise RecipeError(path, f"{section}.coulomb_pos", "the asymmetric model (Eq. 2, ch. II) needs coulomb_pos and coulomb_neg")
+    if model == "stribeck-asymmetric" and not {"coulomb_pos", "coulomb_neg", "stribeck", "stribeck_velocity"} <= set(fr):
+        raise RecipeError(path, f"{section}.stribeck", "the stribeck-asymmetric model needs coulomb_pos, coulomb_neg, "
+                          "stribeck and stribeck_velocity")
+    if model == "stribeck" and not {"coulomb", "stribeck", "stribeck_velocity"} <= set(fr):
+        raise RecipeError(path, f"{section}.stribeck", "the Stribeck model (Eq. 1, ch. II) needs coulomb, stribeck and stribeck_velocity")
+    if "viscous" not in fr:
+        raise RecipeError(path, f"{section}.viscous", "missing: the friction model needs its viscous term")
+    return Friction(model, fr["viscous"], fr.get("coulomb_pos", 0.0), fr.get("coulomb_neg", 0.0),
+                    fr.get("coulomb", 0.0), fr.get("stribeck", 0.0), fr.get("stribeck_velocity", math.inf))
+
+
+_PLANT_FRICTION_KEYS = ("viscous", "coulomb_pos", "coulomb_neg", "coulomb", "stribeck", "stribeck_velocity")
+
+
 def _plant_name(path, r) -> str:
     name = r.get("plant", "cylinder")
     if not name.isidentifier() or not (Path(__file__).resolve().parent.parent / "plant" / f"{name}.py").is_file():
@@ -583,7 +636,20 @@ def _simulated_plant(path, entries, air, r) -> SimulatedPlant:
             raise RecipeError(path, "simulated_plant.valve_characteristic",
                               f"no such flow table {table!r} (beside the recipe or in the shipped recipes/valves)")
         table = str(found)
-    return SimulatedPlant(n, table, sp.get("spool_time_constant"))
+    model = sp.get("friction_model")
+    given = [k for k in _PLANT_FRICTION_KEYS if k in sp]
+    friction = None
+    if model is None and given:
+        raise RecipeError(path, "simulated_plant.friction_model", f"missing: simulated_plant.{given[0]} "
+                          "needs the plant's friction_model")
+    if model not in (None, "law"):
+        friction = _friction(path, "simulated_plant", {k: sp[k] for k in given}, model)
+    if sp.get("axis_z_stribeck") and "axis_z_stribeck_velocity" not in sp:
+        raise RecipeError(path, "simulated_plant.axis_z_stribeck_velocity", "missing: a Stribeck excess needs its velocity")
+    return SimulatedPlant(n, table, sp.get("spool_time_constant"), friction, sp.get("leak_a", 0.0),
+                          sp.get("leak_b", 0.0), sp.get("leak_across_piston", 0.0), sp.get("ground_stiffness"),
+                          sp.get("ground_damping"), sp.get("axis_z_viscous"), sp.get("axis_z_coulomb"),
+                          sp.get("axis_z_stribeck", 0.0), sp.get("axis_z_stribeck_velocity", 1.0))
 
 
 def _check_own_channels(path, sensors: dict, valves: list) -> None:
