@@ -21,6 +21,18 @@ def fail(message: str, code: int) -> typer.Exit:
     return typer.Exit(code)
 
 
+OVERLAY_HELP = "A recipe overlay (identify --write): its [simulated_plant] values over the rig recipe's."
+
+
+def overlay_sets(overlay: "Path | None") -> list[str]:
+    """The rig overrides an --overlay file gives (none without one)."""
+    if overlay is None:
+        return []
+    from ..rig.overlay import overlay_overrides
+
+    return overlay_overrides(overlay)
+
+
 def writable_file(path: Path, option: str) -> Path:
     """An output file the command can write (checked before the work, so a typo costs nothing):
     not a folder, its folder creatable, the file creatable. UsageError naming the option if not."""

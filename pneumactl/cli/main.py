@@ -10,7 +10,7 @@ import typer
 
 from .. import __version__
 from .common import handle_errors, new_app, quiet_end_of_pipe
-from . import analyze, design, paper, rigs, run, scenarios, sim, study, valve
+from . import analyze, design, identify, paper, rigs, run, scenarios, sim, study, valve
 
 app = new_app(
     name="pneumactl",
@@ -40,6 +40,10 @@ _command("tune", "Find gains by optimisation over simulated runs (local cores or
          handle_errors(study.tune))
 _command("sweep", "Monte-Carlo or grid sweep: how metrics spread as rig and scenario values vary.",
          handle_errors(study.sweep))
+_command("identify", "Fit the rig's simulated plant to logged runs (grey-box, 95 % intervals); write an overlay.",
+         handle_errors(identify.identify))
+_command("replay", "The model against a logged run, channel by channel (fit %, rms, lag).",
+         handle_errors(identify.replay))
 
 def _version(value: bool):
     if value:

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from pathlib import Path
+from typing import Annotated, Optional
 
 import typer
 
@@ -31,13 +32,17 @@ def list_rigs(as_json: Annotated[bool, typer.Option("--json", help="One JSON obj
 @app.command("show")
 @handle_errors
 def show(rig: Annotated[str, typer.Argument(help="Rig name or path to a rig recipe (.toml).")],
+         overlay: Annotated[Optional[Path], typer.Option("--overlay", metavar="OVERLAY.toml", help="A recipe overlay "
+                                                         "(identify --write) over the recipe.")] = None,
          as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False):
     """Every value of a rig recipe resolved to SI, with its source."""
     from ..rig.differences import plant_differences
     from ..rig.recipe import derived_values, load_rig
     from ..units import unit_symbol
 
-    r = load_rig(rig)
+    from ..rig.overlay import overlay_overrides
+
+    r = load_rig(rig, overlay_overrides(overlay) if overlay else None)
     rows = [(e.key, e.value, e.si_suffix, e.source, e.written) for e in r.entries]
     valve_rows = [(f"valve.{vb.name}." + e.key.split(".", 1)[1], e.value, e.si_suffix, e.source, e.written)
                   for vb in r.valves for e in vb.valve_entries]

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import PneumactlError, UsageError
-from .common import styled, console, print_json
+from .common import OVERLAY_HELP, console, overlay_sets, print_json, styled
 from .report_view import print_chapter2, print_sections
 from .sim import DEFAULT_SCENARIO, FROM_HELP, recording_overrides
 
@@ -25,6 +25,8 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
         force: Annotated[bool, typer.Option("--force", help="Replace an existing log file.")] = False,
         set_: Annotated[Optional[list[str]], typer.Option("--set", metavar="SECTION.KEY=VALUE", help="Override a scenario value; repeatable.")] = None,
         recording: Annotated[Optional[Path], typer.Option("--from", metavar="TEACH.mcap", help=FROM_HELP)] = None,
+        overlay: Annotated[Optional[Path], typer.Option("--overlay", metavar="OVERLAY.toml", help=OVERLAY_HELP
+                                                        + " (the sim driver's plant)")] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object.")] = False):
     """Run CONTROLLER live at the rig's control rate; log to MCAP; stop safely on any interlock or signal.
 
@@ -45,7 +47,7 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
                        recording_overrides(controller, recording, set_ or [], None if duration else "scenario.duration_s"))
     if sc.controller != controller:
         raise UsageError(f"scenario {sc.name} is for controller {sc.controller}, not {controller}")
-    r = load_rig(rig or sc.rig)
+    r = load_rig(rig or sc.rig, overlay_sets(overlay))
     check_fits_rig(sc, r)
     ctrl = spec.build(r, sc.controller_settings, sc.reference, sc)
     x0 = sc.initial_position_m

@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import UsageError
-from .common import styled, console, print_json
+from .common import OVERLAY_HELP, console, overlay_sets, print_json, styled
 from .report_view import print_chapter2, print_sections
 
 # every controller's scenario when none is named: the paper's headline experiment for it, on its rig
@@ -45,6 +45,7 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
         force: Annotated[bool, typer.Option("--force", help="Replace an existing log file.")] = False,
         set_: Annotated[Optional[list[str]], typer.Option("--set", metavar="SECTION.KEY=VALUE", help="Override a scenario value, e.g. controller.kp=500; repeatable.")] = None,
         recording: Annotated[Optional[Path], typer.Option("--from", metavar="TEACH.mcap", help=FROM_HELP)] = None,
+        overlay: Annotated[Optional[Path], typer.Option("--overlay", metavar="OVERLAY.toml", help=OVERLAY_HELP)] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object.")] = False):
     """Simulate CONTROLLER on a rig for a scenario; write an MCAP log and print a summary.
 
@@ -61,6 +62,10 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
                        recording_overrides(controller, recording, set_ or []))
     if sc.controller != controller:
         raise UsageError(f"scenario {sc.name} is for controller {sc.controller}, not {controller}")
+    if overlay is not None:
+        from ..rig.recipe import load_rig
+
+        rig = load_rig(rig or sc.rig, overlay_sets(overlay))
     path = claim_log_path(output, controller, sc.name, force)
     progress = _LazyProgress(f"{controller} {sc.name}")
     try:

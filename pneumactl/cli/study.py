@@ -10,7 +10,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import EXIT_UNAVAILABLE, PneumactlError, UsageError
-from .common import ProgressBar, console, fmt, print_json, styled, table, terminate_as_interrupt, writable_file
+from .common import OVERLAY_HELP, ProgressBar, console, overlay_sets, fmt, print_json, styled, table, terminate_as_interrupt, writable_file
 
 SCHEDULER = Annotated[Optional[str], typer.Option(
     "--scheduler", metavar="tcp://HOST:PORT",
@@ -24,6 +24,7 @@ REQUIRE = Annotated[Optional[list[str]], typer.Option("--require", metavar="METR
 EXPORT = Annotated[Optional[Path], typer.Option("--export", metavar="FILE.csv|FILE.parquet",
                                                  help="Every evaluation as a table.")]
 PLOT = Annotated[Optional[Path], typer.Option("--plot", metavar="FILE.png", help="A picture of the study.")]
+OVERLAY = Annotated[Optional[Path], typer.Option("--overlay", metavar="OVERLAY.toml", help=OVERLAY_HELP)]
 MAX_SAT = Annotated[float, typer.Option("--max-saturation", help="Share of samples the valve command may sit beyond its range.")]
 
 
@@ -106,7 +107,7 @@ def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force
          objective: Annotated[str, typer.Option(help="Metric to minimise, or a weighted sum (w*metric+...).")],
          rig: Annotated[Optional[str], typer.Option(help="Rig name or recipe path (default: the scenario's).")] = None,
          scenario: Annotated[Optional[str], typer.Option(help="Scenario name or path.")] = None,
-         set_: SET = None, require: REQUIRE = None, max_saturation: MAX_SAT = 0.25,
+         set_: SET = None, overlay: OVERLAY = None, require: REQUIRE = None, max_saturation: MAX_SAT = 0.25,
          generations: Annotated[int, typer.Option(help="Differential-evolution generations at most.")] = 12,
          population: Annotated[int, typer.Option(help="Population size per searched value (scipy popsize).")] = 6,
          seed: Annotated[int, typer.Option(help="Seed of the search.")] = 1,
@@ -133,7 +134,8 @@ def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force
             if option == "--write" and out.exists() and not force:
                 raise UsageError(f"--write {out}: the file exists; pass --force to replace it")
             writable_file(out, option)
-    job, sc = _job(controller, scenario, rig, set_ or [], [p.key for p in params], max_saturation)
+    job, sc = _job(controller, scenario, rig, [*(set_ or []), *overlay_sets(overlay)], [p.key for p in params],
+                   max_saturation)
     _check_baseline(job)
     start = _starting_point(sc, params)
     terminate_as_interrupt()
@@ -247,7 +249,7 @@ def sweep(controller: Annotated[str, typer.Argument(help="Controller: mrac, forc
           scenario: Annotated[Optional[str], typer.Option(help="Scenario name or path.")] = None,
           samples: Annotated[int, typer.Option(help="Monte-Carlo samples (per grid point when grids are given).")] = 100,
           seed: Annotated[int, typer.Option(help="Seed: sample i is drawn from (seed, i).")] = 1,
-          set_: SET = None, require: REQUIRE = None, max_saturation: MAX_SAT = 0.25,
+          set_: SET = None, overlay: OVERLAY = None, require: REQUIRE = None, max_saturation: MAX_SAT = 0.25,
           scheduler: SCHEDULER = None, workers: WORKERS = None, batch: BATCH = None,
           export: EXPORT = None, plot: PLOT = None,
           as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False):
@@ -265,7 +267,8 @@ def sweep(controller: Annotated[str, typer.Argument(help="Controller: mrac, forc
     for option, out in (("--export", export), ("--plot", plot)):
         if out is not None:
             writable_file(out, option)
-    job, sc = _job(controller, scenario, rig, set_ or [], [v.key for v in varies], max_saturation)
+    job, sc = _job(controller, scenario, rig, [*(set_ or []), *overlay_sets(overlay)], [v.key for v in varies],
+                   max_saturation)
     _check_baseline(job)
     terminate_as_interrupt()
     executor = make_executor(scheduler, workers, batch)

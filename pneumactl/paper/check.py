@@ -16,7 +16,8 @@ LAW_OVERRIDES = {"pneumactl": [], "paper": ["controller.law=paper"]}
 # one at a time: a missed claim says which of them (alone) would let it meet, so "why" is
 # measured, not argued. These are the names; each rig's overrides come from its recipe.
 ABLATIONS = ("the law's friction", "no Stribeck friction", "the law's Z friction", "the law's air",
-             "catalogue valve", "ideal spool", "no leakage", "the law's ground")
+             "catalogue valve", "ideal spool", "no leakage", "the law's ground", "the law's dead volumes",
+             "the law's valve flow", "the law's mass")
 
 
 # a playback scenario replays the log of this teach scenario (simulated first, with our law)

@@ -148,12 +148,12 @@ def truth(t, s, p, cin, out):
 def parameters(rig, *, polytropic_index: float, fixed_rod: bool = False, friction: bool = True,
                gravity_along_x_m_s2: float | None = None) -> np.ndarray:
     """The parameter vector of a rig's cylinder (air block first), with the plant's own friction."""
-    fr, c = rig.plant_friction, rig.cylinder
+    fr, c = rig.plant_friction, rig.plant_cylinder
     use = friction and fr.model != "none"
     model = {"stribeck": 1, "stribeck-asymmetric": 2}.get(fr.model, 0)
     p = np.zeros(N_PARAM)
     p[:N_AIR] = air_block(rig, polytropic_index)
-    p[MASS] = rig.load.total_mass_kg
+    p[MASS] = rig.plant_mass_kg
     p[G_X] = rig.gravity_along_x_m_s2 if gravity_along_x_m_s2 is None else gravity_along_x_m_s2
     p[A_A], p[A_B], p[V_MID_A], p[V_MID_B] = c.a_a_m2, c.a_b_m2, c.v_mid_a_m3, c.v_mid_b_m3
     p[X_MIN], p[X_MAX] = c.x_min_m, c.x_max_m
@@ -175,7 +175,7 @@ def parameters(rig, *, polytropic_index: float, fixed_rod: bool = False, frictio
 def holding_pressures(rig, mass_kg: float, gravity_along_x: float, x0: float) -> tuple[float, float]:
     """Chamber pressures that hold the piston still at x0 against gravity: P_b at the
     middle of supply and atmosphere, P_a from the force balance (Eq. 3, ch. II)."""
-    c, air = rig.cylinder, rig.air
+    c, air = rig.plant_cylinder, rig.air
     p_b = 0.5 * (air.p_supply_pa + air.p_atm_pa)
     f_needed = -mass_kg * gravity_along_x
     p_a = (f_needed + p_b * c.a_b_m2 + air.p_atm_pa * c.a_r_m2) / c.a_a_m2

@@ -113,10 +113,10 @@ def parameters(rig, polytropic_index: float, friction: bool = True) -> np.ndarra
 
     if rig.ground is None or rig.load.foot_mass_kg is None:
         raise UsageError(f"rig {rig.name}: the hopper plant needs [ground] and load.foot_mass")
-    c = rig.cylinder
+    c = rig.plant_cylinder
     p = np.zeros(N_PARAM)
     p[:N_AIR] = air_block(rig, polytropic_index)
-    p[M_HOUSING], p[M_FOOT], p[G] = rig.load.total_mass_kg, rig.load.foot_mass_kg, rig.gravity_m_s2
+    p[M_HOUSING], p[M_FOOT], p[G] = rig.plant_mass_kg, rig.load.foot_mass_kg, rig.gravity_m_s2
     p[A_A], p[A_B], p[V_MID_A], p[V_MID_B] = c.a_a_m2, c.a_b_m2, c.v_mid_a_m3, c.v_mid_b_m3
     p[R_MIN], p[R_MAX] = c.x_min_m, c.x_max_m
     fr, ground = rig.plant_friction, rig.plant_ground
@@ -139,7 +139,7 @@ def build(rig, substeps: int, options: dict) -> Plant:
     # displaced from its equilibrium over the foot, the sealed chambers are compressed along
     # P V^n = const from (P_a0, V_mida), (P_b0, V_midb): Eq. (6)-(7), ch. IV
     r0 = x0 - max(y0, 0.0) if y0 > 0.0 else x0
-    c, n = rig.cylinder, p[POLY]
+    c, n = rig.plant_cylinder, p[POLY]
     p_a = p_a0 * (c.v_mid_a_m3 / (c.v_mid_a_m3 + c.a_a_m2 * r0)) ** n  # Eq. (6), ch. IV
     p_b = p_b0 * (c.v_mid_b_m3 / (c.v_mid_b_m3 - c.a_b_m2 * r0)) ** n  # Eq. (7), ch. IV
     s = np.zeros(N_STATE)

@@ -125,7 +125,7 @@ def plant_area_table(rig, binding) -> tuple[np.ndarray, np.ndarray]:
         null = valve.null_voltage_v
         d = np.abs(u - null)
         area = np.sign(u - null) * np.interp(null + d, v_meas, a_meas, left=0.0, right=a_meas[-1])
-    return u, np.ascontiguousarray(area)
+    return u, np.ascontiguousarray(area * rig.simulated_plant.valve_flow_scale)
 
 
 class ValveSet:
@@ -156,7 +156,7 @@ class ValveSet:
                 self.params[i, KIND], self.params[i, DELAY] = KIND_SOLENOID, v.switching_time_s
                 self.lut_u[i] = np.linspace(-1.0, 1.0, LUT_POINTS)
                 self.lut_a[i] = self.lut_u[i]
-                law = (LAW_ISO6358, v.sonic_conductance_m3_s_pa, v.critical_ratio, v.subsonic_index)
+                law = (LAW_ISO6358, v.sonic_conductance_m3_s_pa * sp.valve_flow_scale, v.critical_ratio, v.subsonic_index)
             else:
                 self.params[i, KIND] = KIND_PROPORTIONAL
                 self.lut_u[i], self.lut_a[i] = plant_area_table(rig, vb)

@@ -77,6 +77,20 @@ def plant_differences(rig) -> list[dict]:
                     "law": "tight chambers",
                     "undo": ["simulated_plant.leak_a_l_s_bar=0", "simulated_plant.leak_b_l_s_bar=0",
                              "simulated_plant.leak_across_piston_l_s_bar=0"]})
+    c, pc = rig.cylinder, rig.plant_cylinder
+    if pc != c:
+        out.append({"what": "volume",
+                    "plant": f"dead volumes {pc.dead_volume_a_m3 * 1e6:g} / {pc.dead_volume_b_m3 * 1e6:g} cm3",
+                    "law": f"dead volumes {c.dead_volume_a_m3 * 1e6:g} / {c.dead_volume_b_m3 * 1e6:g} cm3",
+                    "undo": [f"simulated_plant.dead_volume_a_cm3={c.dead_volume_a_m3 * 1e6!r}",
+                             f"simulated_plant.dead_volume_b_cm3={c.dead_volume_b_m3 * 1e6!r}"]})
+    if sp.valve_flow_scale != 1.0:
+        out.append({"what": "valve flow", "plant": f"every valve's flow x {sp.valve_flow_scale:g}",
+                    "law": "the valve recipes' flow", "undo": ["simulated_plant.valve_flow_scale=1.0"]})
+    if rig.plant_mass_kg != rig.load.total_mass_kg:
+        out.append({"what": "mass", "plant": f"moving mass {rig.plant_mass_kg:g} kg",
+                    "law": f"moving mass {rig.load.total_mass_kg:g} kg",
+                    "undo": [f"simulated_plant.payload_mass_kg={rig.load.payload_mass_kg!r}"]})
     g, pg = rig.ground, rig.plant_ground
     if g is not None and pg != g:
         out.append({"what": "ground", "plant": f"k {pg.stiffness_n_m:g} N/m, b {pg.damping_n_s_m:g} N s/m",
@@ -89,7 +103,8 @@ def plant_differences(rig) -> list[dict]:
 def ablations(rig) -> dict[str, list[str]]:
     """Name -> overrides undoing one difference of the plant from the laws' model."""
     names = {"friction": "the law's friction", "axis_z friction": "the law's Z friction", "air": "the law's air",
-             "valve": "catalogue valve", "spool": "ideal spool", "leakage": "no leakage", "ground": "the law's ground"}
+             "valve": "catalogue valve", "spool": "ideal spool", "leakage": "no leakage", "ground": "the law's ground",
+             "volume": "the law's dead volumes", "valve flow": "the law's valve flow", "mass": "the law's mass"}
     out = {}
     for d in plant_differences(rig):
         if d["undo"]:

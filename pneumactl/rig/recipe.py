@@ -162,6 +162,10 @@ RIG_SCHEMA: dict[str, Section] = {
         within("leak_across_piston", "sonic_conductance", 0.0, 1e-6, "0 ... 100 l/(s bar)", required=False),
         positive("ground_stiffness", "stiffness", required=False),  # the floor under a hopper's foot
         non_negative("ground_damping", "damping", required=False),
+        within("dead_volume_a", "volume", 0.0, 1.0, "0 ... 1 m3", required=False),  # the plant's plumbing
+        within("dead_volume_b", "volume", 0.0, 1.0, "0 ... 1 m3", required=False),
+        N("valve_flow_scale", required=False, check=lambda v: 0.05 <= v <= 20.0, check_text="a 0.05 ... 20 x"),
+        within("payload_mass", "mass", 0.0, 1e5, "0 ... 100 t", required=False),  # what the plant really carries
         non_negative("axis_z_viscous", "damping", required=False),  # a 2-DOF rig's Z slide
         non_negative("axis_z_coulomb", "force", required=False),
         non_negative("axis_z_stribeck", "force", required=False),
@@ -334,6 +338,22 @@ class Rig:
         return self.simulated_plant.friction or self.friction
 
     @property
+    def plant_cylinder(self) -> CylinderGeometry:
+        """The simulated plant's cylinder: [cylinder] with [simulated_plant]'s dead volumes."""
+        sp, c = self.simulated_plant, self.cylinder
+        if sp.dead_volume_a_m3 is None and sp.dead_volume_b_m3 is None:
+            return c
+        return CylinderGeometry(c.bore_m, c.rod_m, c.stroke_m,
+                                c.dead_volume_a_m3 if sp.dead_volume_a_m3 is None else sp.dead_volume_a_m3,
+                                c.dead_volume_b_m3 if sp.dead_volume_b_m3 is None else sp.dead_volume_b_m3)
+
+    @property
+    def plant_mass_kg(self) -> float:
+        """What the simulated plant's cylinder moves: [load] with [simulated_plant]'s payload."""
+        sp = self.simulated_plant
+        return self.load.moving_mass_kg + (self.load.payload_mass_kg if sp.payload_mass_kg is None else sp.payload_mass_kg)
+
+    @property
     def plant_ground(self) -> "Contact | None":
         """The floor the simulated plant stands on: [simulated_plant] ground_*, else [ground]."""
         sp, g = self.simulated_plant, self.ground
@@ -382,6 +402,10 @@ class SimulatedPlant:
     axis_z_coulomb_n: float | None = None
     axis_z_stribeck_n: float = 0.0
     axis_z_stribeck_velocity_m_s: float = 1.0
+    dead_volume_a_m3: float | None = None  # the plant's dead volumes (None: [cylinder]'s, which the laws use)
+    dead_volume_b_m3: float | None = None
+    valve_flow_scale: float = 1.0  # every valve's flow (area or sonic conductance) times this: C_f / C_f,law
+    payload_mass_kg: float | None = None  # the plant's payload (None: [load]'s, which the laws assume)
 
     @property
     def leaks(self) -> bool:
@@ -649,7 +673,9 @@ def _simulated_plant(path, entries, air, r) -> SimulatedPlant:
     return SimulatedPlant(n, table, sp.get("spool_time_constant"), friction, sp.get("leak_a", 0.0),
                           sp.get("leak_b", 0.0), sp.get("leak_across_piston", 0.0), sp.get("ground_stiffness"),
                           sp.get("ground_damping"), sp.get("axis_z_viscous"), sp.get("axis_z_coulomb"),
-                          sp.get("axis_z_stribeck", 0.0), sp.get("axis_z_stribeck_velocity", 1.0))
+                          sp.get("axis_z_stribeck", 0.0), sp.get("axis_z_stribeck_velocity", 1.0),
+                          sp.get("dead_volume_a"), sp.get("dead_volume_b"), sp.get("valve_flow_scale", 1.0),
+                          sp.get("payload_mass"))
 
 
 def _check_own_channels(path, sensors: dict, valves: list) -> None:

@@ -1,0 +1,246 @@
+"""Grey-box output-error identification of a rig's [simulated_plant] from its logs.
+
+The parameters are recipe values of [simulated_plant], in the units the overlay writes. For a
+trial value the rig is loaded with them (the same validation as any recipe), every log's
+recorded commands are replayed through the plant on short segments from the measured state
+(`identify.replay`, multiple shooting), and the simulated position and pressures are compared
+with the measured ones, each channel weighted by its sensor's noise (so the weighted residual
+of a right model is white, unit variance). scipy's `least_squares` (trust-region reflective,
+bounded) minimises it. At the optimum the covariance is s^2 (J^T J)^-1 with s^2 the residual
+variance per degree of freedom, times the residuals' integrated autocorrelation (the samples one
+independent sample is worth: a model error is not white); the 95 % interval is +-1.96 sigma.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import UsageError
+
+# group -> ([simulated_plant] key as written, typical magnitude for scaling, lower, upper)
+GROUPS: dict[str, tuple[tuple[str, float, float, float], ...]] = {
+    "friction": (("viscous_n_s_m", 10.0, 0.0, 1e4), ("coulomb_pos_n", 3.0, 0.0, 1e4), ("coulomb_neg_n", 3.0, 0.0, 1e4)),
+    "valve": (("valve_flow_scale", 1.0, 0.05, 20.0),),
+    "spool": (("spool_time_constant_ms", 2.0, 0.0, 1000.0),),
+    "volume": (("dead_volume_a_cm3", 2.0, 0.0, 1e6), ("dead_volume_b_cm3", 2.0, 0.0, 1e6)),
+    "air": (("polytropic_index", 1.2, 1.0, 1.4),),
+    "leak": (("leak_a_l_s_bar", 1e-3, 0.0, 100.0), ("leak_b_l_s_bar", 1e-3, 0.0, 100.0),
+             ("leak_across_piston_l_s_bar", 1e-3, 0.0, 100.0)),
+    "mass": (("payload_mass_kg", 0.5, 0.0, 1e5),),
+}
+DEFAULT_GROUPS = ("friction", "valve", "volume")
+MEASURES = {"x_m": "x", "y_m": "y", "p_a_pa": "p_a", "p_b_pa": "p_b"}  # compared field -> the sensor's `measures`
+SEGMENT_S = 0.5  # multiple-shooting segment [s]: short against a slide's drift, long against each restart's error
+WELL_DETERMINED = 0.5  # a 95 % half-width above half the value: the logs did not determine it
+CORRELATED = 0.9  # |correlation| above which a pair is reported as badly separated
+
+
+def start_values(rig) -> dict[str, float]:
+    """Each parameter's value in the rig as loaded (the fit starts there), in overlay units."""
+    sp, fr, c = rig.simulated_plant, rig.plant_friction, rig.plant_cylinder
+    taus = [getattr(vb.valve, "spool_time_constant_s", 0.0) for vb in rig.valves if not vb.is_solenoid]
+    tau = sp.spool_time_constant_s if sp.spool_time_constant_s is not None else max(taus, default=0.0)
+    return {
+        "viscous_n_s_m": fr.viscous_n_s_m, "coulomb_pos_n": fr.coulomb_pos_n, "coulomb_neg_n": fr.coulomb_neg_n,
+        "valve_flow_scale": sp.valve_flow_scale, "spool_time_constant_ms": tau * 1e3,
+        "dead_volume_a_cm3": c.dead_volume_a_m3 * 1e6, "dead_volume_b_cm3": c.dead_volume_b_m3 * 1e6,
+        "polytropic_index": sp.polytropic_index or rig.air.polytropic_index,
+        "leak_a_l_s_bar": sp.leak_a_m3_s_pa * 1e8, "leak_b_l_s_bar": sp.leak_b_m3_s_pa * 1e8,
+        "leak_across_piston_l_s_bar": sp.leak_across_piston_m3_s_pa * 1e8,
+        "payload_mass_kg": rig.plant_mass_kg - rig.load.moving_mass_kg,
+    }
+
+
+def fixed_overrides(rig, groups) -> list[str]:
+    """What a fitted friction needs beside its values: the plant's friction model (and its
+    Stribeck terms, held), when the recipe's plant friction is [friction] itself."""
+    if "friction" not in groups:
+        return []
+    fr = rig.plant_friction
+    if fr.model not in ("asymmetric", "stribeck-asymmetric"):
+        raise UsageError(f"identify fits the asymmetric Coulomb levels of Eq. (2); rig {rig.name}'s plant friction "
+                         f"is {fr.model!r}")
+    out = [f'simulated_plant.friction_model="{fr.model}"']
+    if fr.model == "stribeck-asymmetric":
+        out += [f"simulated_plant.stribeck_n={fr.stribeck_n!r}",
+                f"simulated_plant.stribeck_velocity_mm_s={fr.stribeck_velocity_m_s * 1e3!r}"]
+    return out
+
+
+def check_groups(rig, groups) -> list[str]:
+    unknown = [g for g in groups if g not in GROUPS]
+    if unknown:
+        raise UsageError(f"--fit {unknown[0]!r}: no such group (groups: {', '.join(GROUPS)})")
+    if "spool" in groups and all(vb.is_solenoid for vb in rig.valves):
+        raise UsageError(f"--fit spool: rig {rig.name} has no proportional valve (a solenoid has no spool lag)")
+    return list(dict.fromkeys(groups))
+
+
+def integrated_autocorrelation(r: np.ndarray, max_lag: int = 2000) -> float:
+    """1 + 2 sum of the residual's autocorrelation up to its first negative lag: how many samples
+    one independent sample is worth. A model error is not white noise; without this factor the
+    intervals of J^T J count every correlated sample as new evidence and come out far too narrow."""
+    r = r - r.mean()
+    n = len(r)
+    if n < 4 or not np.any(r):
+        return 1.0
+    m = 1 << int(np.ceil(np.log2(2 * n)))
+    f = np.fft.rfft(r, m)
+    acf = np.fft.irfft(f * np.conj(f), m)[:min(n, max_lag + 1)]
+    acf = acf / acf[0]
+    negative = np.flatnonzero(acf < 0.0)
+    k = int(negative[0]) if negative.size else len(acf)
+    return float(max(1.0, 1.0 + 2.0 * acf[1:k].sum()))
+
+
+def _noise_si(rig, measures: str) -> float:
+    """A sensor's noise in SI: its rms noise and its ADC's quantisation (LSB / sqrt 12)."""
+    for s in rig.sensors.values():
+        if s.measures == measures:
+            return math.hypot(s.noise_rms_v, s.lsb_v / math.sqrt(12.0)) * abs(s.si_per_volt)
+    return 1.0
+
+
+@dataclass
+class Identified:
+    names: list[str]
+    start: np.ndarray
+    value: np.ndarray
+    half_width_95: np.ndarray  # +- around value
+    correlation: np.ndarray
+    fit_before: list[dict]  # per log: channel -> fit metrics
+    fit_after: list[dict]
+    cost_before: float
+    cost_after: float
+    evaluations: int
+    warnings: list[str] = field(default_factory=list)
+    fixed: list[str] = field(default_factory=list)
+
+    def determined(self, i: int) -> bool:
+        return bool(np.isfinite(self.half_width_95[i])
+                    and self.half_width_95[i] <= WELL_DETERMINED * max(abs(self.value[i]), 1e-12))
+
+    def to_json(self) -> dict:
+        return {
+            "parameters": [{"key": f"simulated_plant.{n}", "start": float(s), "value": float(v),
+                            "interval_95": [float(v - h), float(v + h)], "determined": self.determined(i)}
+                           for i, (n, s, v, h) in enumerate(zip(self.names, self.start, self.value, self.half_width_95))],
+            "correlated_pairs": self.correlated_pairs(),
+            "fit_before": self.fit_before, "fit_after": self.fit_after,
+            "cost_before": self.cost_before, "cost_after": self.cost_after, "evaluations": self.evaluations,
+            "warnings": self.warnings,
+        }
+
+    def correlated_pairs(self) -> list[dict]:
+        out = []
+        for i in range(len(self.names)):
+            for j in range(i + 1, len(self.names)):
+                r = self.correlation[i, j]
+                if np.isfinite(r) and abs(r) > CORRELATED:
+                    out.append({"pair": [self.names[i], self.names[j]], "correlation": float(r)})
+        return out
+
+    def overrides(self) -> list[str]:
+        return [*self.fixed, *(f"simulated_plant.{n}={float(v)!r}" for n, v in zip(self.names, self.value))]
+
+
+def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: float = SEGMENT_S,
+             progress=None, max_evaluations: int = 200) -> Identified:
+    """Fit the groups' parameters of rig ``rig_name`` (a name or path, with ``base_overrides``,
+    e.g. an earlier overlay) to the recordings (`replay.load_recording`)."""
+    from scipy.optimize import least_squares
+
+    from ..errors import PneumactlError
+    from ..rig.recipe import load_rig
+    from .replay import compare, simulate
+
+    rig0 = load_rig(rig_name, list(base_overrides))
+    groups = check_groups(rig0, groups)
+    spec = [entry for g in groups for entry in GROUPS[g]]
+    names = [e[0] for e in spec]
+    start_all = start_values(rig0)
+    start = np.array([start_all[n] for n in names])
+    scale = np.array([max(abs(start_all[n]), e[1]) for n, e in zip(names, spec)])
+    lower, upper = np.array([e[2] for e in spec]) / scale, np.array([e[3] for e in spec]) / scale
+    fixed = fixed_overrides(rig0, groups)
+    weights = {f: 1.0 / _noise_si(rig0, measures) for f, measures in MEASURES.items()}
+    count = {"n": 0}
+
+    def rig_at(theta):
+        values = theta * scale
+        return load_rig(rig_name, [*base_overrides, *fixed,
+                                   *(f"simulated_plant.{n}={float(v)!r}" for n, v in zip(names, values))])
+
+    def residuals(theta):
+        count["n"] += 1
+        if progress is not None:
+            progress(count["n"], max_evaluations)
+        try:
+            rig = rig_at(theta)
+        except PneumactlError:  # a trial value the recipe refuses: far from the data
+            return np.full(n_res, 1e6)
+        parts = []
+        for rec in recordings:
+            sim = simulate(rec, rig, segment_s)
+            for f, y in sim.items():
+                r = (y - rec.measured[f]) * weights[f]
+                parts.append(np.where(np.isfinite(r), r, 1e6))
+        blocks[:] = parts
+        return np.concatenate(parts)
+
+    theta0 = np.clip(start / scale, lower, upper)
+    n_res, blocks = 0, []
+    r0 = residuals(theta0)
+    n_res = len(r0)
+    before = [compare(rec, simulate(rec, rig0, None)) for rec in recordings]
+    result = least_squares(residuals, theta0, bounds=(lower, upper), x_scale=1.0, diff_step=1e-2,
+                           max_nfev=max_evaluations, method="trf")
+    theta, r, jac = result.x, result.fun, result.jac
+    residuals(theta)  # the blocks of the optimum (the last call may have been a Jacobian step)
+    dof = max(len(r) - len(theta), 1)
+    energy = np.array([float(b @ b) for b in blocks])
+    kappa = float(np.dot(energy, [integrated_autocorrelation(b) for b in blocks]) / max(energy.sum(), 1e-300))
+    s2 = float(r @ r) / dof * kappa
+    jtj = jac.T @ jac
+    try:
+        cov = np.linalg.pinv(jtj) * s2
+    except np.linalg.LinAlgError:
+        cov = np.full(jtj.shape, np.nan)
+    sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sigma, sigma)
+    value = theta * scale
+    half = 1.96 * sigma * scale
+    rig_fit = rig_at(theta)
+    after = [compare(rec, simulate(rec, rig_fit, None)) for rec in recordings]
+    out = Identified(names, start, value, half, corr, before, after, float(r0 @ r0) / 2, float(r @ r) / 2,
+                     count["n"], fixed=fixed)
+    for i, n in enumerate(names):
+        if not out.determined(i):
+            out.warnings.append(f"simulated_plant.{n}: not determined by these logs (95 % interval "
+                                f"{value[i] - half[i]:.4g} ... {value[i] + half[i]:.4g}); excite it or leave it out of --fit")
+        if abs(theta[i] - lower[i]) < 1e-9 or abs(theta[i] - upper[i]) < 1e-9:
+            out.warnings.append(f"simulated_plant.{n}: at its bound {value[i]:.4g}")
+    for pair in out.correlated_pairs():
+        a, b = pair["pair"]
+        out.warnings.append(f"{a} and {b} are badly separated (correlation {pair['correlation']:+.2f})")
+    return out
+
+
+def overlay_text(ident: Identified, rig_name: str, logs: list[str], date: str) -> str:
+    """A recipe overlay: only the identified [simulated_plant] values, each with its source."""
+    from pathlib import Path
+
+    names = ", ".join(Path(p).name for p in logs)
+    lines = [f"# pneumactl identify: rig {rig_name}, from {names}, {date}",
+             "# Use it with --overlay on any command that takes --rig.", "", "[simulated_plant]"]
+    for o in ident.fixed:
+        key, value = o.split(".", 1)[1].split("=", 1)
+        lines.append(f"{key} = {value}  # held: the friction model the fit is in")
+    for i, (n, v, h) in enumerate(zip(ident.names, ident.value, ident.half_width_95)):
+        note = "" if ident.determined(i) else "; NOT determined by these logs"
+        lines.append(f"{n} = {float(v):.6g}  # identified +-{float(h):.3g} (95 %) from {names} on {date}{note}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,164 @@
+"""A logged run replayed through a rig's simulated plant: the recorded valve commands in, the
+plant's position and pressures out, compared with what the rig's sensors measured.
+
+A run's step j holds the command decided on the measurement of t_j (`/controller/command` row
+j, `/rig/state` row j); the valves hold it until t_(j+1), whose measurement is row j + 1. The
+replay does the same with the plant (`plant.base`) and its valves (`plant.valve_set`), from the
+measured state of the first row. `segment_s` restarts the plant from the measured state every
+so often (multiple shooting): a slide is an integrator, so over a long open-loop replay a small
+model error becomes a drift that hides everything else; `identify` fits on short segments,
+`replay --mode open` shows the whole run from its first sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import BadInputFile, UsageError
+
+# the measured quantities a replay compares, as /rig/state fields, and the plant state each sets
+COMPARED = ("x_m", "y_m", "p_a_pa", "p_b_pa")
+# (velocities: the slope of the measured position around the sample, not the rig's filtered,
+# lagging one: a replay is offline, so it may look ahead)
+STATE_FROM_MEASUREMENT = {
+    "cylinder": {"x_m": "X", "p_a_pa": "P_A", "p_b_pa": "P_B", "d/dt x_m": "XDOT"},
+    "wall": {"x_m": "X", "p_a_pa": "P_A", "p_b_pa": "P_B", "d/dt x_m": "XDOT"},
+    "oscillator": {"x_m": "X", "p_a_pa": "P_A", "p_b_pa": "P_B", "d/dt x_m": "XDOT"},
+    "hopper": {"x_m": "X", "y_m": "Y", "p_a_pa": "P_A", "p_b_pa": "P_B", "d/dt x_m": "XDOT", "d/dt y_m": "YDOT"},
+}
+SLOPE_HALF_WINDOW = 8  # samples each side of a restart for its velocity (+-8 ms at 1 kHz)
+
+
+def _measured_state(rec: "Recording", field: str, k: int) -> float:
+    """A measured field at sample k, or (``d/dt f``) the least-squares slope of f over +-8 samples."""
+    if not field.startswith("d/dt "):
+        return float(rec.measured[field][k])
+    y = rec.measured[field[5:]]
+    lo, hi = max(0, k - SLOPE_HALF_WINDOW), min(len(y), k + SLOPE_HALF_WINDOW + 1)
+    t = rec.t_s[lo:hi] - rec.t_s[k]
+    return float(np.polyfit(t, y[lo:hi], 1)[0]) if hi - lo >= 3 else 0.0
+
+
+@dataclass
+class Recording:
+    """What a log holds for a replay: its rig's name, the scenario as run, the time base, each
+    valve's commands (the rig's valve order) and the measured channels."""
+
+    path: str
+    rig_name: str
+    scenario_text: str | None
+    t_s: np.ndarray
+    commands: np.ndarray  # (n, valves)
+    measured: dict[str, np.ndarray]  # /rig/state field -> column
+    substep_rate_hz: float
+    control_rate_hz: float
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t_s[-1] - self.t_s[0]) if len(self.t_s) > 1 else 0.0
+
+
+def load_recording(path: str | Path, rig) -> Recording:
+    """The commands and measurements of a log of ``rig`` (exit 65 for a damaged or foreign file,
+    exit 2 for a log of another rig or one without the valve commands)."""
+    from ..log.reader import read_log
+
+    log = read_log(path)
+    meta = log.metadata.get("pneumactl.run", {})
+    if not meta:
+        raise BadInputFile(f"{path}: not a pneumactl run log (no pneumactl.run metadata)")
+    if meta.get("rig") != rig.name:
+        raise UsageError(f"{path}: a log of rig {meta.get('rig')!r}, not {rig.name} (give --rig {meta.get('rig')})")
+    state, command = log.channels.get("/rig/state"), log.channels.get("/controller/command")
+    if state is None or command is None or len(state.rows) < 3:
+        raise UsageError(f"{path}: no recorded valve commands and sensor readings to replay")
+    n = min(len(state.rows), len(command.rows))
+    columns = []
+    for vb in rig.valves:
+        name = vb.command_field
+        if name not in command.fields and len(rig.valves) == 1 and "u_v" in command.fields:
+            name = "u_v"  # mrac and smc-force name their one valve's volts u_v
+        if name not in command.fields:
+            raise UsageError(f"{path}: /controller/command has no {vb.command_field} (valve {vb.name}): nothing to replay")
+        columns.append(command.rows[:n, command.fields.index(name)])
+    measured = {f: state.rows[:n, i] for i, f in enumerate(state.fields)}
+    scenario = log.attachments.get("scenario.toml")
+    return Recording(str(path), rig.name, scenario.decode() if scenario else None, state.rows[:n, 0],
+                     np.column_stack(columns), measured, float(meta.get("substep_rate_hz", 5000.0)),
+                     float(meta.get("control_rate_hz", rig.control_rate_hz)))
+
+
+def _plant_options(rec: Recording) -> dict:
+    """The plant options the run had (fixed rod, a wall, ...), from the scenario it attached."""
+    if not rec.scenario_text:
+        return {}
+    import tempfile
+
+    from ..sim.engine import plant_options
+    from ..sim.scenario import load_scenario
+
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "scenario.toml"
+        f.write_text(rec.scenario_text)
+        try:
+            sc = load_scenario(f)
+        except Exception:  # a scenario this version cannot read: replay free motion
+            return {}
+    return plant_options(sc, 0.0)
+
+
+def simulate(rec: Recording, rig, segment_s: float | None = None, options: dict | None = None) -> dict[str, np.ndarray]:
+    """The plant's compared quantities at each measured time, the recorded commands in."""
+    from ..plant import base
+    from ..plant.valve_set import ValveSet
+
+    mapping = STATE_FROM_MEASUREMENT.get(rig.plant)
+    if mapping is None:
+        raise UsageError(f"replay and identify know the cylinder, wall, oscillator and hopper plants, not {rig.plant}")
+    opts = dict(_plant_options(rec) if options is None else options)
+    substeps = max(1, int(round(rec.substep_rate_hz / rec.control_rate_hz)))
+    plant = base.build_plant(rig, substeps, opts)
+    module = base.plant_module(rig.plant)
+    index = {f: getattr(module, name) for f, name in mapping.items() if f.split(" ")[-1] in rec.measured}
+    valves = ValveSet(rig, plant.chambers)
+    valves.prepare(plant.chamber_in)
+    valves.reset(closed=True)
+    fields = [f for f in COMPARED if f in rec.measured and plant.truth_index(f) >= 0]
+    cols = [plant.truth_index(f) for f in fields]
+    t, n = rec.t_s, len(rec.t_s)
+    out = np.empty((n, len(fields)))
+    restart = segment_s if segment_s else np.inf
+    t_start = -np.inf
+    for k in range(n):
+        if t[k] - t_start >= restart - 1e-9 or k == 0:
+            for f, i in index.items():  # multiple shooting: the plant restarts at the measured state
+                plant.s[i] = _measured_state(rec, f, k)
+            t_start = t[k]
+        out[k] = plant.truth(t[k])[cols]
+        if k + 1 < n:
+            dt = t[k + 1] - t[k]
+            valves.actuate(rec.commands[k], dt, plant.chamber_in)
+            plant.advance(t[k], dt)
+    return {f: out[:, i] for i, f in enumerate(fields)}
+
+
+def channel_fit(measured: np.ndarray, simulated: np.ndarray, dt_s: float) -> dict:
+    """rms and max error, the NRMSE fit % (100 (1 - |y - y^| / |y - mean y|), MATLAB's `compare`)
+    and the lag [s] at the cross-correlation peak."""
+    err = simulated - measured
+    spread = np.linalg.norm(measured - measured.mean())
+    fit = 100.0 * (1.0 - np.linalg.norm(err) / spread) if spread > 0 else float("nan")
+    a, b = measured - measured.mean(), simulated - simulated.mean()
+    window = min(len(a) - 1, int(round(0.1 / dt_s)))  # +-100 ms
+    lags = np.arange(-window, window + 1)
+    corr = [np.dot(a[max(0, -L):len(a) - max(0, L)], b[max(0, L):len(b) - max(0, -L)]) for L in lags]
+    return {"rms": float(np.sqrt(np.mean(err**2))), "max": float(np.max(np.abs(err))), "fit_percent": float(fit),
+            "lag_s": float(lags[int(np.argmax(corr))] * dt_s)}
+
+
+def compare(rec: Recording, simulated: dict[str, np.ndarray]) -> dict[str, dict]:
+    dt = float(np.median(np.diff(rec.t_s)))
+    return {f: channel_fit(rec.measured[f], y, dt) for f, y in simulated.items()}

@@ -1,0 +1,146 @@
+"""Issue 22 (first part): `identify` recovers a known plant from its logs, `replay` shows the
+model against a run, and bad input gets one line. The truth is set by the test (a rig whose
+[simulated_plant] differs from the recipe by known amounts); the fit starts from the recipe."""
+
+import json
+
+import numpy as np
+import pytest
+
+from pneumactl.rig.recipe import load_rig, recipes_dir
+from pneumactl.sim.run import run_simulation
+from pneumactl.sim.scenario import load_scenario
+
+# festo-slt16's plant changed by known amounts: friction +42 % / +41 % / -30 %, dead volumes x1.8 / x0.6,
+# the valve's flow -15 %
+TRUTH = {"viscous_n_s_m": 17.0, "coulomb_pos_n": 4.8, "coulomb_neg_n": 2.1, "valve_flow_scale": 0.85,
+         "dead_volume_a_cm3": 3.6, "dead_volume_b_cm3": 1.2}
+BANDS = {"viscous_n_s_m": 0.10, "coulomb_pos_n": 0.10, "coulomb_neg_n": 0.10, "valve_flow_scale": 0.05,
+         "dead_volume_a_cm3": 0.15, "dead_volume_b_cm3": 0.15}  # the issue's recovery bands
+
+
+@pytest.fixture(scope="module")
+def truth_logs(tmp_path_factory):
+    rig = load_rig("festo-slt16", ['simulated_plant.friction_model="stribeck-asymmetric"',
+                                   "simulated_plant.stribeck_n=1.0", "simulated_plant.stribeck_velocity_mm_s=5",
+                                   *(f"simulated_plant.{k}={v}" for k, v in TRUTH.items())])
+    folder = tmp_path_factory.mktemp("identify")
+    logs = []
+    for name in ("step-60mm", "sine-1hz"):  # closed-loop MRAC runs: steps and a sine (the slide cannot be left open)
+        path = folder / f"{name}.mcap"
+        assert run_simulation(load_scenario(name, ["scenario.duration_s=5"]), rig, path, keep=False).exit_status == "success"
+        logs.append(path)
+    return logs
+
+
+@pytest.fixture(scope="module")
+def identified(truth_logs, tmp_path_factory):
+    from typer.testing import CliRunner
+
+    from pneumactl.cli.main import app
+
+    overlay = tmp_path_factory.mktemp("overlay") / "ov.toml"
+    result = CliRunner().invoke(app, ["identify", *map(str, truth_logs), "--write", str(overlay), "--json"])
+    assert result.exit_code == 0, result.output
+    return json.loads(result.stdout), overlay
+
+
+def test_identify_recovers_the_plant_within_the_issues_bands_and_its_intervals(identified):
+    out, _ = identified
+    values = {p["key"].split(".", 1)[1]: p for p in out["parameters"]}
+    assert set(values) == set(TRUTH)
+    inside = 0
+    for key, true in TRUTH.items():
+        p = values[key]
+        assert p["value"] == pytest.approx(true, rel=BANDS[key]), key
+        assert p["start"] != pytest.approx(true, rel=BANDS[key]), key  # it really moved from the recipe
+        lo, hi = p["interval_95"]
+        inside += lo <= true <= hi
+        assert p["determined"], key
+    assert inside >= 0.9 * len(TRUTH)  # the true value inside its 95 % interval
+    assert out["warnings"] == []
+
+
+def test_replay_on_the_overlay_fits_the_run_and_on_the_recipe_it_does_not(truth_logs, identified, runner, app):
+    _, overlay = identified
+    fits = {}
+    for name, extra in (("recipe", []), ("overlay", ["--overlay", str(overlay)])):
+        r = runner.invoke(app, ["replay", str(truth_logs[0]), *extra, "--json"])
+        assert r.exit_code == 0, r.output
+        fits[name] = {f: c["fit_percent"] for f, c in json.loads(r.stdout)["channels"].items()}
+    assert fits["overlay"]["x_m"] >= 95.0 and fits["overlay"]["p_a_pa"] >= 90.0 and fits["overlay"]["p_b_pa"] >= 90.0
+    assert fits["recipe"]["x_m"] < 90.0  # the un-identified recipe is visibly not the rig
+
+
+def test_replay_of_a_log_on_its_own_plant_reproduces_it(truth_logs):
+    """The same plant, the recorded commands: the replay follows the plant's own truth of the run
+    (its /sim/truth) far inside the run's motion."""
+    from pneumactl.identify.replay import load_recording, simulate
+    from pneumactl.log.reader import read_log
+
+    rig = load_rig("festo-slt16", ['simulated_plant.friction_model="stribeck-asymmetric"',
+                                   "simulated_plant.stribeck_n=1.0", "simulated_plant.stribeck_velocity_mm_s=5",
+                                   *(f"simulated_plant.{k}={v}" for k, v in TRUTH.items())])
+    rec = load_recording(truth_logs[1], rig)
+    sim = simulate(rec, rig)
+    truth = read_log(truth_logs[1]).channels["/sim/truth"]
+    x = truth.rows[:, truth.fields.index("x_m")]
+    assert np.sqrt(np.mean((sim["x_m"] - x) ** 2)) < 0.01 * np.ptp(x)
+
+
+def test_the_integrated_autocorrelation_of_white_and_of_ar1_noise():
+    """1 for white noise; (1 + rho) / (1 - rho) for an AR(1) sequence of coefficient rho."""
+    from pneumactl.identify.fit import integrated_autocorrelation
+
+    rng = np.random.default_rng(5)
+    white = rng.normal(size=200_000)
+    assert integrated_autocorrelation(white) == pytest.approx(1.0, abs=0.05)
+    rho, e = 0.8, rng.normal(size=200_000)
+    ar = np.empty_like(e)
+    ar[0] = e[0]
+    for k in range(1, len(e)):
+        ar[k] = rho * ar[k - 1] + e[k]
+    assert integrated_autocorrelation(ar) == pytest.approx((1 + rho) / (1 - rho), rel=0.1)
+
+
+def test_bad_input_gets_one_line_and_writes_nothing(truth_logs, runner, app, tmp_path):
+    out = tmp_path / "never.toml"
+
+    def one_line(r, code, text):
+        assert r.exit_code == code, r.output
+        assert text in r.stderr and "Traceback" not in r.output
+        assert len([line for line in r.stderr.splitlines() if line.strip()]) == 1
+        assert not out.exists()
+
+    log = str(truth_logs[0])
+    one_line(runner.invoke(app, ["identify", log, "--rig", "festo-slt20", "--write", str(out)]), 2, "a log of rig")
+    one_line(runner.invoke(app, ["identify", log, "--fit", "friction,bogus", "--write", str(out)]), 2, "no such group")
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 64)
+    r = runner.invoke(app, ["identify", str(damaged), "--write", str(out)])
+    assert r.exit_code == 65 and "Traceback" not in r.output and not out.exists()
+    bad_key = tmp_path / "bad.toml"
+    bad_key.write_text("[simulated_plant]\nbogus_n = 1\n")
+    one_line(runner.invoke(app, ["replay", log, "--overlay", str(bad_key)]), 2, "bogus")
+    laws = tmp_path / "laws.toml"
+    laws.write_text("[friction]\nviscous_n_s_m = 1\n")
+    one_line(runner.invoke(app, ["replay", log, "--overlay", str(laws)]), 2, "cannot be overlaid")
+    one_line(runner.invoke(app, ["replay", log, "--overlay", str(tmp_path / "none.toml")]), 65, "no such file")
+    teach = recipes_dir()  # (a folder is not a log)
+    r = runner.invoke(app, ["replay", str(teach)])
+    assert r.exit_code in (2, 65) and "Traceback" not in r.output
+
+
+def test_rigs_show_resolves_an_overlay_and_sim_and_run_take_it(identified, runner, app, tmp_path):
+    out, overlay = identified
+    shown = runner.invoke(app, ["rigs", "show", "festo-slt16", "--overlay", str(overlay), "--json"])
+    assert shown.exit_code == 0, shown.output
+    values = {v["key"]: v["value"] for v in json.loads(shown.stdout)["values"]}
+    fitted = {p["key"]: p["value"] for p in out["parameters"]}
+    assert values["simulated_plant.viscous"] == pytest.approx(fitted["simulated_plant.viscous_n_s_m"], rel=1e-5)
+    assert values["simulated_plant.dead_volume_a"] == pytest.approx(fitted["simulated_plant.dead_volume_a_cm3"] * 1e-6,
+                                                                    rel=1e-5)
+    for command in ("sim", "run"):
+        r = runner.invoke(app, [command, "mrac", "--overlay", str(overlay), "--set", "scenario.duration_s=0.3",
+                                "-o", str(tmp_path / f"{command}.mcap"), "--json"])
+        assert r.exit_code == 0, r.output
