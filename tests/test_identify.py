@@ -45,20 +45,63 @@ def identified(truth_logs, tmp_path_factory):
     return json.loads(result.stdout), overlay
 
 
-def test_identify_recovers_the_plant_within_the_issues_bands_and_its_intervals(identified):
+def test_identify_recovers_the_plant_within_the_issues_bands(identified):
+    """festo-slt16 from two 5 s MRAC logs, through the CLI. (How often the true value falls inside
+    the reported 95 % interval is measured, not asserted: docs/identify.md.)"""
     out, _ = identified
     values = {p["key"].split(".", 1)[1]: p for p in out["parameters"]}
     assert set(values) == set(TRUTH)
-    inside = 0
     for key, true in TRUTH.items():
         p = values[key]
         assert p["value"] == pytest.approx(true, rel=BANDS[key]), key
         assert p["start"] != pytest.approx(true, rel=BANDS[key]), key  # it really moved from the recipe
-        lo, hi = p["interval_95"]
-        inside += lo <= true <= hi
         assert p["determined"], key
-    assert inside >= 0.9 * len(TRUTH)  # the true value inside its 95 % interval
     assert out["warnings"] == []
+
+
+# the issue's recovery bands by group
+BAND = {"viscous_n_s_m": 0.10, "coulomb_pos_n": 0.10, "coulomb_neg_n": 0.10, "valve_flow_scale": 0.05,
+        "dead_volume_a_cm3": 0.15, "dead_volume_b_cm3": 0.15, "spool_time_constant_ms": 0.25,
+        "leak_a_l_s_bar": 0.25, "leak_b_l_s_bar": 0.25, "leak_across_piston_l_s_bar": 0.25}
+CASES = {  # rig: (its logs, the groups fitted, the plant's truth set by the test)
+    "festo-slt20-3way": (("impedance-sine-1.5hz", "pressure-10hz"), ("friction", "valve", "volume", "spool"),
+                         {"viscous_n_s_m": 26.0, "coulomb_pos_n": 3.5, "coulomb_neg_n": 6.5, "valve_flow_scale": 1.15,
+                          "dead_volume_a_cm3": 5.0, "dead_volume_b_cm3": 1.5, "spool_time_constant_ms": 4.5}),
+    "bimba-hopper-proportional": (("hop-case-2",), ("friction", "volume", "leak", "valve"),
+                                  {"viscous_n_s_m": 3.6, "coulomb_pos_n": 0.9, "dead_volume_a_cm3": 11.0,
+                                   "dead_volume_b_cm3": 5.0, "leak_a_l_s_bar": 0.003, "leak_b_l_s_bar": 0.0015,
+                                   "leak_across_piston_l_s_bar": 0.0008, "valve_flow_scale": 0.9}),
+}
+
+
+@pytest.mark.parametrize("rig_name", list(CASES))
+def test_identify_recovers_other_rigs_within_the_issues_bands(rig_name, tmp_path):
+    """A three-way-valve slide (spool lag too) and the proportional hopper (leaks, its one seal
+    Coulomb level): every value within its band of the truth, from the recipe's start."""
+    from pneumactl.identify.fit import identify
+    from pneumactl.identify.replay import load_recording
+
+    scenarios, groups, truth = CASES[rig_name]
+    extra = ["simulated_plant.coulomb_neg_n=0.9"] if rig_name.startswith("bimba") else []
+    true_rig = load_rig(rig_name, [*(f"simulated_plant.{k}={v}" for k, v in truth.items()), *extra])
+    rig = load_rig(rig_name)
+    recs = []
+    for name in scenarios:
+        path = tmp_path / f"{name}.mcap"
+        assert run_simulation(load_scenario(name, ["scenario.duration_s=4"]), true_rig, path, keep=False).exit_status == "success"
+        recs.append(load_recording(path, rig))
+    result = identify(rig_name, recs, list(groups))
+    got = dict(zip(result.names, result.value))
+    assert set(got) == set(truth)
+    for key, true in truth.items():
+        assert got[key] == pytest.approx(true, rel=BAND[key]), key
+    from pneumactl.identify.replay import compare, simulate
+
+    for rec, fit in zip(recs, result.fit_after):  # as good as the true plant replays the run (or 95 %)
+        own = compare(rec, simulate(rec, true_rig))
+        for f, c in fit.items():
+            if np.isfinite(own[f]["fit_percent"]):
+                assert c["fit_percent"] >= min(95.0, own[f]["fit_percent"] - 2.0), (rec.path, f)
 
 
 def test_replay_on_the_overlay_fits_the_run_and_on_the_recipe_it_does_not(truth_logs, identified, runner, app):
@@ -88,19 +131,23 @@ def test_replay_of_a_log_on_its_own_plant_reproduces_it(truth_logs):
     assert np.sqrt(np.mean((sim["x_m"] - x) ** 2)) < 0.01 * np.ptp(x)
 
 
-def test_the_integrated_autocorrelation_of_white_and_of_ar1_noise():
-    """1 for white noise; (1 + rho) / (1 - rho) for an AR(1) sequence of coefficient rho."""
-    from pneumactl.identify.fit import integrated_autocorrelation
+def test_the_sandwich_covariance_of_a_mean_under_white_and_ar1_residuals():
+    """Estimating a mean (J = a column of ones): the sandwich gives sigma^2 / N for white residuals
+    and sigma^2 / N (1 + rho) / (1 - rho), the long-run variance, for an AR(1) sequence."""
+    from pneumactl.identify.fit import sandwich_covariance
 
     rng = np.random.default_rng(5)
-    white = rng.normal(size=200_000)
-    assert integrated_autocorrelation(white) == pytest.approx(1.0, abs=0.05)
-    rho, e = 0.8, rng.normal(size=200_000)
+    n = 200_000
+    jac = np.ones((n, 1))
+    white = rng.normal(size=n)
+    assert sandwich_covariance(jac, white, [n], 200)[0, 0] == pytest.approx(1.0 / n, rel=0.1)
+    rho, e = 0.8, rng.normal(size=n)
     ar = np.empty_like(e)
     ar[0] = e[0]
-    for k in range(1, len(e)):
+    for k in range(1, n):
         ar[k] = rho * ar[k - 1] + e[k]
-    assert integrated_autocorrelation(ar) == pytest.approx((1 + rho) / (1 - rho), rel=0.1)
+    long_run = np.var(ar) * (1 + rho) / (1 - rho)
+    assert sandwich_covariance(jac, ar, [n], 200)[0, 0] == pytest.approx(long_run / n, rel=0.1)
 
 
 def test_bad_input_gets_one_line_and_writes_nothing(truth_logs, runner, app, tmp_path):

@@ -65,9 +65,14 @@ def main(argv=None) -> None:
           f"   ({result.evaluations} simulations)")
     print(f"replay --mode open, 10-minute log      {replay_med:7.1f} s   10 s      {replay_med / 10:.2f}"
           f"   ({600 / replay_med:.0f}x real time)")
-    print("recovered (truth -> identified):")
-    for n, v in zip(result.names, result.value):
-        print(f"  {n:28s} {TRUTH[n]:8.4g} -> {v:8.4g}  ({(v / TRUTH[n] - 1) * 100:+.1f} %)")
+    print("recovered (truth -> identified, 95 % interval):")
+    inside = 0
+    for n, v, h in zip(result.names, result.value, result.half_width_95):
+        hit = abs(v - TRUTH[n]) <= h
+        inside += hit
+        print(f"  {n:28s} {TRUTH[n]:8.4g} -> {v:8.4g}  ({(v / TRUTH[n] - 1) * 100:+.1f} %)  +-{h:.3g}"
+              f"  {'truth inside' if hit else 'truth OUTSIDE'}")
+    print(f"truth inside its 95 % interval: {inside}/{len(result.names)}")
 
 
 if __name__ == "__main__":

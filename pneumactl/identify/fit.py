@@ -6,9 +6,9 @@ recorded commands are replayed through the plant on short segments from the meas
 (`identify.replay`, multiple shooting), and the simulated position and pressures are compared
 with the measured ones, each channel weighted by its sensor's noise (so the weighted residual
 of a right model is white, unit variance). scipy's `least_squares` (trust-region reflective,
-bounded) minimises it. At the optimum the covariance is s^2 (J^T J)^-1 with s^2 the residual
-variance per degree of freedom, times the residuals' integrated autocorrelation (the samples one
-independent sample is worth: a model error is not white); the 95 % interval is +-1.96 sigma.
+bounded) minimises it. At the optimum the covariance is Newey-West's sandwich (J^T J)^-1 Omega (J^T J)^-1, Omega the
+autocovariance of the score J_t r_t over one segment's lags (a model error is not white noise;
+`sandwich_covariance`); the 95 % interval is +-1.96 sigma.
 """
 
 from __future__ import annotations
@@ -32,6 +32,9 @@ GROUPS: dict[str, tuple[tuple[str, float, float, float], ...]] = {
     "mass": (("payload_mass_kg", 0.5, 0.0, 1e5),),
 }
 DEFAULT_GROUPS = ("friction", "valve", "volume")
+# the hopper's seals have one Coulomb level (plant.hopper): coulomb_neg follows coulomb_pos
+HOPPER_FRICTION = (("viscous_n_s_m", 2.0, 0.0, 1e4), ("coulomb_pos_n", 0.5, 0.0, 1e4))
+TIES = {"hopper": {"coulomb_neg_n": "coulomb_pos_n"}}
 MEASURES = {"x_m": "x", "y_m": "y", "p_a_pa": "p_a", "p_b_pa": "p_b"}  # compared field -> the sensor's `measures`
 SEGMENT_S = 0.5  # multiple-shooting segment [s]: short against a slide's drift, long against each restart's error
 WELL_DETERMINED = 0.5  # a 95 % half-width above half the value: the logs did not determine it
@@ -79,21 +82,29 @@ def check_groups(rig, groups) -> list[str]:
     return list(dict.fromkeys(groups))
 
 
-def integrated_autocorrelation(r: np.ndarray, max_lag: int = 2000) -> float:
-    """1 + 2 sum of the residual's autocorrelation up to its first negative lag: how many samples
-    one independent sample is worth. A model error is not white noise; without this factor the
-    intervals of J^T J count every correlated sample as new evidence and come out far too narrow."""
-    r = r - r.mean()
-    n = len(r)
-    if n < 4 or not np.any(r):
-        return 1.0
-    m = 1 << int(np.ceil(np.log2(2 * n)))
-    f = np.fft.rfft(r, m)
-    acf = np.fft.irfft(f * np.conj(f), m)[:min(n, max_lag + 1)]
-    acf = acf / acf[0]
-    negative = np.flatnonzero(acf < 0.0)
-    k = int(negative[0]) if negative.size else len(acf)
-    return float(max(1.0, 1.0 + 2.0 * acf[1:k].sum()))
+def sandwich_covariance(jac: np.ndarray, r: np.ndarray, blocks: list[int], bandwidth: int) -> np.ndarray:
+    """Newey-West (HAC) covariance of a least-squares estimate, (J^T J)^-1 Omega (J^T J)^-1, with
+    Omega the Bartlett-weighted sum of the autocovariances of the score g_t = J_t r_t up to
+    ``bandwidth`` lags, within each block of consecutive residuals (a log's channel). A model
+    error is not white noise: each correlated residual is not new evidence, and s^2 (J^T J)^-1
+    would make the intervals far too narrow."""
+    p = jac.shape[1]
+    omega = np.zeros((p, p))
+    start = 0
+    for n in blocks:
+        g = jac[start:start + n] * r[start:start + n, None]
+        start += n
+        m = 1 << int(np.ceil(np.log2(2 * n)))
+        f = np.fft.rfft(g, m, axis=0)
+        lags = min(bandwidth, n - 1)
+        w = 1.0 - np.arange(lags + 1) / (lags + 1.0)  # Bartlett
+        for i in range(p):
+            cross = np.fft.irfft(f[:, i:i + 1] * np.conj(f), m, axis=0)  # c_ij(l) = sum_t g_i(t + l) g_j(t)
+            pos, neg = cross[:lags + 1], cross[::-1][:lags]  # lags 0..L and -1..-L
+            omega[i] += w @ pos + w[1:] @ neg
+    omega = 0.5 * (omega + omega.T)
+    bread = np.linalg.pinv(jac.T @ jac)
+    return bread @ omega @ bread
 
 
 def _noise_si(rig, measures: str) -> float:
@@ -159,7 +170,9 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
 
     rig0 = load_rig(rig_name, list(base_overrides))
     groups = check_groups(rig0, groups)
-    spec = [entry for g in groups for entry in GROUPS[g]]
+    spec = [entry for g in groups for entry in (HOPPER_FRICTION if g == "friction" and rig0.plant == "hopper"
+                                                 else GROUPS[g])]
+    ties = {a: b for a, b in TIES.get(rig0.plant, {}).items() if b in [e[0] for e in spec]}
     names = [e[0] for e in spec]
     start_all = start_values(rig0)
     start = np.array([start_all[n] for n in names])
@@ -170,9 +183,10 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     count = {"n": 0}
 
     def rig_at(theta):
-        values = theta * scale
+        values = dict(zip(names, theta * scale))
+        values.update({a: values[b] for a, b in ties.items()})
         return load_rig(rig_name, [*base_overrides, *fixed,
-                                   *(f"simulated_plant.{n}={float(v)!r}" for n, v in zip(names, values))])
+                                   *(f"simulated_plant.{n}={float(v)!r}" for n, v in values.items())])
 
     def residuals(theta):
         count["n"] += 1
@@ -188,7 +202,7 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
             for f, y in sim.items():
                 r = (y - rec.measured[f]) * weights[f]
                 parts.append(np.where(np.isfinite(r), r, 1e6))
-        blocks[:] = parts
+        blocks[:] = [len(b) for b in parts]
         return np.concatenate(parts)
 
     theta0 = np.clip(start / scale, lower, upper)
@@ -199,16 +213,12 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     result = least_squares(residuals, theta0, bounds=(lower, upper), x_scale=1.0, diff_step=1e-2,
                            max_nfev=max_evaluations, method="trf")
     theta, r, jac = result.x, result.fun, result.jac
-    residuals(theta)  # the blocks of the optimum (the last call may have been a Jacobian step)
     dof = max(len(r) - len(theta), 1)
-    energy = np.array([float(b @ b) for b in blocks])
-    kappa = float(np.dot(energy, [integrated_autocorrelation(b) for b in blocks]) / max(energy.sum(), 1e-300))
-    s2 = float(r @ r) / dof * kappa
-    jtj = jac.T @ jac
-    try:
-        cov = np.linalg.pinv(jtj) * s2
+    bandwidth = int(round(segment_s * recordings[0].control_rate_hz)) if segment_s else 1000
+    try:  # residuals are correlated within a segment (the restart breaks them): the bandwidth is one segment
+        cov = sandwich_covariance(jac, r, blocks, bandwidth) * len(r) / dof
     except np.linalg.LinAlgError:
-        cov = np.full(jtj.shape, np.nan)
+        cov = np.full((len(theta), len(theta)), np.nan)
     sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sigma, sigma)
@@ -216,8 +226,9 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     half = 1.96 * sigma * scale
     rig_fit = rig_at(theta)
     after = [compare(rec, simulate(rec, rig_fit, None)) for rec in recordings]
+    tied = [f"simulated_plant.{a}={float(value[names.index(b)])!r}" for a, b in ties.items()]
     out = Identified(names, start, value, half, corr, before, after, float(r0 @ r0) / 2, float(r @ r) / 2,
-                     count["n"], fixed=fixed)
+                     count["n"], fixed=[*fixed, *tied])
     for i, n in enumerate(names):
         if not out.determined(i):
             out.warnings.append(f"simulated_plant.{n}: not determined by these logs (95 % interval "
@@ -239,7 +250,7 @@ def overlay_text(ident: Identified, rig_name: str, logs: list[str], date: str) -
              "# Use it with --overlay on any command that takes --rig.", "", "[simulated_plant]"]
     for o in ident.fixed:
         key, value = o.split(".", 1)[1].split("=", 1)
-        lines.append(f"{key} = {value}  # held: the friction model the fit is in")
+        lines.append(f"{key} = {value}  # held or tied: the friction model the fit is in")
     for i, (n, v, h) in enumerate(zip(ident.names, ident.value, ident.half_width_95)):
         note = "" if ident.determined(i) else "; NOT determined by these logs"
         lines.append(f"{n} = {float(v):.6g}  # identified +-{float(h):.3g} (95 %) from {names} on {date}{note}")

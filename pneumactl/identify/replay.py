@@ -29,6 +29,8 @@ STATE_FROM_MEASUREMENT = {
     "oscillator": {"x_m": "X", "p_a_pa": "P_A", "p_b_pa": "P_B", "d/dt x_m": "XDOT"},
     "hopper": {"x_m": "X", "y_m": "Y", "p_a_pa": "P_A", "p_b_pa": "P_B", "d/dt x_m": "XDOT", "d/dt y_m": "YDOT"},
 }
+STATE_MODULE = {"wall": "cylinder", "oscillator": "cylinder"}  # plants that are the cylinder's state with more around it
+NOISE_DOMINATED = 3.0  # a channel whose spread is within 3 x its noise: fit % not defined
 SLOPE_HALF_WINDOW = 8  # samples each side of a restart for its velocity (+-8 ms at 1 kHz)
 
 
@@ -121,7 +123,7 @@ def simulate(rec: Recording, rig, segment_s: float | None = None, options: dict 
     opts = dict(_plant_options(rec) if options is None else options)
     substeps = max(1, int(round(rec.substep_rate_hz / rec.control_rate_hz)))
     plant = base.build_plant(rig, substeps, opts)
-    module = base.plant_module(rig.plant)
+    module = base.plant_module(STATE_MODULE.get(rig.plant, rig.plant))
     index = {f: getattr(module, name) for f, name in mapping.items() if f.split(" ")[-1] in rec.measured}
     valves = ValveSet(rig, plant.chambers)
     valves.prepare(plant.chamber_in)
@@ -150,7 +152,10 @@ def channel_fit(measured: np.ndarray, simulated: np.ndarray, dt_s: float) -> dic
     and the lag [s] at the cross-correlation peak."""
     err = simulated - measured
     spread = np.linalg.norm(measured - measured.mean())
-    fit = 100.0 * (1.0 - np.linalg.norm(err) / spread) if spread > 0 else float("nan")
+    noise = np.std(np.diff(measured)) / np.sqrt(2.0)  # white sensor noise shows in successive differences
+    # a channel that barely moves (a fixed rod's x, a held pressure) has no fit % worth the name
+    still = np.std(measured) <= NOISE_DOMINATED * noise
+    fit = 100.0 * (1.0 - np.linalg.norm(err) / spread) if spread > 0 and not still else float("nan")
     a, b = measured - measured.mean(), simulated - simulated.mean()
     window = min(len(a) - 1, int(round(0.1 / dt_s)))  # +-100 ms
     lags = np.arange(-window, window + 1)
