@@ -191,3 +191,21 @@ def test_rigs_show_resolves_an_overlay_and_sim_and_run_take_it(identified, runne
         r = runner.invoke(app, [command, "mrac", "--overlay", str(overlay), "--set", "scenario.duration_s=0.3",
                                 "-o", str(tmp_path / f"{command}.mcap"), "--json"])
         assert r.exit_code == 0, r.output
+
+
+def test_identify_from_a_live_run_on_the_sim_driver(runner, app, tmp_path):
+    """The live path: `pneumactl run` paced by the wall clock on the sim driver, whose plant is the
+    recipe with an overlay of known values (the truth); identify from the recipe recovers them."""
+    truth = tmp_path / "truth.toml"
+    truth.write_text('[simulated_plant]\nfriction_model = "stribeck-asymmetric"\nstribeck_n = 1.0\n'
+                     'stribeck_velocity_mm_s = 5\nviscous_n_s_m = 16.0\ncoulomb_pos_n = 2.2\ncoulomb_neg_n = 4.4\n'
+                     "valve_flow_scale = 1.12\n")
+    log = tmp_path / "live.mcap"
+    r = runner.invoke(app, ["run", "mrac", "--scenario", "sine-1hz", "--duration", "5", "--overlay", str(truth),
+                            "-o", str(log), "--json"])
+    assert r.exit_code == 0, r.output
+    out = runner.invoke(app, ["identify", str(log), "--fit", "friction,valve", "--json"])
+    assert out.exit_code == 0, out.output
+    got = {p["key"].split(".", 1)[1]: p["value"] for p in json.loads(out.stdout)["parameters"]}
+    for key, true in (("viscous_n_s_m", 16.0), ("coulomb_pos_n", 2.2), ("coulomb_neg_n", 4.4), ("valve_flow_scale", 1.12)):
+        assert got[key] == pytest.approx(true, rel=BAND[key]), key

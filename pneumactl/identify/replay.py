@@ -2,7 +2,10 @@
 plant's position and pressures out, compared with what the rig's sensors measured.
 
 A run's step j holds the command decided on the measurement of t_j (`/controller/command` row
-j, `/rig/state` row j); the valves hold it until t_(j+1), whose measurement is row j + 1. The
+j, `/rig/state` row j); the valves hold it until t_(j+1), whose measurement is row j + 1. A live
+run's `/loop/timing` says when each cycle really woke and how long it computed: the replay
+then samples at the wake-up and keeps the old command on the valves while the law computed,
+as the rig did. The
 replay does the same with the plant (`plant.base`) and its valves (`plant.valve_set`), from the
 measured state of the first row. `segment_s` restarts the plant from the measured state every
 so often (multiple shooting): a slide is an integrator, so over a long open-loop replay a small
@@ -57,6 +60,14 @@ class Recording:
     measured: dict[str, np.ndarray]  # /rig/state field -> column
     substep_rate_hz: float
     control_rate_hz: float
+    latency_s: np.ndarray | None = None  # a live run's: each cycle's command reached the valves this late
+
+    @property
+    def read_s(self) -> np.ndarray:
+        """When each measurement was taken: the cycle's time (offline), or, live, its wake-up."""
+        return self.t_s if self.wake_s is None else self.t_s + self.wake_s
+
+    wake_s: np.ndarray | None = None  # a live run's wake-up error of each cycle (/loop/timing)
 
     @property
     def duration_s(self) -> float:
@@ -88,9 +99,14 @@ def load_recording(path: str | Path, rig) -> Recording:
         columns.append(command.rows[:n, command.fields.index(name)])
     measured = {f: state.rows[:n, i] for i, f in enumerate(state.fields)}
     scenario = log.attachments.get("scenario.toml")
+    timing = log.channels.get("/loop/timing")  # a live run: when each cycle really read, and how long it computed
+    wake = latency = None
+    if timing is not None and len(timing.rows) >= n and {"wake_error_s", "compute_s"} <= set(timing.fields):
+        wake = timing.rows[:n, timing.fields.index("wake_error_s")]
+        latency = timing.rows[:n, timing.fields.index("compute_s")]
     return Recording(str(path), rig.name, scenario.decode() if scenario else None, state.rows[:n, 0],
                      np.column_stack(columns), measured, float(meta.get("substep_rate_hz", 5000.0)),
-                     float(meta.get("control_rate_hz", rig.control_rate_hz)))
+                     float(meta.get("control_rate_hz", rig.control_rate_hz)), latency, wake)
 
 
 def _plant_options(rec: Recording) -> dict:
@@ -130,7 +146,8 @@ def simulate(rec: Recording, rig, segment_s: float | None = None, options: dict 
     valves.reset(closed=True)
     fields = [f for f in COMPARED if f in rec.measured and plant.truth_index(f) >= 0]
     cols = [plant.truth_index(f) for f in fields]
-    t, n = rec.t_s, len(rec.t_s)
+    t, n = rec.read_s, len(rec.t_s)
+    latency = rec.latency_s
     out = np.empty((n, len(fields)))
     restart = segment_s if segment_s else np.inf
     t_start = -np.inf
@@ -142,8 +159,14 @@ def simulate(rec: Recording, rig, segment_s: float | None = None, options: dict 
         out[k] = plant.truth(t[k])[cols]
         if k + 1 < n:
             dt = t[k + 1] - t[k]
-            valves.actuate(rec.commands[k], dt, plant.chamber_in)
-            plant.advance(t[k], dt)
+            if latency is not None and k > 0 and 0.0 < latency[k] < dt:  # live: the old command acts while the law computes
+                valves.actuate(rec.commands[k - 1], latency[k], plant.chamber_in)
+                plant.advance(t[k], latency[k])
+                valves.actuate(rec.commands[k], dt - latency[k], plant.chamber_in)
+                plant.advance(t[k] + latency[k], dt - latency[k])
+            else:
+                valves.actuate(rec.commands[k], dt, plant.chamber_in)
+                plant.advance(t[k], dt)
     return {f: out[:, i] for i, f in enumerate(fields)}
 
 
