@@ -115,6 +115,21 @@ def test_replay_on_the_overlay_fits_the_run_and_on_the_recipe_it_does_not(truth_
     assert fits["recipe"]["x_m"] < 90.0  # the un-identified recipe is visibly not the rig
 
 
+def test_replay_closed_loop_reruns_the_logs_controller_on_the_model(truth_logs, identified, runner, app):
+    """--mode closed: the log's MRAC, reference and seed on the identified model; its report beside
+    the rig's: the final friction estimates of the two runs agree, as the plants do."""
+    _, overlay = identified
+    r = runner.invoke(app, ["replay", str(truth_logs[0]), "--mode", "closed", "--overlay", str(overlay), "--json"])
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.stdout)
+    assert set(out["channels"]) == {"x_m", "p_a_pa", "p_b_pa"} and out["channels"]["x_m"]["fit_percent"] >= 95.0
+    rows = {row["metric"]: row for row in out["report"]}
+    est = rows["chapter2.estimates.f_cpos_hat_n.final_value"]
+    assert est["model"] == pytest.approx(est["rig"], rel=0.05)
+    bad = runner.invoke(app, ["replay", str(truth_logs[0]), "--mode", "sideways"])
+    assert bad.exit_code == 2 and "--mode" in bad.stderr
+
+
 def test_replay_of_a_log_on_its_own_plant_reproduces_it(truth_logs):
     """The same plant, the recorded commands: the replay follows the plant's own truth of the run
     (its /sim/truth) far inside the run's motion."""

@@ -88,33 +88,53 @@ def replay(log: Annotated[Path, typer.Argument(metavar="LOG.mcap", help="A run l
            rig: Annotated[Optional[str], typer.Option(help="Rig name or recipe path (default: the log's rig).")] = None,
            overlay: Annotated[Optional[Path], typer.Option("--overlay", metavar="OVERLAY.toml", help=OVERLAY_HELP)] = None,
            mode: Annotated[str, typer.Option(help="open: the log's recorded commands through the model, from its "
-                                                  "first measured state.")] = "open",
+                                                  "first measured state; closed: the log's controller and reference "
+                                                  "re-run on the model (its scenario and seed).")] = "open",
            as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False,
            plot: Annotated[Optional[Path], typer.Option("--plot", metavar="FILE.png", help="Each channel, rig and "
                                                         "model overlaid, with the error.")] = None):
     """The model against a logged run, channel by channel (is my model right?)."""
-    from ..identify.replay import compare, simulate
+    import tempfile
 
-    if mode != "open":
-        raise UsageError(f"--mode {mode!r}: only 'open' is built (the recorded commands through the model)")
+    from ..analyze.log_report import analyze
+    from ..identify.replay import closed_loop, compare, report_side_by_side, simulate
+    from ..log.reader import read_log
+
+    if mode not in ("open", "closed"):
+        raise UsageError(f"--mode {mode!r}: open (the recorded commands through the model) or closed (the "
+                         "log's controller re-run on the model)")
     if plot is not None:
         writable_file(plot, "--plot")
     _, _, r, (rec,) = _rig_and_recordings([log], rig, overlay)
-    sim = simulate(rec, r, None)
+    side = []
+    if mode == "open":
+        sim = simulate(rec, r, None)
+    else:
+        with tempfile.TemporaryDirectory() as d:
+            model_log = Path(d) / "model.mcap"
+            sim = closed_loop(rec, r, model_log)
+            side = report_side_by_side(analyze(read_log(log)), analyze(read_log(model_log)))
+        n = len(next(iter(sim.values())))
+        rec.t_s, rec.measured = rec.t_s[:n], {f: v[:n] for f, v in rec.measured.items()}
     fits = compare(rec, sim)
     if plot is not None:
         _plot(rec, sim, plot)
     if as_json:
         print_json({"rig": r.name, "log": str(log), "mode": mode, "overlay": str(overlay) if overlay else None,
-                    "duration_s": rec.duration_s, "channels": fits, "plot": str(plot) if plot else None})
+                    "duration_s": rec.duration_s, "channels": fits, "report": side, "plot": str(plot) if plot else None})
         return
-    t = table(f"replay of {log.name} on {r.name}" + (f" + {overlay.name}" if overlay else "") + f", {rec.duration_s:.1f} s",
-              ["channel", "fit %", "rms", "max", "lag"])
+    t = table(f"replay ({mode} loop) of {log.name} on {r.name}" + (f" + {overlay.name}" if overlay else "")
+              + f", {rec.duration_s:.1f} s", ["channel", "fit %", "rms", "max", "lag"])
     for f, m in fits.items():
         name, k, unit = FIELD_UNITS[f]
         t.add_row(name, f"{m['fit_percent']:.1f}", f"{m['rms'] * k:.3g} {unit}", f"{m['max'] * k:.3g} {unit}",
                   f"{m['lag_s'] * 1e3:.0f} ms")
     console().print(t)
+    if side:
+        s = table("the run's report, rig and model (analyze, SI units)", ["metric", "rig", "model", "difference"])
+        for row in side:
+            s.add_row(row["metric"], fmt(row["rig"]), fmt(row["model"]), fmt(row["difference"]))
+        console().print(s)
 
 
 def _plot(rec, sim, path: Path) -> None:

@@ -109,23 +109,66 @@ def load_recording(path: str | Path, rig) -> Recording:
                      float(meta.get("control_rate_hz", rig.control_rate_hz)), latency, wake)
 
 
-def _plant_options(rec: Recording) -> dict:
-    """The plant options the run had (fixed rod, a wall, ...), from the scenario it attached."""
+def recorded_scenario(rec: Recording, overrides=()):
+    """The scenario the run had, from the copy its log attached (None: none, or one this version
+    cannot read)."""
     if not rec.scenario_text:
-        return {}
+        return None
     import tempfile
 
-    from ..sim.engine import plant_options
+    from ..errors import PneumactlError
     from ..sim.scenario import load_scenario
 
     with tempfile.TemporaryDirectory() as d:
         f = Path(d) / "scenario.toml"
         f.write_text(rec.scenario_text)
         try:
-            sc = load_scenario(f)
-        except Exception:  # a scenario this version cannot read: replay free motion
-            return {}
-    return plant_options(sc, 0.0)
+            return load_scenario(f, list(overrides))
+        except PneumactlError:
+            return None
+
+
+def _plant_options(rec: Recording) -> dict:
+    """The plant options the run had (fixed rod, a wall, ...), from the scenario it attached."""
+    from ..sim.engine import plant_options
+
+    sc = recorded_scenario(rec)
+    return plant_options(sc, 0.0) if sc is not None else {}
+
+
+def closed_loop(rec: Recording, rig, log_path: Path) -> dict[str, np.ndarray]:
+    """The run's controller, reference, seed and events re-run on the model (its attached
+    scenario, as long as the run lasted), logged to ``log_path``; its measured channels."""
+    from ..log.reader import read_log
+    from ..sim.run import run_simulation
+
+    sc = recorded_scenario(rec, [f"scenario.duration_s={rec.duration_s + 1.0 / rec.control_rate_hz!r}"])
+    if sc is None:
+        raise UsageError(f"{rec.path}: its scenario is not attached (or not readable): --mode closed cannot re-run it")
+    outcome = run_simulation(sc, rig, log_path, keep=False)
+    if outcome.exit_status not in ("success", "completed"):
+        raise UsageError(f"--mode closed: the model's run ended early ({outcome.exit_status}: {outcome.reason})")
+    state = read_log(log_path).channels["/rig/state"]
+    n = min(len(state.rows), len(rec.t_s))
+    return {f: state.rows[:n, state.fields.index(f)] for f in COMPARED
+            if f in state.fields and f in rec.measured and np.ptp(rec.measured[f]) > 0.0}  # (a cylinder logs y_m = 0)
+
+
+SIDE_BY_SIDE_SKIP = ("general.", ".band_pct", ".window_s", ".plant_value", ".error_against_plant", "samples")
+
+
+def report_side_by_side(rig_report: dict, model_report: dict) -> list[dict]:
+    """Every number both `analyze` reports hold (not the log's bookkeeping): rig, model, difference."""
+    def flat(o, prefix=""):
+        if isinstance(o, dict):
+            for k, v in o.items():
+                yield from flat(v, f"{prefix}.{k}" if prefix else k)
+        elif isinstance(o, (int, float)) and not isinstance(o, bool) and np.isfinite(o):
+            yield prefix, float(o)
+
+    a, b = dict(flat(rig_report)), dict(flat(model_report))
+    return [{"metric": k, "rig": a[k], "model": b[k], "difference": b[k] - a[k]} for k in a
+            if k in b and not any(s in k for s in SIDE_BY_SIDE_SKIP)]
 
 
 def simulate(rec: Recording, rig, segment_s: float | None = None, options: dict | None = None) -> dict[str, np.ndarray]:
