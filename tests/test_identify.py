@@ -177,6 +177,9 @@ def test_bad_input_gets_one_line_and_writes_nothing(truth_logs, runner, app, tmp
     log = str(truth_logs[0])
     one_line(runner.invoke(app, ["identify", log, "--rig", "festo-slt20", "--write", str(out)]), 2, "a log of rig")
     one_line(runner.invoke(app, ["identify", log, "--fit", "friction,bogus", "--write", str(out)]), 2, "no such group")
+    fixed = tmp_path / "fixed-rod.mcap"  # force-1hz: the rod is fixed at mid-stroke, no friction shows
+    assert run_simulation(load_scenario("force-1hz", ["scenario.duration_s=0.5"]), None, fixed, keep=False).exit_status == "success"
+    one_line(runner.invoke(app, ["identify", str(fixed), "--fit", "friction", "--write", str(out)]), 2, "no motion")
     damaged = tmp_path / "damaged.mcap"
     damaged.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 64)
     r = runner.invoke(app, ["identify", str(damaged), "--write", str(out)])

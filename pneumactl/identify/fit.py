@@ -32,6 +32,8 @@ GROUPS: dict[str, tuple[tuple[str, float, float, float], ...]] = {
     "mass": (("payload_mass_kg", 0.5, 0.0, 1e5),),
 }
 DEFAULT_GROUPS = ("friction", "valve", "volume")
+MOTION_GROUPS = ("friction", "mass")  # what only a moving rod shows
+MIN_TRAVEL_M = 1e-3
 # the hopper's seals have one Coulomb level (plant.hopper): coulomb_neg follows coulomb_pos
 HOPPER_FRICTION = (("viscous_n_s_m", 2.0, 0.0, 1e4), ("coulomb_pos_n", 0.5, 0.0, 1e4))
 TIES = {"hopper": {"coulomb_neg_n": "coulomb_pos_n"}}
@@ -170,6 +172,10 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
 
     rig0 = load_rig(rig_name, list(base_overrides))
     groups = check_groups(rig0, groups)
+    moving = [g for g in groups if g in MOTION_GROUPS]
+    if moving and all(np.ptp(rec.measured.get("x_m", np.zeros(1))) < MIN_TRAVEL_M for rec in recordings):
+        raise UsageError(f"--fit {moving[0]}: the logs hold no motion (the rod moved less than "
+                         f"{MIN_TRAVEL_M * 1e3:g} mm); it cannot be identified from them")
     spec = [entry for g in groups for entry in (HOPPER_FRICTION if g == "friction" and rig0.plant == "hopper"
                                                  else GROUPS[g])]
     ties = {a: b for a, b in TIES.get(rig0.plant, {}).items() if b in [e[0] for e in spec]}
