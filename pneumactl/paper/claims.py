@@ -199,6 +199,50 @@ def contact_value(key: str, wall_error_m: float = 0.0, k_n_m: float = 0.0) -> Ca
     return measure
 
 
+def velocity_after_impact_percent(res) -> float:
+    """The rod's mean speed 20 ... 50 ms after the first contact, as a share of its approach speed
+    [%]: ch. III §4's "drops to zero right after the impact"."""
+    c = _contact(res)["contacts"][0]
+    t, v = res.column("/rig/state", "t_s"), res.column("/rig/state", "xdot_m_s")
+    after = (t >= c["t_contact_s"] + 0.02) & (t <= c["t_contact_s"] + 0.05)
+    if not after.any() or not c["approach_velocity_m_s"]:
+        raise ValueError("no samples after the contact")
+    return float(np.mean(np.abs(v[after])) / abs(c["approach_velocity_m_s"]) * 100.0)
+
+
+def two_port_supply_ratio(res) -> float:
+    """Lemma 3 with F_d, Eq. (41), ch. III: -min_t int s2 dt / V(0), the two-port supply's deepest
+    excursion over the storage it started with; passive when <= 1 (analyze.contact.passivity_report)."""
+    from ..analyze.contact import passivity_report
+
+    s = res.setup.controller.settings
+    rep = passivity_report(res.column("/rig/state", "t_s"), res.column("/controller/command", "x_v_v"),
+                           res.column("/rig/state", "f_a_n"), k0=s["k0"], k1=s["k1_n_s_v"],
+                           f_d=s["f_d_n"] + s["coulomb_compensation_n"])
+    return float(-rep["two_port_integral_min"] / rep["storage_v0"]) + 0.0 if rep["storage_v0"] > 0 else math.nan  # (+0: no "-0")
+
+
+def hop_value(key: str, scale: float = 1.0) -> Callable:
+    """A steady hop value of the run's hopping report (analyze.hopping), in the claim's unit."""
+    def measure(res) -> float:
+        v = _hops(res).get(key)
+        if v is None:
+            raise ValueError(f"no {key}")
+        return float(v) * scale
+    return measure
+
+
+def oscillation_value(key: str, scale: float = 1.0) -> Callable:
+    def measure(res) -> float:
+        from ..analyze.hopping import oscillation_report
+
+        rep = oscillation_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "x_m"))
+        if not rep or key not in rep:
+            raise ValueError("no steady cycles")
+        return float(rep[key]) * scale
+    return measure
+
+
 def playback_value(key: str, scale: float) -> Callable:
     """A playback report's number (analyze.playback), in the claim's unit."""
     def measure(res) -> float:
@@ -327,6 +371,20 @@ CLAIMS: list[Claim] = [
           "repeated", 509, "playback-peg", None, "report", 0.0, "no number claimed; issue 9 asks under 10 %",
           playback_value("z_force_rms_error_ratio", 100.0)),
     # ch. III: passive impact and force control (law: Eq. 42 as printed; no pneumactl variant)
+    Claim("fig3-8.final-force", "Fig. 3-8", "final contact force, k_d = 0 [N]",
+          "For a desired interaction force F_d = 40N ... Experimental results are shown below in Figure 3-8", 841,
+          "impact-40n", 40.0, "~", 0.10, "+-10 % (as Fig. 3-9's)", contact_value("final_force_n"), ("pneumactl",)),
+    Claim("fig3-8.approach", "Fig. 3-8", "approach velocity, k_d = 0 [m/s]",
+          "typical of impact experiments ... in terms of approach velocity (no number)", 841, "impact-40n", None,
+          "report", 0.0, "no number claimed", contact_value("approach_velocity_m_s"), ("pneumactl",)),
+    Claim("fig3-8.velocity-after", "Fig. 3-8", "mean speed 20-50 ms after the impact / approach speed [%]",
+          "The velocity of the actuator suddenly drops to zero right after the impact", 843, "impact-40n", None,
+          "report", 0.0, "no number claimed", velocity_after_impact_percent, ("pneumactl",)),
+    Claim("lemma3.two-port", "Lemma 3, Eq. 41", "-min int s2 dt / V(0) with F_d (passive: <= 1)",
+          "A pneumatic actuator controlled by a four-way proportional valve is passive with respect to the supply "
+          "rate (no number: passive means the ratio stays <= 1, the storage bound of Eq. 33 / 41)", 711,
+          "impact-40n-damped", None, "report", 0.0, "a proof, not a number: the bound is reported against 1",
+          two_port_supply_ratio, ("pneumactl",)),
     Claim("fig3-9.final-force", "Fig. 3-9", "final contact force [N]", "the desired contact force is 40 N", 856,
           "impact-40n-damped", 40.0, "~", 0.10, "+-10 % (issue 9)", contact_value("final_force_n"), ("pneumactl",)),
     Claim("fig3-9.approach", "Fig. 3-9", "approach velocity [m/s]", "the approach velocity is appreciable at 0.15 m/s",
@@ -378,6 +436,19 @@ CLAIMS: list[Claim] = [
     Claim("fig4-21.amplitude", "Fig. 4-21", "oscillator amplitude [mm]",
           "the amplitude of oscillation was set as x_max = 40 mm ... very regular", 1618, "oscillator-450kpa", 40.0,
           "~", 0.10, "+-10 % (issue 10)", oscillation_amplitude_mm, ("pneumactl",)),
+    Claim("fig4-21.period-spread", "Fig. 4-21", "oscillator cycle-to-cycle spread of the period [%]",
+          "the amplitude of oscillation and period of oscillation were very regular (no number)", 1618,
+          "oscillator-450kpa", None, "report", 0.0, "no number claimed", oscillation_value("steady_period_spread", 100.0),
+          ("pneumactl",)),
+    Claim("fig4-21.amplitude-spread", "Fig. 4-21", "oscillator cycle-to-cycle spread of the amplitude [%]",
+          "the amplitude of oscillation and period of oscillation were very regular (no number)", 1618,
+          "oscillator-450kpa", None, "report", 0.0, "no number claimed",
+          oscillation_value("steady_amplitude_spread", 100.0), ("pneumactl",)),
+    Claim("fig4-14.apex-spread", "Fig. 4-14", "solenoid Case II: hop-to-hop spread of the housing apex [%]",
+          "the total conservative energy is still compensated during contact, this is verified by the consistent "
+          "hopping height shown in the position trajectories (no number)", 1524, "hop-solenoid-case-2", None,
+          "report", 0.0, "no number claimed; issue 21 reads 'consistent' as under 15 %",
+          hop_value("steady_apex_spread", 100.0)),
 ]
 
 
