@@ -37,7 +37,8 @@ def test_columns_3_to_5(row):
 def test_package_flow_law_is_no_further_from_the_measurement_than_the_papers_column():
     """Eq. (35) as the package computes it (nominal C_f from the catalogue point) against Table
     2-2's measured column: the paper prints no RMS, so the bar is its own calculated column."""
-    from pneumactl.design.valve_fit import FlowConditions, NominalPoint, fit_valve, load_flow_table
+    from pneumactl.design.valve_fit import FlowConditions, NominalPoint, fit_valve
+    from pneumactl.rig.flow_table import load_flow_table
 
     recipe = load_valve("mpye-5-m5-010-b")
     cond = FlowConditions(P_UP, P_DOWN, T, RHO)

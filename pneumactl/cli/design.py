@@ -101,7 +101,7 @@ def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping
 
 def _refine(thop: float, tair: float, rig: str | None, controller: str, tolerance: float, max_iterations: int,
             as_json: bool) -> None:
-    from ..design.refine import TEMPLATES, refine_hop, refined_json
+    from ..study.refine import TEMPLATES, refine_hop, refined_json
     from ..rig.recipe import load_rig
 
     if controller not in TEMPLATES:

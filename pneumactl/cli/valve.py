@@ -8,15 +8,10 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import UsageError
+from ..rig.flow_table import shipped_table
 from .common import console, fmt, handle_errors, new_app, print_json, table, writable_file
 
 app = new_app(help="Valve characterisation (ch. II Addendum A1).", no_args_is_help=True)
-
-
-def shipped_table() -> Path:
-    from ..rig.recipe import recipes_dir
-
-    return recipes_dir() / "valves" / "mpye-5-m5-010-b_table-2-2.csv"
 
 
 @app.command("fit")
@@ -32,8 +27,8 @@ def fit(table_csv: Annotated[Optional[Path], typer.Argument(
         plot: Annotated[Optional[Path], typer.Option("--plot", metavar="FILE.png", help="Calculated vs measured flow, like Fig. 2-12.")] = None,
         export: Annotated[Optional[Path], typer.Option("--export", metavar="FILE.csv", help="Write a voltage/area/mass-flow lookup a rig recipe can reference.")] = None):
     """Fit Cf, spool offset and spool gain to a measured flow table; compare with the paper."""
-    from ..design.valve_fit import (NominalPoint, FlowConditions, export_lookup, fit_valve, load_flow_table,
-                                    plot_fit)
+    from ..design.valve_fit import NominalPoint, FlowConditions, export_lookup, fit_valve, plot_fit
+    from ..rig.flow_table import load_flow_table
     from ..physics.valves import ProportionalValve
     from ..rig.recipe import load_valve
 

@@ -113,7 +113,7 @@ def plant_area_table(rig, binding) -> tuple[np.ndarray, np.ndarray]:
     area = np.asarray(valve.area(u), dtype=float)
     table_path = rig.simulated_plant.valve_characteristic
     if table_path:
-        from ..design.valve_fit import load_flow_table
+        from ..rig.flow_table import load_flow_table
 
         test = {e.key.split(".", 1)[1]: e.value for e in binding.valve_entries}
         table = load_flow_table(table_path, test["reference_density"])

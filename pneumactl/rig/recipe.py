@@ -477,7 +477,7 @@ def load_lookup(path: Path, recipe_path: Path, key: str, model: str) -> Tabulate
     """A voltage -> area table written by ``pneumactl valve fit --export``."""
     import numpy as np
 
-    from ..design.valve_fit import LOOKUP_HEADER
+    from .flow_table import LOOKUP_HEADER
 
     if not path.is_file():
         raise RecipeError(recipe_path, key, f"lookup table {path} does not exist")
@@ -504,7 +504,7 @@ def load_rig(name_or_path: str | Path, overrides: list[str] | None = None) -> Ri
     if not overrides:
         return _load_rig(path, None)
     from ..errors import UsageError
-    from ..sim.scenario import apply_overrides
+    from .overrides import apply_overrides
 
     doc = read_toml(path)
     applied = apply_overrides(doc, overrides, path, what="rig recipe", option="rig override")

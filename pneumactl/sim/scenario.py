@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import RecipeError, UsageError
+from ..rig.overrides import apply_overrides
 from ..rig.recipe import _resolve, _values, list_names
 from ..rig.schema import B, C, Entry, I, N, Q, S, Section, non_negative, positive, read_recipe, read_toml, within
 
@@ -88,41 +89,6 @@ class Scenario:
     entries: tuple[Entry, ...] = field(repr=False, default=())
     plant_options: dict = field(default_factory=dict)  # initial state, environment, hand, plant air
     commands: tuple[dict, ...] = ()  # [[command]] tables, in time order
-
-
-def _parse_value(text: str):
-    import tomlkit
-
-    try:
-        return tomlkit.parse(f"v = {text}")["v"]
-    except Exception:
-        return text  # a bare word is a string
-
-
-def apply_overrides(doc, overrides: list[str], path, what: str = "scenario", option: str = "--set") -> dict[str, str]:
-    """``section.key=value`` or ``section.N.key=value`` (N indexes [[event]] tables).
-    Returns the recipe key of each override (as a RecipeError names it) -> the --set text."""
-    applied = {}
-    for item in overrides:
-        if "=" not in item:
-            raise UsageError(f"{option} {item!r}: expected section.key=value")
-        dotted, raw = item.split("=", 1)
-        parts = dotted.strip().split(".")
-        if len(parts) not in (2, 3):
-            raise UsageError(f"{option} {item!r}: expected section.key=value or section.N.key=value")
-        node = doc.get(parts[0])
-        if node is None:
-            raise UsageError(f"{option} {item!r}: the {what} has no [{parts[0]}] section")
-        if len(parts) == 3:
-            try:  # [[event]] tables by number, [sensors.position] tables by name
-                node = node[int(parts[1])] if parts[1].isdigit() else node[parts[1]]
-            except (ValueError, IndexError, KeyError, TypeError):
-                raise UsageError(f"{option} {item!r}: no [{parts[0]}] table {parts[1]}") from None
-        node[parts[-1]] = _parse_value(raw.strip())
-        key = (f"{parts[0]}[{parts[1]}].{parts[2]}" if parts[1:2] and parts[1].isdigit() and len(parts) == 3
-               else dotted.strip())
-        applied[key] = item
-    return applied
 
 
 def load_scenario(name_or_path: str | Path, overrides: list[str] | None = None) -> Scenario:

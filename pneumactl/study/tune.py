@@ -105,7 +105,7 @@ def write_tuned_scenario(scenario_path: str, overrides: list[str], best: dict, h
     import tomlkit
 
     from ..rig.schema import read_toml
-    from ..sim.scenario import apply_overrides
+    from ..rig.overrides import apply_overrides
 
     from pathlib import Path
 
