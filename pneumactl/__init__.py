@@ -4,4 +4,4 @@ Implements Zhu, *Control of pneumatic systems for free space and interaction tas
 Everything inside the package is SI; units appear only at the edges (recipes, CLI, logs).
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
