@@ -23,6 +23,28 @@ def test_a_bad_study_option_is_one_line_exit_2_before_any_simulation(runner, app
     assert "after" not in result.stderr  # no progress line: nothing was simulated
 
 
+@pytest.mark.parametrize("args,says", [
+    (["sweep", "mrac", "--vary", "controller.bogus=uniform:1:2", "--samples", "2"], "--vary controller.bogus=1"),
+    (["sweep", "mrac", "--vary", "rig.supply_pressure_barg=uniform:5:6", "--samples", "2"], "--vary rig.supply_pressure_barg"),
+    (["sweep", "mrac", "--vary", "friction.bogus_n=uniform:1:2", "--samples", "2"], "--vary friction.bogus_n"),
+    (["sweep", "mrac", "--vary", "controller.kp=uniform:-600:-300", "--samples", "2"], "--vary controller.kp=-600"),
+    (["sweep", "mrac", "--vary", "controller.kp=uniform:300:600", "--require", "bogus_metric<=1", "--samples", "2"],
+     "--require: no metric 'bogus_metric'"),
+    (["tune", "mrac", "--param", "controller.kp_mm=100:500", "--objective", "mean_rise_time_s"], "--param controller.kp_mm"),
+    (["tune", "mrac", "--param", "cylinder.bore_kg=0.01:0.02", "--objective", "mean_rise_time_s"], "--param cylinder.bore_kg"),
+    (["tune", "mrac", "--param", "controller.kp=100:500", "--objective", "bogus_metric"], "--objective: no metric 'bogus_metric'"),
+])
+def test_a_study_of_a_key_or_metric_that_does_not_exist_is_refused_before_the_study(runner, app, args, says):
+    """Issue 25: a typo in a key, its unit or a metric is one line, exit 2, before the samples run
+    (it once ran every sample and reported a 100 % failure rate, or exit 1 after the search)."""
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2, result.output
+    lines = [line for line in result.stderr.strip().splitlines()
+             if "compiling the simulation kernels" not in line]  # (the first run after an install says so once)
+    assert len(lines) == 1 and says in lines[0], lines
+    assert "after" not in result.stderr and "Traceback" not in result.output
+
+
 def test_the_command_list_shows_whole_help_lines(runner, app):
     result = runner.invoke(app, ["--help"])
     assert result.exit_code == 0

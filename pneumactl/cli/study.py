@@ -66,15 +66,54 @@ def _check_options(seed: int, workers: int | None, batch: int | None, export: Pa
                                      ".csv)", EXIT_UNAVAILABLE)
 
 
-def _check_baseline(job) -> None:
+def _trial_values(option: str, spec) -> list[float]:
+    """The values of a --param or --vary that bound what the study will try."""
+    if option == "--param":
+        return [spec.low, spec.high]
+    if spec.kind in ("uniform", "grid"):
+        return [spec.args[0], spec.args[1]]
+    if spec.kind == "normal":
+        return [spec.args[0]]
+    return list(spec.args)
+
+
+def _check_keys(job, option: str, specs) -> None:
+    """Each searched or varied key, at the ends of its range, through the recipes' own validation
+    (no simulation): an unknown key, a unit suffix the key does not take or a range the value may
+    not have is refused here with its option, not as a study whose every sample failed."""
+    from ..errors import PneumactlError
+    from ..rig.recipe import load_rig
+    from ..sim.scenario import load_scenario
+    from ..study.spec import is_scenario_key
+
+    for spec in specs:
+        for value in _trial_values(option, spec):
+            item = f"{spec.key}={float(value)!r}"
+            sc_over = [*job.scenario_overrides, *([item] if is_scenario_key(spec.key) else [])]
+            rig_over = [*job.rig_overrides, *([] if is_scenario_key(spec.key) else [item])]
+            try:
+                sc = load_scenario(job.scenario, sc_over)
+                load_rig(job.rig or sc.rig, rig_over)
+            except PneumactlError as exc:
+                text = str(exc).split(": ", 1)[-1] if str(exc).startswith(("--set", "rig override")) else str(exc)
+                raise UsageError(f"{option} {spec.key}={value:g}: {text}") from None
+
+
+def _check_baseline(job, metric_names: list[tuple[str, str]] = ()) -> None:
     """One run with the fixed values before the study: a bad --set or rig value is reported
     here, once, not as thousands of failed samples; and the kernels are compiled (or loaded)
-    here, once, before the workers start and load them from the cache."""
+    here, once, before the workers start and load them from the cache. Every metric an
+    --objective or --require names must be one this run reports."""
     from ..study.evaluate import evaluate
 
     first = evaluate(job, {})
     if "duration_s" not in first:  # refused before it simulated: a bad fixed value
         raise UsageError(first["failure"])
+    known = sorted(k for k, v in first.items() if isinstance(v, (int, float)) and not isinstance(v, bool))
+    for option, name in metric_names:
+        if name not in first:
+            raise UsageError(f"{option}: no metric {name!r} in a {job.controller} run of {job.scenario} "
+                             f"(its metrics: {', '.join(known)})")
 
 
 def _export(frame, path: Path, spec: dict) -> Path:
@@ -136,7 +175,9 @@ def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force
             writable_file(out, option)
     job, sc = _job(controller, scenario, rig, [*(set_ or []), *overlay_sets(overlay)], [p.key for p in params],
                    max_saturation)
-    _check_baseline(job)
+    _check_keys(job, "--param", params)
+    _check_baseline(job, [("--objective", name) for _, name in obj.terms]
+                    + [("--require", r.metric) for r in reqs])
     start = _starting_point(sc, params)
     terminate_as_interrupt()
     executor = make_executor(scheduler, workers, batch)
@@ -269,7 +310,8 @@ def sweep(controller: Annotated[str, typer.Argument(help="Controller: mrac, forc
             writable_file(out, option)
     job, sc = _job(controller, scenario, rig, [*(set_ or []), *overlay_sets(overlay)], [v.key for v in varies],
                    max_saturation)
-    _check_baseline(job)
+    _check_keys(job, "--vary", varies)
+    _check_baseline(job, [("--require", r.metric) for r in reqs])
     terminate_as_interrupt()
     executor = make_executor(scheduler, workers, batch)
     t0 = time.perf_counter()
