@@ -45,6 +45,17 @@ def test_a_study_of_a_key_or_metric_that_does_not_exist_is_refused_before_the_st
     assert "after" not in result.stderr and "Traceback" not in result.output
 
 
+@pytest.mark.parametrize("command", [SWEEP, TUNE], ids=["sweep", "tune"])
+def test_study_outputs_are_never_overwritten_without_force_nor_named_twice(runner, app, tmp_path, command):
+    existing = tmp_path / "old.csv"
+    existing.write_text("kept\n")
+    result = runner.invoke(app, [*command, "--export", str(existing)])
+    assert result.exit_code == 2 and "pass --force" in result.stderr and existing.read_text() == "kept\n"
+    twice = tmp_path / "same.csv"
+    result = runner.invoke(app, [*command, "--export", str(twice), "--plot", str(twice)])
+    assert result.exit_code == 2 and "names the same file" in result.stderr and not twice.exists()
+
+
 def test_the_command_list_shows_whole_help_lines(runner, app):
     result = runner.invoke(app, ["--help"])
     assert result.exit_code == 0

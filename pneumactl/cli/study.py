@@ -47,6 +47,22 @@ def _job(controller: str, scenario: Optional[str], rig: Optional[str], sets: lis
     return Job(controller, name, rig, tuple(sc_sets), tuple(rig_sets), max_saturation, tuple(keys)), sc
 
 
+def _check_outputs(outputs: list[tuple[str, Path | None]], force: bool) -> None:
+    """Output files, checked before the work: writable, not existing unless --force, and no two
+    options naming the same file (one would overwrite the other)."""
+    seen: dict[Path, str] = {}
+    for option, out in outputs:
+        if out is None:
+            continue
+        writable_file(out, option)
+        if out.exists() and not force:
+            raise UsageError(f"{option} {out}: the file exists; pass --force to replace it")
+        key = out.resolve()
+        if key in seen:
+            raise UsageError(f"{option} {out}: {seen[key]} names the same file")
+        seen[key] = option
+
+
 def _check_options(seed: int, workers: int | None, batch: int | None, export: Path | None) -> None:
     """What can be refused before any simulation runs (each a usage error naming the option)."""
     if seed < 0:
@@ -154,7 +170,7 @@ def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force
          export: EXPORT = None, plot: PLOT = None,
          write: Annotated[Optional[Path], typer.Option("--write", metavar="TUNED.toml",
                                                        help="The scenario with the tuned values written in.")] = None,
-         force: Annotated[bool, typer.Option("--force", help="Replace an existing --write file.")] = False,
+         force: Annotated[bool, typer.Option("--force", help="Replace existing --export, --plot and --write files.")] = False,
          as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False):
     """Search gains (any scenario or rig value) that minimise an objective under requirements,
     by differential evolution over simulated runs (scipy.optimize)."""
@@ -168,11 +184,7 @@ def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force
     reqs = [Requirement.parse(r) for r in require or []]
     if not 1 <= generations <= 1000 or not 2 <= population <= 100:
         raise UsageError("--generations must be 1 ... 1000 and --population 2 ... 100")
-    for option, out in (("--export", export), ("--plot", plot), ("--write", write)):
-        if out is not None:
-            if option == "--write" and out.exists() and not force:
-                raise UsageError(f"--write {out}: the file exists; pass --force to replace it")
-            writable_file(out, option)
+    _check_outputs([("--export", export), ("--plot", plot), ("--write", write)], force)
     job, sc = _job(controller, scenario, rig, [*(set_ or []), *overlay_sets(overlay)], [p.key for p in params],
                    max_saturation)
     _check_keys(job, "--param", params)
@@ -293,6 +305,7 @@ def sweep(controller: Annotated[str, typer.Argument(help="Controller: mrac, forc
           set_: SET = None, overlay: OVERLAY = None, require: REQUIRE = None, max_saturation: MAX_SAT = 0.25,
           scheduler: SCHEDULER = None, workers: WORKERS = None, batch: BATCH = None,
           export: EXPORT = None, plot: PLOT = None,
+          force: Annotated[bool, typer.Option("--force", help="Replace existing --export and --plot files.")] = False,
           as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False):
     """Monte-Carlo or grid sweep over rig and scenario values: each metric's spread, the failure
     rate against --require, and each metric's sensitivity to each varied value."""
@@ -305,9 +318,7 @@ def sweep(controller: Annotated[str, typer.Argument(help="Controller: mrac, forc
     reqs = [Requirement.parse(r) for r in require or []]
     if not 1 <= samples <= 1_000_000:
         raise UsageError("--samples must be 1 ... 1000000")
-    for option, out in (("--export", export), ("--plot", plot)):
-        if out is not None:
-            writable_file(out, option)
+    _check_outputs([("--export", export), ("--plot", plot)], force)
     job, sc = _job(controller, scenario, rig, [*(set_ or []), *overlay_sets(overlay)], [v.key for v in varies],
                    max_saturation)
     _check_keys(job, "--vary", varies)
