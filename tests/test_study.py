@@ -159,8 +159,8 @@ def test_tune_finds_gains_meeting_the_step_specification(runner, app, tmp_path):
     assert "tuned: pneumactl tune, differential evolution" in tuned.read_text()
     import pandas as pd
 
-    table = pd.read_csv(tmp_path / "all.csv", comment="#")
-    assert (tmp_path / "all.csv").read_text().startswith("# pneumactl spec: ")
+    table = pd.read_csv(tmp_path / "all.csv")  # a plain table, as pandas reads it
+    assert json.loads((tmp_path / "all.csv.spec.json").read_text())["command"] == "tune"
     assert len(table) == out["evaluations"] and {"controller.kp", "score", "feasible"} <= set(table.columns)
 
 
@@ -177,7 +177,9 @@ def test_sweep_command_reports_spread_failures_and_sensitivity(runner, app, tmp_
     m = s["metrics"]["mean_rise_time_s"]
     assert m["p5"] <= m["p50"] <= m["p95"] <= m["worst"]  # the slowest rise is the worst
     assert set(s["sensitivity"]["peak_force_n"]) == {"load.payload_mass_kg", "friction.coulomb_pos_n"}
-    head = csv.read_text().splitlines()[0]
-    spec = json.loads(head[len("# pneumactl spec: "):])
+    spec = json.loads((tmp_path / "sweep.csv.spec.json").read_text())
+    import pandas as pd
+
+    assert len(pd.read_csv(csv)) == 6 and pd.read_csv(csv)["sample"].dtype.kind == "i"
     assert spec["command"] == "sweep" and spec["seed"] == 1 and "pneumactl_version" in spec
     assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"

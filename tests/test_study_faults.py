@@ -179,9 +179,8 @@ def test_a_scheduler_killed_mid_sweep_keeps_the_samples_done_marked_partial(tmp_
         assert len(errors) == 1 and "lost the Dask scheduler" in errors[0] and "marked partial" in errors[0], err
         import pandas as pd
 
-        text = export.read_text()
-        spec = json.loads(text.splitlines()[0].removeprefix("# pneumactl spec: "))
-        done = pd.read_csv(export, comment="#")
+        spec = json.loads(export.with_name(export.name + ".spec.json").read_text())
+        done = pd.read_csv(export)
         assert 6 <= len(done) < 200 and spec["partial"].startswith(f"{len(done)} of 200 samples")
         assert done["sample"].is_unique
     finally:

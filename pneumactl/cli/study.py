@@ -63,6 +63,10 @@ def _check_outputs(outputs: list[tuple[str, Path | None]], force: bool) -> None:
         seen[key] = option
 
 
+def _sidecar_output(export: Path | None) -> list[tuple[str, Path | None]]:
+    return [("--export (its spec)", spec_sidecar(export))] if export is not None and export.suffix == ".csv" else []
+
+
 def _check_options(seed: int, workers: int | None, batch: int | None, export: Path | None) -> None:
     """What can be refused before any simulation runs (each a usage error naming the option)."""
     if seed < 0:
@@ -132,9 +136,14 @@ def _check_baseline(job, metric_names: list[tuple[str, str]] = ()) -> None:
                              f"(its metrics: {', '.join(known)})")
 
 
+def spec_sidecar(path: Path) -> Path:
+    """Where a CSV export's spec goes: beside it, `<name>.csv.spec.json`."""
+    return path.with_name(path.name + ".spec.json")
+
+
 def _export(frame, path: Path, spec: dict) -> Path:
     """Every evaluation as a table that records how it was made: the spec (with the pneumactl
-    version) as a first `#` line of a CSV, or in the Parquet file's pandas metadata."""
+    version) in a `.spec.json` beside a CSV, or in the Parquet file's pandas metadata."""
     import json
 
     frame = frame.copy()
@@ -148,9 +157,10 @@ def _export(frame, path: Path, spec: dict) -> Path:
             raise PneumactlError("--export .parquet needs pyarrow: pip install 'pneumactl[parquet]' (or export .csv)",
                                  69) from None
     elif path.suffix == ".csv":
-        with path.open("w") as fh:
-            fh.write("# pneumactl spec: " + json.dumps(spec, default=str) + "\n")
-            frame.to_csv(fh, index=False)
+        if "sample" in frame.columns and frame["sample"].notna().all():
+            frame["sample"] = frame["sample"].astype(int)  # an index, not a measurement
+        frame.to_csv(path, index=False)  # a plain table: pandas.read_csv(path) reads it as it is
+        spec_sidecar(path).write_text(json.dumps(spec, default=str, indent=2) + "\n")
     else:
         raise UsageError(f"--export {path}: give a .csv or .parquet file name")
     return path
@@ -184,7 +194,7 @@ def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force
     reqs = [Requirement.parse(r) for r in require or []]
     if not 1 <= generations <= 1000 or not 2 <= population <= 100:
         raise UsageError("--generations must be 1 ... 1000 and --population 2 ... 100")
-    _check_outputs([("--export", export), ("--plot", plot), ("--write", write)], force)
+    _check_outputs([("--export", export), ("--plot", plot), ("--write", write), *_sidecar_output(export)], force)
     job, sc = _job(controller, scenario, rig, [*(set_ or []), *overlay_sets(overlay)], [p.key for p in params],
                    max_saturation)
     _check_keys(job, "--param", params)
@@ -318,7 +328,7 @@ def sweep(controller: Annotated[str, typer.Argument(help="Controller: mrac, forc
     reqs = [Requirement.parse(r) for r in require or []]
     if not 1 <= samples <= 1_000_000:
         raise UsageError("--samples must be 1 ... 1000000")
-    _check_outputs([("--export", export), ("--plot", plot)], force)
+    _check_outputs([("--export", export), ("--plot", plot), *_sidecar_output(export)], force)
     job, sc = _job(controller, scenario, rig, [*(set_ or []), *overlay_sets(overlay)], [v.key for v in varies],
                    max_saturation)
     _check_keys(job, "--vary", varies)
