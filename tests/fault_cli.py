@@ -36,7 +36,7 @@ def main() -> None:
     # stand-in replaces ctypes.CDLL
     import llvmlite.binding
 
-    llvmlite.binding.llvm_version_info
+    _ = llvmlite.binding.llvm_version_info
     patch = pytest.MonkeyPatch()
     board = lib = ljm = None
     if "ni" in spec:

@@ -252,10 +252,11 @@ class UldaqDriver:
         out = SafeOutcome()
         if self.ao is not None and self._ao_args:
             for (ch, rng, flag), vb in zip(self._ao_args, self.analog):
-                out = out.merge(self._try(vb, lambda: self.ao.a_out(ch, rng, flag, vb.safe_voltage_v)))
+                out = out.merge(self._try(vb, lambda ch=ch, rng=rng, flag=flag, vb=vb:
+                                          self.ao.a_out(ch, rng, flag, vb.safe_voltage_v)))
         if self.dio is not None and self._do_args:
             for vb in self.digital:
-                out = out.merge(self._try(vb, lambda: self._set_coils(vb, vb.safe_state)))
+                out = out.merge(self._try(vb, lambda vb=vb: self._set_coils(vb, vb.safe_state)))
         if out.refused:
             out.guard = "uldaq boards have no output watchdog: the refused outputs stay as last written"
         return out

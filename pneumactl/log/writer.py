@@ -164,8 +164,8 @@ class RunLogWriter:
             self._error = exc
             try:
                 self._file.close()
-            finally:
-                return
+            except Exception:  # the first error is the one close() reports
+                pass
 
     def _write_block(self, rows_by_topic: dict[str, np.ndarray]) -> None:
         parts = []
