@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from pneumactl.plant.base import build_plant
-from pneumactl.plant.valve_set import ValveSet
 from pneumactl.rig.recipe import list_names, load_rig
+from test_plants import _integrate, _sealed  # (tests/ is on the path: its conftest.py)
 
 RIGS = list_names("rigs")
 CH_IV = [r for r in RIGS if load_rig(r).air.polytropic_index > 1.0]
@@ -39,17 +39,11 @@ def test_ch_iv_rigs_are_the_ones_with_adiabatic_laws():
 
 
 def _plant(rig, options):
-    plant = build_plant(rig, 10, options)
-    ValveSet(rig, plant.chambers).prepare(plant.chamber_in)  # every valve closed: only the leaks flow
-    return plant
+    return _sealed(rig, 10, options)  # every valve closed: only the leaks flow
 
 
-def _run(plant, seconds, dt=1e-3):
-    rows = []
-    for k in range(int(round(seconds / dt)) + 1):
-        rows.append(plant.truth(k * dt).copy())
-        plant.advance(k * dt, dt)
-    return np.array(rows)
+def _run(plant, seconds):
+    return _integrate(plant, seconds)
 
 
 def test_a_leak_across_the_piston_only_moves_air_from_a_to_b():
