@@ -56,6 +56,13 @@ def test_study_outputs_are_never_overwritten_without_force_nor_named_twice(runne
     assert result.exit_code == 2 and "names the same file" in result.stderr and not twice.exists()
 
 
+def test_an_overlay_on_the_analytic_hop_design_is_refused(runner, app, tmp_path):
+    overlay = tmp_path / "o.toml"
+    overlay.write_text("[simulated_plant]\nleak_a_l_s_bar = 0.003\n")
+    result = runner.invoke(app, ["design", "hop", "--overlay", str(overlay)])
+    assert result.exit_code == 2 and "it needs --refine" in result.stderr
+
+
 def test_the_command_list_shows_whole_help_lines(runner, app):
     result = runner.invoke(app, ["--help"])
     assert result.exit_code == 0

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
 from ..errors import UsageError
-from .common import ProgressBar, console, fmt, handle_errors, new_app, print_json, styled, table, warn_lines
+from .common import (ProgressBar, console, fmt, handle_errors, new_app, overlay_sets, print_json, styled, table,
+                     warn_lines)
 
 app = new_app(help="Design calculators: hopper (ch. IV §3), oscillator (ch. IV A1), impedance (ch. III A2).",
                   no_args_is_help=True)
@@ -50,6 +52,8 @@ def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping
         controller: Annotated[Optional[str], typer.Option(help="With --refine: the controller that flies it (hop-energetic, the default, or hop-solenoid).")] = None,
         tolerance: Annotated[float, typer.Option(help="With --refine: the relative miss of T_hop and T_air accepted.")] = 0.01,
         max_iterations: Annotated[int, typer.Option(help="With --refine: simulations at most.")] = 8,
+        overlay: Annotated[Optional[Path], typer.Option("--overlay", metavar="OVERLAY.toml", help="With --refine: "
+                                                        "a recipe overlay (identify --write) for the simulated hopper.")] = None,
         as_json: JSON_OPT = False):
     """Hopper parameters from a desired hop period and flight time (ch. IV, Eq. 15-35)."""
     from ..design.hopper import HopperInputs, design_hopper
@@ -57,8 +61,10 @@ def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping
 
     _require_finite(thop=thop, tair=tair)
     if refine:
-        _refine(thop, tair, rig, controller or "hop-energetic", tolerance, max_iterations, as_json)
+        _refine(thop, tair, rig, controller or "hop-energetic", tolerance, max_iterations, as_json, overlay)
         return
+    if overlay is not None:
+        raise UsageError("--overlay sets the simulated plant: it needs --refine (the analytic design uses the recipe)")
     if controller is not None:
         raise UsageError("--controller chooses who flies the design in a simulation: it needs --refine")
     r = load_rig(rig or "bimba-hopper")
@@ -100,7 +106,7 @@ def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping
 
 
 def _refine(thop: float, tair: float, rig: str | None, controller: str, tolerance: float, max_iterations: int,
-            as_json: bool) -> None:
+            as_json: bool, overlay: "Path | None" = None) -> None:
     from ..study.refine import TEMPLATES, refine_hop, refined_json
     from ..rig.recipe import load_rig
 
@@ -112,7 +118,8 @@ def _refine(thop: float, tair: float, rig: str | None, controller: str, toleranc
         raise UsageError("--max-iterations must be 1 ... 50")
     if not 0.0 < tair < thop:
         raise UsageError(f"--tair ({tair:g} s) must be positive and shorter than --thop ({thop:g} s)")
-    r = load_rig(rig or {"hop-energetic": "bimba-hopper-proportional", "hop-solenoid": "bimba-hopper"}[controller])
+    r = load_rig(rig or {"hop-energetic": "bimba-hopper-proportional", "hop-solenoid": "bimba-hopper"}[controller],
+                 overlay_sets(overlay))
     if r.load.foot_mass_kg is None:
         raise UsageError(f"rig {r.name} has no load.foot_mass: it is not a hopper")
     con = console(stderr=as_json)
