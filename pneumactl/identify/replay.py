@@ -61,13 +61,12 @@ class Recording:
     substep_rate_hz: float
     control_rate_hz: float
     latency_s: np.ndarray | None = None  # a live run's: each cycle's command reached the valves this late
+    wake_s: np.ndarray | None = None  # a live run's wake-up error of each cycle (/loop/timing)
 
     @property
     def read_s(self) -> np.ndarray:
         """When each measurement was taken: the cycle's time (offline), or, live, its wake-up."""
         return self.t_s if self.wake_s is None else self.t_s + self.wake_s
-
-    wake_s: np.ndarray | None = None  # a live run's wake-up error of each cycle (/loop/timing)
 
     @property
     def duration_s(self) -> float:
