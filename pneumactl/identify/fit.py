@@ -31,7 +31,6 @@ GROUPS: dict[str, tuple[tuple[str, float, float, float], ...]] = {
              ("leak_across_piston_l_s_bar", 1e-3, 0.0, 100.0)),
     "mass": (("payload_mass_kg", 0.5, 0.0, 1e5),),
 }
-DEFAULT_GROUPS = ("friction", "valve", "volume")
 MOTION_GROUPS = ("friction", "mass")  # what only a moving rod shows
 MIN_TRAVEL_M = 1e-3
 # the hopper's seals have one Coulomb level (plant.hopper): coulomb_neg follows coulomb_pos
@@ -156,8 +155,6 @@ class Identified:
                     out.append({"pair": [self.names[i], self.names[j]], "correlation": float(r)})
         return out
 
-    def overrides(self) -> list[str]:
-        return [*self.fixed, *(f"simulated_plant.{n}={float(v)!r}" for n, v in zip(self.names, self.value))]
 
 
 def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: float = SEGMENT_S,
