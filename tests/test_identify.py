@@ -227,3 +227,36 @@ def test_identify_from_a_live_run_on_the_sim_driver(runner, app, tmp_path):
     got = {p["key"].split(".", 1)[1]: p["value"] for p in json.loads(out.stdout)["parameters"]}
     for key, true in (("viscous_n_s_m", 16.0), ("coulomb_pos_n", 2.2), ("coulomb_neg_n", 4.4), ("valve_flow_scale", 1.12)):
         assert got[key] == pytest.approx(true, rel=BAND[key]), key
+
+
+def test_paper_check_runs_a_rigs_claims_on_its_overlay(identified, runner, app):
+    """--rig R --overlay OV: only R's claims, each run on R's plant with the overlay over it (our
+    law and the paper's); the identified plant (more friction, a slower valve) changes the numbers."""
+    _, overlay = identified
+    base = ["paper", "check", "fig2-6", "table2-2", "fig3-8.approach", "--duration", "7", "--json"]
+    plain = runner.invoke(app, [*base, "--rig", "festo-slt16"])
+    over = runner.invoke(app, [*base, "--rig", "festo-slt16", "--overlay", str(overlay)])
+    assert plain.exit_code == 0 and over.exit_code == 0, plain.output + over.output
+    rows = {name: {r["id"]: r for r in json.loads(r.stdout)["rows"]} for name, r in (("plain", plain), ("overlay", over))}
+    assert set(rows["plain"]) == set(rows["overlay"]) == {"fig2-6.error", "fig2-6.rise"}  # not table2-2 or ch. III
+    assert json.loads(over.stdout)["overlay"] == str(overlay)
+    for law in ("pneumactl", "paper"):
+        a = rows["plain"]["fig2-6.rise"]["laws"][law]["value"]
+        b = rows["overlay"]["fig2-6.rise"]["laws"][law]["value"]
+        assert np.isfinite(a) and np.isfinite(b) and a != pytest.approx(b, rel=1e-3), law
+    alone = runner.invoke(app, ["paper", "check", "fig2-6", "--overlay", str(overlay)])
+    assert alone.exit_code == 2 and "--overlay needs --rig" in alone.stderr
+    other = runner.invoke(app, ["paper", "check", "fig3-8", "--rig", "festo-slt16"])
+    assert other.exit_code == 2 and "none of the chosen claims" in other.stderr
+
+
+def test_a_group_the_rig_cannot_have_is_refused():
+    """The hopper's seals have no Stribeck term, a solenoid no spool: one line each, before any fit."""
+    from pneumactl.errors import UsageError
+    from pneumactl.identify.fit import check_groups
+
+    with pytest.raises(UsageError, match="no Stribeck term"):
+        check_groups(load_rig("bimba-hopper-proportional"), ["friction", "stribeck"])
+    with pytest.raises(UsageError, match="no proportional valve"):
+        check_groups(load_rig("bimba-hopper"), ["spool"])
+    assert check_groups(load_rig("festo-slt16"), ["friction", "stribeck", "friction"]) == ["friction", "stribeck"]

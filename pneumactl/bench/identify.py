@@ -1,6 +1,8 @@
 """Identification and replay speed, against the issue's targets, measured in one run.
 
     python -m pneumactl.bench.identify [--repeats 3]
+    python -m pneumactl.bench.identify --coverage 3   # interval coverage over rigs and noise seeds
+    python -m pneumactl.bench.identify --tune         # tune on an identified overlay vs on the recipe
 
 Prints medians:
 * `identify` of friction + valve + volume (6 parameters) from one 20 s log of festo-slt16 whose
@@ -38,10 +40,126 @@ def _log(folder: Path, scenario: str, seconds: float) -> Path:
     return path
 
 
+STRIBECK = ['simulated_plant.friction_model="stribeck-asymmetric"', "simulated_plant.stribeck_n=1.0",
+            "simulated_plant.stribeck_velocity_mm_s=5"]
+COVERAGE_CASES = {  # rig: (logs as (scenario, seconds), groups, the plant's truth, overrides held at the truth)
+    "festo-slt16": ((("step-60mm", 5.0), ("sine-1hz", 5.0)), ("friction", "valve", "volume"), TRUTH, STRIBECK),
+    "festo-slt20-3way": ((("impedance-sine-1.5hz", 4.0), ("pressure-10hz", 4.0)), ("friction", "valve", "volume", "spool"),
+                         {"viscous_n_s_m": 26.0, "coulomb_pos_n": 3.5, "coulomb_neg_n": 6.5, "valve_flow_scale": 1.15,
+                          "dead_volume_a_cm3": 5.0, "dead_volume_b_cm3": 1.5, "spool_time_constant_ms": 4.5}, []),
+    "bimba-hopper-proportional": ((("hop-case-2", 4.0),), ("friction", "volume", "leak", "valve"),
+                                  {"viscous_n_s_m": 3.6, "coulomb_pos_n": 0.9, "dead_volume_a_cm3": 11.0,
+                                   "dead_volume_b_cm3": 5.0, "leak_a_l_s_bar": 0.003, "leak_b_l_s_bar": 0.0015,
+                                   "leak_across_piston_l_s_bar": 0.0008, "valve_flow_scale": 0.9},
+                                  ["simulated_plant.coulomb_neg_n=0.9"]),
+}
+
+
+def coverage(seeds: int) -> None:
+    """How often the truth lies inside the reported 95 % interval, over the cases and noise seeds,
+    and the seed-to-seed spread of each estimate beside the interval's half-width."""
+    from ..identify.fit import identify, start_values
+    from ..identify.replay import load_recording
+    from ..rig.recipe import load_rig
+    from ..sim.run import run_simulation
+    from ..sim.scenario import load_scenario
+
+    inside = total = 0
+    with tempfile.TemporaryDirectory() as d:
+        for rig_name, (logs, groups, truth, held) in COVERAGE_CASES.items():
+            true_rig = load_rig(rig_name, [*held, *(f"simulated_plant.{k}={v}" for k, v in truth.items())])
+            truth = start_values(true_rig)  # every fitted value as the true rig holds it
+            rig = load_rig(rig_name)
+            recipe = start_values(rig)
+            base = [*held, *(f"simulated_plant.{k}={recipe[k]!r}" for k in ("viscous_n_s_m", "coulomb_pos_n", "coulomb_neg_n"))]
+            errors: dict[str, list[float]] = {}
+            halves: dict[str, list[float]] = {}
+            for seed in range(1, seeds + 1):
+                recs = []
+                for scenario, seconds in logs:
+                    path = Path(d) / f"{rig_name}-{scenario}-{seed}.mcap"
+                    run_simulation(load_scenario(scenario, [f"scenario.duration_s={seconds}", f"scenario.seed={seed}"]),
+                                   true_rig, path, keep=False)
+                    recs.append(load_recording(path, rig))
+                # (the fit's model holds the truth's friction model: the intervals are of a right model)
+                result = identify(rig_name, recs, list(groups), base_overrides=base)
+                for n, v, h in zip(result.names, result.value, result.half_width_95):
+                    errors.setdefault(n, []).append(v / truth[n] - 1.0)
+                    halves.setdefault(n, []).append(h / truth[n])
+                    inside += abs(v - truth[n]) <= h
+                    total += 1
+            print(f"{rig_name} ({seeds} seeds): error of the estimate, its spread over seeds, and the reported 95 % half-width")
+            for n, e in errors.items():
+                spread = statistics.stdev(e) if len(e) > 1 else float("nan")
+                print(f"  {n:28s} mean {statistics.mean(e) * 100:+6.2f} %  sd {spread * 100:5.2f} %  "
+                      f"half-width {statistics.median(halves[n]) * 100:5.2f} %  inside {sum(abs(a) <= b for a, b in zip(e, halves[n]))}/{len(e)}")
+    print(f"truth inside its 95 % interval: {inside}/{total} ({100.0 * inside / total:.0f} %; the issue asks for 90 %)")
+
+
+# tune's step specification (ch. II sec. 5: a 10-90 % rise of 200 ms +-25 %, no more than 5 % overshoot)
+TUNE_ARGS = ["--scenario", "step-60mm", "--set", "scenario.duration_s=3.5", "--set", "controller.kp=50",
+             "--set", "controller.kv=5", "--param", "controller.kp=50:2000:log", "--param", "controller.kv=5:200:log",
+             "--param", "controller.eta=1:50:log", "--param", "controller.gamma_coulomb_pos=50:2000:log",
+             "--objective", "max_steady_state_error_m", "--generations", "6", "--population", "4"]
+TUNE_REQUIRE = {"min_rise_time_s": (">=", 0.15), "max_rise_time_s": ("<=", 0.25), "max_overshoot_pct": ("<=", 5.0)}
+# the lab's rig: festo-slt16's plant with a slower valve, larger dead volumes and more friction than the recipe says
+TUNE_TRUTH = {"friction_model": '"asymmetric"', "valve_flow_scale": 0.6, "dead_volume_a_cm3": 6.0, "dead_volume_b_cm3": 6.0, "viscous_n_s_m": 24.0,
+              "coulomb_pos_n": 5.5, "coulomb_neg_n": 4.5}
+
+
+def tune_on_overlay() -> None:
+    """identify -> tune on the overlay -> run on the rig, against tune on the recipe -> run on
+    the rig: does the step specification hold on the rig with each set of gains? Every step is
+    a `pneumactl` command, as a user would type it."""
+    import json
+    import subprocess
+    import sys
+
+    def cli(*args) -> dict:
+        out = subprocess.run([sys.executable, "-m", "pneumactl", *map(str, args), "--json"], capture_output=True, text=True)
+        if out.returncode != 0:
+            raise SystemExit(f"pneumactl {' '.join(map(str, args))}: exit {out.returncode}: {out.stderr.strip()}")
+        return json.loads(out.stdout)
+
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        truth = d / "truth.toml"  # the rig itself: the sim driver's plant
+        truth.write_text("[simulated_plant]\n" + "".join(f"{k} = {v}\n" for k, v in TUNE_TRUTH.items()))
+        logs = []
+        for scenario in ("step-60mm", "sine-1hz"):
+            logs.append(d / f"{scenario}.mcap")
+            cli("run", "mrac", "--scenario", scenario, "--duration", "5", "--overlay", truth, "-o", logs[-1])
+        cli("identify", *logs, "--fit", "friction,valve,volume", "--write", d / "identified.toml")
+        requires = [a for m, (op, v) in TUNE_REQUIRE.items() for a in ("--require", f"{m}{op}{v:g}")]
+        print("gains tuned on    metric               tune predicted  on the rig   requirement  verdict on the rig")
+        for label, overlay in (("the recipe", []), ("the overlay", ["--overlay", d / "identified.toml"])):
+            tuned = d / f"tuned-{label.split()[-1]}.toml"
+            predicted = cli("tune", "mrac", "--rig", "festo-slt16", *TUNE_ARGS, *requires, *overlay, "--write", tuned)
+            predicted = predicted["best"]["metrics"]
+            run = cli("sim", "mrac", "--scenario", tuned, "--overlay", truth, "-o", d / f"{tuned.stem}.mcap")
+            steps = run["report"]["steps"]
+            got = {"min_rise_time_s": min(s["rise_time_s"] for s in steps),
+                   "max_rise_time_s": max(s["rise_time_s"] for s in steps),
+                   "max_overshoot_pct": max(s["overshoot_pct"] for s in steps)}
+            for m, (op, v) in TUNE_REQUIRE.items():
+                ok = got[m] >= v if op == ">=" else got[m] <= v
+                print(f"{label:17s} {m:20s} {predicted[m]:10.4g}    {got[m]:10.4g}   {op} {v:<8g}  {'meets' if ok else 'MISSES'}")
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--coverage", type=int, metavar="SEEDS", default=0,
+                        help="Instead: the interval coverage over the test rigs and this many noise seeds.")
+    parser.add_argument("--tune", action="store_true",
+                        help="Instead: gains tuned on an identified overlay vs on the recipe, run on the rig.")
     args = parser.parse_args(argv)
+    if args.tune:
+        tune_on_overlay()
+        return
+    if args.coverage:
+        coverage(args.coverage)
+        return
     from ..identify.fit import identify
     from ..identify.replay import load_recording, simulate
     from ..rig.recipe import load_rig

@@ -19,10 +19,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import UsageError
+from .replay import MEASURES
 
 # group -> ([simulated_plant] key as written, typical magnitude for scaling, lower, upper)
 GROUPS: dict[str, tuple[tuple[str, float, float, float], ...]] = {
     "friction": (("viscous_n_s_m", 10.0, 0.0, 1e4), ("coulomb_pos_n", 3.0, 0.0, 1e4), ("coulomb_neg_n", 3.0, 0.0, 1e4)),
+    # Eq. (1)'s excess over the Coulomb level and its velocity: only slow motion both ways shows them
+    "stribeck": (("stribeck_n", 1.0, 0.0, 1e4), ("stribeck_velocity_mm_s", 5.0, 0.1, 1e3)),
     "valve": (("valve_flow_scale", 1.0, 0.05, 20.0),),
     "spool": (("spool_time_constant_ms", 2.0, 0.0, 1000.0),),
     "volume": (("dead_volume_a_cm3", 2.0, 0.0, 1e6), ("dead_volume_b_cm3", 2.0, 0.0, 1e6)),
@@ -31,12 +34,19 @@ GROUPS: dict[str, tuple[tuple[str, float, float, float], ...]] = {
              ("leak_across_piston_l_s_bar", 1e-3, 0.0, 100.0)),
     "mass": (("payload_mass_kg", 0.5, 0.0, 1e5),),
 }
-MOTION_GROUPS = ("friction", "mass")  # what only a moving rod shows
+MOTION_GROUPS = ("friction", "stribeck", "mass")  # what only a moving rod shows
 MIN_TRAVEL_M = 1e-3
 # the hopper's seals have one Coulomb level (plant.hopper): coulomb_neg follows coulomb_pos
 HOPPER_FRICTION = (("viscous_n_s_m", 2.0, 0.0, 1e4), ("coulomb_pos_n", 0.5, 0.0, 1e4))
 TIES = {"hopper": {"coulomb_neg_n": "coulomb_pos_n"}}
-MEASURES = {"x_m": "x", "y_m": "y", "p_a_pa": "p_a", "p_b_pa": "p_b"}  # compared field -> the sensor's `measures`
+DIFF_STEP = 1e-2  # finite-difference step, relative to each scaled value: wide enough to step over stick-slip
+# the first passes' segments [s], the plant's values alone: short segments keep the cost nearly
+# quadratic far from the optimum, and each pass starts the next one near its minimum
+CONTINUATION_SEGMENTS_S = (0.1, 0.25)
+# tolerances of the last pass, its inner LSMR solve included: with scipy's defaults the trust
+# region stopped at 2-5 x the noise floor's cost (festo-slt20-3way, bimba-hopper-proportional)
+TIGHT = {"ftol": 1e-9, "xtol": 1e-9, "gtol": 1e-9}
+TIGHT_LSMR = {"atol": 1e-12, "btol": 1e-12}
 SEGMENT_S = 0.5  # multiple-shooting segment [s]: short against a slide's drift, long against each restart's error
 WELL_DETERMINED = 0.5  # a 95 % half-width above half the value: the logs did not determine it
 CORRELATED = 0.9  # |correlation| above which a pair is reported as badly separated
@@ -49,6 +59,9 @@ def start_values(rig) -> dict[str, float]:
     tau = sp.spool_time_constant_s if sp.spool_time_constant_s is not None else max(taus, default=0.0)
     return {
         "viscous_n_s_m": fr.viscous_n_s_m, "coulomb_pos_n": fr.coulomb_pos_n, "coulomb_neg_n": fr.coulomb_neg_n,
+        # (a plant without a Stribeck excess starts at none, its velocity at a seal's typical 5 mm/s)
+        "stribeck_n": fr.stribeck_n, "stribeck_velocity_mm_s": (fr.stribeck_velocity_m_s * 1e3 if fr.stribeck_n > 0
+                                                                and math.isfinite(fr.stribeck_velocity_m_s) else 5.0),
         "valve_flow_scale": sp.valve_flow_scale, "spool_time_constant_ms": tau * 1e3,
         "dead_volume_a_cm3": c.dead_volume_a_m3 * 1e6, "dead_volume_b_cm3": c.dead_volume_b_m3 * 1e6,
         "polytropic_index": sp.polytropic_index or rig.air.polytropic_index,
@@ -59,16 +72,20 @@ def start_values(rig) -> dict[str, float]:
 
 
 def fixed_overrides(rig, groups) -> list[str]:
-    """What a fitted friction needs beside its values: the plant's friction model (and its
-    Stribeck terms, held), when the recipe's plant friction is [friction] itself."""
-    if "friction" not in groups:
+    """What a fitted friction needs beside its values: the plant's friction model (with
+    `stribeck`: Eq. (1)'s excess on Eq. (2)'s levels) and what is held of it, when the
+    recipe's plant friction is [friction] itself."""
+    if "friction" not in groups and "stribeck" not in groups:
         return []
     fr = rig.plant_friction
     if fr.model not in ("asymmetric", "stribeck-asymmetric"):
         raise UsageError(f"identify fits the asymmetric Coulomb levels of Eq. (2); rig {rig.name}'s plant friction "
                          f"is {fr.model!r}")
-    out = [f'simulated_plant.friction_model="{fr.model}"']
-    if fr.model == "stribeck-asymmetric":
+    model = "stribeck-asymmetric" if "stribeck" in groups else fr.model
+    out = [f'simulated_plant.friction_model="{model}"']
+    if "friction" not in groups:  # the levels held
+        out += [f"simulated_plant.{k}={start_values(rig)[k]!r}" for k in ("viscous_n_s_m", "coulomb_pos_n", "coulomb_neg_n")]
+    if model == "stribeck-asymmetric" and "stribeck" not in groups:  # the excess held
         out += [f"simulated_plant.stribeck_n={fr.stribeck_n!r}",
                 f"simulated_plant.stribeck_velocity_mm_s={fr.stribeck_velocity_m_s * 1e3!r}"]
     return out
@@ -78,23 +95,29 @@ def check_groups(rig, groups) -> list[str]:
     unknown = [g for g in groups if g not in GROUPS]
     if unknown:
         raise UsageError(f"--fit {unknown[0]!r}: no such group (groups: {', '.join(GROUPS)})")
+    if "stribeck" in groups and rig.plant == "hopper":
+        raise UsageError(f"--fit stribeck: rig {rig.name}'s seals have no Stribeck term (the hopper plant: viscous "
+                         "and one Coulomb level)")
     if "spool" in groups and all(vb.is_solenoid for vb in rig.valves):
         raise UsageError(f"--fit spool: rig {rig.name} has no proportional valve (a solenoid has no spool lag)")
     return list(dict.fromkeys(groups))
 
 
-def sandwich_covariance(jac: np.ndarray, r: np.ndarray, blocks: list[int], bandwidth: int) -> np.ndarray:
+def sandwich_covariance(jac: np.ndarray, r: np.ndarray, blocks: list, bandwidth: int) -> np.ndarray:
     """Newey-West (HAC) covariance of a least-squares estimate, (J^T J)^-1 Omega (J^T J)^-1, with
-    Omega the Bartlett-weighted sum of the autocovariances of the score g_t = J_t r_t up to
-    ``bandwidth`` lags, within each block of consecutive residuals (a log's channel). A model
-    error is not white noise: each correlated residual is not new evidence, and s^2 (J^T J)^-1
-    would make the intervals far too narrow."""
+    Omega the Bartlett-weighted sum of the autocovariances of the score up to ``bandwidth`` lags,
+    within each block of residuals: a log, given as n samples or (n samples, c channels), its
+    channels one after another. The score of a sample, g_t = sum over its channels of J_t r_t,
+    takes the channels together: one wrong restart state moves position and both pressures at
+    once. A model error is not white noise: each correlated residual is not new evidence, and
+    s^2 (J^T J)^-1 would make the intervals far too narrow."""
     p = jac.shape[1]
     omega = np.zeros((p, p))
     start = 0
-    for n in blocks:
-        g = jac[start:start + n] * r[start:start + n, None]
-        start += n
+    for block in blocks:
+        n, c = (block, 1) if np.isscalar(block) else block
+        g = (jac[start:start + n * c] * r[start:start + n * c, None]).reshape(c, n, p).sum(axis=0)
+        start += n * c
         m = 1 << int(np.ceil(np.log2(2 * n)))
         f = np.fft.rfft(g, m, axis=0)
         lags = min(bandwidth, n - 1)
@@ -157,15 +180,86 @@ class Identified:
 
 
 
+def _restart_scale(rig, rec, field: str) -> float:
+    """A restart state's typical error, for scaling its fitted offset: the sensor's noise, or for
+    a velocity the noise of the +-8-sample slope through it."""
+    from .replay import SLOPE_HALF_WINDOW
+
+    derivative = field.startswith("d/dt ")
+    sigma = _noise_si(rig, MEASURES[field[5:] if derivative else field])
+    if not derivative:
+        return sigma
+    m = 2 * SLOPE_HALF_WINDOW + 1
+    return sigma / (math.sqrt(m * (m * m - 1) / 12.0) / rec.control_rate_hz)
+
+
+@dataclass
+class _Layout:
+    """Where each log's residuals and restart offsets sit in the fit's vectors."""
+
+    rows: list[tuple[int, int, int]]  # per log: first row, samples, channels
+    restarts: list[np.ndarray]  # per log: restart samples
+    columns: list[tuple[int, int]]  # per log: first offset column, states per restart
+    scales: list[np.ndarray]  # per log: each restart state's scale (SI per unit of theta)
+
+    def offsets(self, theta_states: np.ndarray, k: int) -> np.ndarray:
+        first, q = self.columns[k]
+        return theta_states[first:first + len(self.restarts[k]) * q].reshape(-1, q) * self.scales[k]
+
+    def segment_rows(self, k: int, j: int) -> np.ndarray:
+        first, n, c = self.rows[k]
+        starts = self.restarts[k]
+        a, b = starts[j], (starts[j + 1] if j + 1 < len(starts) else n)
+        return (first + np.arange(c)[:, None] * n + np.arange(a, b)[None, :]).ravel()
+
+    def sparsity(self, p: int, n_rows: int):
+        """The Jacobian's structure: the plant's values move every row, a restart offset only
+        its segment's rows (scipy then differences all segments' offsets in one simulation)."""
+        from scipy.sparse import lil_matrix
+
+        n_states = sum(len(s) * q for s, (_, q) in zip(self.restarts, self.columns))
+        sp = lil_matrix((n_rows, p + n_states), dtype=np.int8)
+        sp[:, :p] = 1
+        for k, (first, q) in enumerate(self.columns):
+            for j in range(len(self.restarts[k])):
+                rows = self.segment_rows(k, j)
+                for i in range(q):
+                    sp[rows, p + first + j * q + i] = 1
+        return sp.tocsr()
+
+    def profile_out(self, jac, p: int) -> np.ndarray:
+        """The plant columns of the Jacobian with the restart offsets partialled out, segment by
+        segment (Frisch-Waugh-Lovell): the sandwich on them is the plant values' covariance with
+        the offsets estimated too."""
+        jp = np.asarray(jac[:, :p].todense() if hasattr(jac, "todense") else jac[:, :p], dtype=float)
+        js_all = jac[:, p:]
+        for k, (first, q) in enumerate(self.columns):
+            for j in range(len(self.restarts[k])):
+                rows = self.segment_rows(k, j)
+                cols = first + j * q + np.arange(q)
+                js = js_all[rows][:, cols]
+                js = np.asarray(js.todense() if hasattr(js, "todense") else js, dtype=float)
+                coef = np.linalg.lstsq(js, jp[rows], rcond=None)[0]
+                jp[rows] -= js @ coef
+        return jp
+
+
 def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: float = SEGMENT_S,
-             progress=None, max_evaluations: int = 200) -> Identified:
+             progress=None, max_evaluations: int = 200, fit_restarts: bool = True) -> Identified:
     """Fit the groups' parameters of rig ``rig_name`` (a name or path, with ``base_overrides``,
-    e.g. an earlier overlay) to the recordings (`replay.load_recording`)."""
+    e.g. an earlier overlay) to the recordings (`replay.load_recording`).
+
+    Passes: the plant's values alone on the CONTINUATION_SEGMENTS_S segments, shortest first
+    (short segments keep the cost nearly quadratic far from the optimum, where longer ones have
+    local minima), then on
+    ``segment_s`` segments with each segment's restart state fitted too (``fit_restarts``): a
+    restart from the measured state carries that sample's sensor noise through its segment, an
+    error in the inputs that biases the plant's values by more than their intervals."""
     from scipy.optimize import least_squares
 
     from ..errors import PneumactlError
     from ..rig.recipe import load_rig
-    from .replay import compare, simulate
+    from .replay import compare, restart_fields, restart_samples, simulate
 
     rig0 = load_rig(rig_name, list(base_overrides))
     groups = check_groups(rig0, groups)
@@ -177,6 +271,7 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
                                                  else GROUPS[g])]
     ties = {a: b for a, b in TIES.get(rig0.plant, {}).items() if b in [e[0] for e in spec]}
     names = [e[0] for e in spec]
+    p = len(names)
     start_all = start_values(rig0)
     start = np.array([start_all[n] for n in names])
     scale = np.array([max(abs(start_all[n]), e[1]) for n, e in zip(names, spec)])
@@ -191,37 +286,67 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
         return load_rig(rig_name, [*base_overrides, *fixed,
                                    *(f"simulated_plant.{n}={float(v)!r}" for n, v in values.items())])
 
-    def residuals(theta):
+    def layout_for(seg):
+        rows, restarts, columns, scales = [], [], [], []
+        first_row = first_col = 0
+        for rec in recordings:
+            fields = restart_fields(rec, rig0)
+            rows.append((first_row, len(rec.t_s), channels))
+            restarts.append(restart_samples(rec, seg))
+            columns.append((first_col, len(fields)))
+            scales.append(np.array([_restart_scale(rig0, rec, f) for f in fields]))
+            first_row += len(rec.t_s) * channels
+            first_col += len(restarts[-1]) * len(fields)
+        return _Layout(rows, restarts, columns, scales), first_row, first_col
+
+    def residuals_at(theta, seg, layout):
         count["n"] += 1
         if progress is not None:
             progress(count["n"], max_evaluations)
         try:
-            rig = rig_at(theta)
+            rig = rig_at(theta[:p])
         except PneumactlError:  # a trial value the recipe refuses: far from the data
-            return np.full(n_res, 1e6)
+            return np.full(n_rows, 1e6)
         parts = []
-        for rec in recordings:
-            sim = simulate(rec, rig, segment_s)
-            for f, y in sim.items():
+        for k, rec in enumerate(recordings):
+            offsets = layout.offsets(theta[p:], k) if layout is not None else None
+            for f, y in simulate(rec, rig, seg, restart_offsets=offsets).items():
                 r = (y - rec.measured[f]) * weights[f]
                 parts.append(np.where(np.isfinite(r), r, 1e6))
-        blocks[:] = [len(b) for b in parts]
         return np.concatenate(parts)
 
-    theta0 = np.clip(start / scale, lower, upper)
-    n_res, blocks = 0, []
-    r0 = residuals(theta0)
-    n_res = len(r0)
     before = [compare(rec, simulate(rec, rig0, None)) for rec in recordings]
-    result = least_squares(residuals, theta0, bounds=(lower, upper), x_scale=1.0, diff_step=1e-2,
-                           max_nfev=max_evaluations, method="trf")
-    theta, r, jac = result.x, result.fun, result.jac
-    dof = max(len(r) - len(theta), 1)
+    channels = len(before[0])
+    theta0 = np.clip(start / scale, lower, upper)
+    n_rows = channels * sum(len(rec.t_s) for rec in recordings)
+    r0 = residuals_at(theta0, segment_s, None)
+    theta_p = theta0
+    for seg in CONTINUATION_SEGMENTS_S:
+        theta_p = least_squares(lambda th, seg=seg: residuals_at(th, seg, None), theta_p, bounds=(lower, upper), x_scale=1.0,
+                                diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf").x
+    layout = None
+    if fit_restarts and segment_s:
+        layout, _, n_states = layout_for(segment_s)
+        theta_full0 = np.concatenate([theta_p, np.zeros(n_states)])
+        lo = np.concatenate([lower, np.full(n_states, -np.inf)])
+        hi = np.concatenate([upper, np.full(n_states, np.inf)])
+        result = least_squares(lambda th: residuals_at(th, segment_s, layout), theta_full0, bounds=(lo, hi),
+                               x_scale=1.0, diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf",
+                               jac_sparsity=layout.sparsity(p, n_rows), tr_options=TIGHT_LSMR, **TIGHT)
+        jac_p = layout.profile_out(result.jac, p)
+        dof = max(len(result.fun) - len(result.x), 1)
+    else:
+        result = least_squares(lambda th: residuals_at(th, segment_s, None), theta_p, bounds=(lower, upper),
+                               x_scale=1.0, diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf", **TIGHT)
+        jac_p = np.asarray(result.jac)
+        dof = max(len(result.fun) - p, 1)
+    theta, r = result.x[:p], result.fun
+    blocks = [(len(rec.t_s), channels) for rec in recordings]
     bandwidth = int(round(segment_s * recordings[0].control_rate_hz)) if segment_s else 1000
     try:  # residuals are correlated within a segment (the restart breaks them): the bandwidth is one segment
-        cov = sandwich_covariance(jac, r, blocks, bandwidth) * len(r) / dof
+        cov = sandwich_covariance(jac_p, r, blocks, bandwidth) * len(r) / dof
     except np.linalg.LinAlgError:
-        cov = np.full((len(theta), len(theta)), np.nan)
+        cov = np.full((p, p), np.nan)
     sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sigma, sigma)

@@ -33,6 +33,7 @@ STATE_FROM_MEASUREMENT = {
     "hopper": {"x_m": "X", "y_m": "Y", "p_a_pa": "P_A", "p_b_pa": "P_B", "d/dt x_m": "XDOT", "d/dt y_m": "YDOT"},
 }
 STATE_MODULE = {"wall": "cylinder", "oscillator": "cylinder"}  # plants that are the cylinder's state with more around it
+MEASURES = {"x_m": "x", "y_m": "y", "p_a_pa": "p_a", "p_b_pa": "p_b"}  # compared field -> the sensor's `measures`
 NOISE_DOMINATED = 3.0  # a channel whose spread is within 3 x its noise: fit % not defined
 SLOPE_HALF_WINDOW = 8  # samples each side of a restart for its velocity (+-8 ms at 1 kHz)
 
@@ -170,19 +171,54 @@ def report_side_by_side(rig_report: dict, model_report: dict) -> list[dict]:
             if k in b and not any(s in k for s in SIDE_BY_SIDE_SKIP)]
 
 
-def simulate(rec: Recording, rig, segment_s: float | None = None, options: dict | None = None) -> dict[str, np.ndarray]:
-    """The plant's compared quantities at each measured time, the recorded commands in."""
-    from ..plant import base
-    from ..plant.valve_set import ValveSet
+def sensor_span(rig, field: str) -> tuple[float, float]:
+    """The SI span the sensor of a compared field can report: its transducer's output span within
+    its ADC's range (a 0-10 bar gauge reads atmospheric in a vacuum, `rig.scaling`)."""
+    for s in rig.sensors.values():
+        if s.measures == MEASURES.get(field):
+            lo_v = max(min(s.volts_low_v, s.volts_high_v), s.adc_low_v)
+            hi_v = min(max(s.volts_low_v, s.volts_high_v), s.adc_high_v - s.lsb_v)
+            a, b = s.to_si(lo_v), s.to_si(hi_v)
+            return min(a, b), max(a, b)
+    return -np.inf, np.inf
 
+
+def restart_samples(rec: Recording, segment_s: float | None) -> np.ndarray:
+    """The samples at which a replay on ``segment_s`` segments restarts the plant (the first
+    sample, then the first sample at least ``segment_s`` after the last restart)."""
+    t = rec.read_s
+    if not segment_s:
+        return np.zeros(1, dtype=int)
+    out, t_start = [0], t[0]
+    for k in range(1, len(t)):
+        if t[k] - t_start >= segment_s - 1e-9:
+            out.append(k)
+            t_start = t[k]
+    return np.array(out)
+
+
+def restart_fields(rec: Recording, rig) -> list[str]:
+    """The measured quantities (or ``d/dt`` of them) a restart sets the plant's state from, in order."""
     mapping = STATE_FROM_MEASUREMENT.get(rig.plant)
     if mapping is None:
         raise UsageError(f"replay and identify know the cylinder, wall, oscillator and hopper plants, not {rig.plant}")
+    return [f for f in mapping if f.split(" ")[-1] in rec.measured]
+
+
+def simulate(rec: Recording, rig, segment_s: float | None = None, options: dict | None = None,
+             restart_offsets: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """The plant's compared quantities at each measured time, the recorded commands in.
+    ``restart_offsets`` (restarts x `restart_fields`, SI) are added to the measured state at each
+    restart: `identify` fits them, since a measured state carries its sensor's noise."""
+    from ..plant import base
+    from ..plant.valve_set import ValveSet
+
+    fields_set = restart_fields(rec, rig)
     opts = dict(_plant_options(rec) if options is None else options)
     substeps = max(1, int(round(rec.substep_rate_hz / rec.control_rate_hz)))
     plant = base.build_plant(rig, substeps, opts)
     module = base.plant_module(STATE_MODULE.get(rig.plant, rig.plant))
-    index = {f: getattr(module, name) for f, name in mapping.items() if f.split(" ")[-1] in rec.measured}
+    index = [getattr(module, STATE_FROM_MEASUREMENT[rig.plant][f]) for f in fields_set]
     valves = ValveSet(rig, plant.chambers)
     valves.prepare(plant.chamber_in)
     valves.reset(closed=True)
@@ -191,13 +227,13 @@ def simulate(rec: Recording, rig, segment_s: float | None = None, options: dict 
     t, n = rec.read_s, len(rec.t_s)
     latency = rec.latency_s
     out = np.empty((n, len(fields)))
-    restart = segment_s if segment_s else np.inf
-    t_start = -np.inf
+    starts = restart_samples(rec, segment_s)
+    segment = 0
     for k in range(n):
-        if t[k] - t_start >= restart - 1e-9 or k == 0:
-            for f, i in index.items():  # multiple shooting: the plant restarts at the measured state
-                plant.s[i] = _measured_state(rec, f, k)
-            t_start = t[k]
+        if segment < len(starts) and k == starts[segment]:
+            for q, (f, i) in enumerate(zip(fields_set, index)):  # multiple shooting: restart at the measured state
+                plant.s[i] = _measured_state(rec, f, k) + (restart_offsets[segment, q] if restart_offsets is not None else 0.0)
+            segment += 1
         out[k] = plant.truth(t[k])[cols]
         if k + 1 < n:
             dt = t[k + 1] - t[k]
@@ -209,7 +245,7 @@ def simulate(rec: Recording, rig, segment_s: float | None = None, options: dict 
             else:
                 valves.actuate(rec.commands[k], dt, plant.chamber_in)
                 plant.advance(t[k], dt)
-    return {f: out[:, i] for i, f in enumerate(fields)}
+    return {f: np.clip(out[:, i], *sensor_span(rig, f)) for i, f in enumerate(fields)}  # what the sensor can show
 
 
 def channel_fit(measured: np.ndarray, simulated: np.ndarray, dt_s: float) -> dict:

@@ -53,13 +53,14 @@ def _playback(scenario: str, over: list[str], duration_s: float | None, rig_over
     with tempfile.TemporaryDirectory() as d:
         log = Path(d) / "teach.mcap"
         teach = load_scenario(RECORDED_BY[scenario], teach_over)
-        run_simulation(teach, None, log, keep=False)  # (ablations never reach here: these claims only report)
+        teach_rig = load_rig(teach.rig, rig_overrides) if rig_overrides else None  # (an --overlay's rig; ablations
+        run_simulation(teach, teach_rig, log, keep=False)                         # never reach here: these only report)
         sc = load_scenario(scenario, [*over, f"controller.recording={json.dumps(str(log))}"])
         return simulate(build(sc, load_rig(sc.rig, rig_overrides or [])))
 
 
-def _why(claim: Claim, duration_s: float | None) -> dict[str, float]:
-    """The claim measured with each plant difference undone (our law)."""
+def _why(claim: Claim, duration_s: float | None, overlay: list[str] = ()) -> dict[str, float]:
+    """The claim measured with each plant difference undone (our law), over ``overlay``."""
     from ..errors import PneumactlError
 
     from ..rig.differences import ablations
@@ -67,21 +68,23 @@ def _why(claim: Claim, duration_s: float | None) -> dict[str, float]:
     from ..sim.scenario import load_scenario
 
     out = {}
-    for name, over in ablations(load_rig(load_scenario(claim.scenario).rig)).items():
+    for name, over in ablations(load_rig(load_scenario(claim.scenario).rig, list(overlay))).items():
         try:
-            out[name] = float(claim.measure(_simulate(claim.scenario, "pneumactl", duration_s, over)))
+            out[name] = float(claim.measure(_simulate(claim.scenario, "pneumactl", duration_s, [*overlay, *over])))
         except (PneumactlError, ValueError, IndexError):
             continue  # a rig without that difference
     return out
 
 
 def check(claims: list[Claim], duration_s: float | None = None,
-          progress: Callable[[int, int], None] | None = None) -> list[dict]:
-    """One row per claim and law; each scenario and law simulated once."""
+          progress: Callable[[int, int], None] | None = None, overlay: list[str] = ()) -> list[dict]:
+    """One row per claim and law; each scenario and law simulated once. ``overlay``: rig
+    overrides of the claims' plant (an identified rig, `paper check --overlay`)."""
     runs: dict[tuple[str, str], object] = {}
+    overlay = list(overlay)
     jobs = sorted({(c.scenario, law) for c in claims for law in c.laws if c.scenario})
     for k, (scenario, law) in enumerate(jobs):
-        runs[scenario, law] = _simulate(scenario, law, duration_s)
+        runs[scenario, law] = _simulate(scenario, law, duration_s, overlay)
         if progress is not None:
             progress(k + 1, len(jobs))
     rows = []
@@ -99,7 +102,7 @@ def check(claims: list[Claim], duration_s: float | None = None,
             row["laws"][law] = {"value": value, "verdict": c.verdict(value), **({"why": why} if why else {})}
         ours = row["laws"].get("pneumactl")
         if ours and ours["verdict"] == "misses" and c.scenario:
-            undone = _why(c, duration_s)
+            undone = _why(c, duration_s, overlay)
             fixes = [name for name, v in undone.items() if c.verdict(v) == "meets"]
             ours["without"] = undone
             ours["why"] = ("meets with " + (" or ".join(f"{n} ({undone[n]:.4g})" for n in fixes)) + " alone"

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 
-def plot_claims(claims, folder: Path, duration_s: float | None = None) -> list[Path]:
+def plot_claims(claims, folder: Path, duration_s: float | None = None, overlay: list[str] = ()) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -19,7 +19,7 @@ def plot_claims(claims, folder: Path, duration_s: float | None = None) -> list[P
     out = []
     for scenario in sorted({c.scenario for c in claims if c.scenario}):
         laws = sorted({law for c in claims if c.scenario == scenario for law in c.laws})
-        runs = {law: _simulate(scenario, law, duration_s) for law in laws}
+        runs = {law: _simulate(scenario, law, duration_s, list(overlay)) for law in laws}
         first = next(iter(runs.values()))
         reference = first.channels.get("/controller/reference", ())
         position = "x_d_m" in reference
