@@ -1,27 +1,65 @@
 """The one place that imports numba: compiled kernels are cached in a folder keyed to a
-hash of this package's sources.
+hash of the package's kernel sources.
 
 numba invalidates a cached function when its own file changes, not when a function it
-calls (in another file) does; keying the folder to all sources makes any change to any
-kernel recompile everything once, so a stale kernel can never run.  Set
-NUMBA_CACHE_DIR to choose the folder yourself.
+calls (in another file) does, nor a module constant it froze in. So the folder is keyed to
+every file that holds a kernel and every package module those import at their top level
+(where a kernel's globals come from): any change there recompiles everything once, so a
+stale kernel can never run, and a change elsewhere (the CLI, a report) recompiles nothing.
+Set NUMBA_CACHE_DIR to choose the folder yourself.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
 from pathlib import Path
+
+# a module-level relative import (an indented one runs inside a Python function: no kernel sees it)
+_TOP_LEVEL_IMPORT = re.compile(rb"^from (\.+)([\w.]*) import ([^\n(]*(?:\([^)]*\))?)", re.M)
+
+
+def _imported(root: Path, path: Path, source: bytes) -> list[Path]:
+    out = []
+    for dots, module, names in _TOP_LEVEL_IMPORT.findall(source):
+        base = path.parent
+        for _ in range(len(dots) - 1):
+            base = base.parent
+        target = base.joinpath(*module.decode().split(".")) if module else base
+        candidates = [target.with_suffix(".py"), target / "__init__.py"]
+        # `from ..physics import kernels`: each name may be a module of that package
+        candidates += [target / f"{n}.py" for n in re.split(r"[,\s()]+", names.decode()) if n and n != "as"]
+        out += [c for c in candidates if c.is_file() and root in c.parents]
+    return out
+
+
+def kernel_sources(root: Path) -> list[Path]:
+    """The files a compiled kernel can depend on: each file with a kernel, and the package
+    modules they import at module level, transitively."""
+    pending = [p for p in root.rglob("*.py") if b"njit" in p.read_bytes()]
+    seen: set[Path] = set()
+    while pending:
+        path = pending.pop()
+        if path in seen:
+            continue
+        seen.add(path)
+        pending += _imported(root, path, path.read_bytes())
+    return sorted(seen)
+
+
+def cache_key(root: Path) -> str:
+    digest = hashlib.sha1()
+    for path in kernel_sources(root):
+        digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()[:16]
 
 
 def _cache_dir() -> None:
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
-    digest = hashlib.sha1()
-    for path in sorted(Path(__file__).resolve().parent.rglob("*.py")):
-        digest.update(path.read_bytes())
     home = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    os.environ["NUMBA_CACHE_DIR"] = str(home / "pneumactl" / "numba" / digest.hexdigest()[:16])
+    os.environ["NUMBA_CACHE_DIR"] = str(home / "pneumactl" / "numba" / cache_key(Path(__file__).resolve().parent))
 
 
 _cache_dir()
