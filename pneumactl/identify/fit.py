@@ -47,6 +47,10 @@ CONTINUATION_SEGMENTS_S = (0.1, 0.25)
 # region stopped at 2-5 x the noise floor's cost (festo-slt20-3way, bimba-hopper-proportional)
 TIGHT = {"ftol": 1e-9, "xtol": 1e-9, "gtol": 1e-9}
 TIGHT_LSMR = {"atol": 1e-12, "btol": 1e-12}
+# the finite differences are simulated on this many worker processes (scipy's `workers`), for
+# logs this long or longer: below it a worker's start costs more than it saves
+PARALLEL_WORKERS = 2
+PARALLEL_MIN_SAMPLES = 8000
 SEGMENT_S = 0.5  # multiple-shooting segment [s]: short against a slide's drift, long against each restart's error
 WELL_DETERMINED = 0.5  # a 95 % half-width above half the value: the logs did not determine it
 CORRELATED = 0.9  # |correlation| above which a pair is reported as badly separated
@@ -244,8 +248,87 @@ class _Layout:
         return jp
 
 
+@dataclass
+class _Problem:
+    """What one residual evaluation needs. It lives in this module, in the fitting process and
+    in each worker process (`_use`), so scipy's workers pickle only a small `_Residuals`."""
+
+    rig_name: str
+    base: list[str]  # the rig's overrides before the fitted values (an earlier overlay)
+    fixed: list[str]  # held or tied overrides the fit needs (the friction model)
+    names: list[str]
+    scale: np.ndarray
+    ties: dict[str, str]
+    recordings: list
+    weights: dict[str, float]
+    n_rows: int
+
+    def rig_at(self, theta_p):
+        from ..rig.recipe import load_rig
+
+        values = dict(zip(self.names, theta_p * self.scale))
+        values.update({a: values[b] for a, b in self.ties.items()})
+        return load_rig(self.rig_name, [*self.base, *self.fixed,
+                                        *(f"simulated_plant.{n}={float(v)!r}" for n, v in values.items())])
+
+    def residuals(self, theta, segment_s, layout) -> np.ndarray:
+        from ..errors import PneumactlError
+        from .replay import simulate
+
+        p = len(self.names)
+        try:
+            rig = self.rig_at(theta[:p])
+        except PneumactlError:  # a trial value the recipe refuses: far from the data
+            return np.full(self.n_rows, 1e6)
+        parts = []
+        for k, rec in enumerate(self.recordings):
+            offsets = layout.offsets(theta[p:], k) if layout is not None else None
+            for f, y in simulate(rec, rig, segment_s, restart_offsets=offsets).items():
+                r = (y - rec.measured[f]) * self.weights[f]
+                parts.append(np.where(np.isfinite(r), r, 1e6))
+        return np.concatenate(parts)
+
+
+_PROBLEM: _Problem | None = None
+_COUNTED = None  # the fitting process's evaluation counter (None in a worker)
+
+
+def _use(problem: _Problem, counter=None) -> None:
+    global _PROBLEM, _COUNTED
+    _PROBLEM, _COUNTED = problem, counter
+
+
+@dataclass
+class _Residuals:
+    """scipy's ``fun`` for one pass: the residuals of `_PROBLEM` on these segments."""
+
+    segment_s: float | None
+    layout: object = None
+
+    def __call__(self, theta) -> np.ndarray:
+        if _COUNTED is not None:
+            _COUNTED()
+        return _PROBLEM.residuals(theta, self.segment_s, self.layout)
+
+
+def _pool(problem: _Problem, workers: int, n_samples: int):
+    """Worker processes for the finite-difference simulations (scipy's ``workers``), or None
+    (one worker, or logs too short to pay for a worker's start)."""
+    import os
+
+    workers = min(workers, os.cpu_count() or 1)
+    if workers < 2 or n_samples < PARALLEL_MIN_SAMPLES:
+        return None
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("forkserver"),
+                               initializer=_use, initargs=(problem,))
+
+
 def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: float = SEGMENT_S,
-             progress=None, max_evaluations: int = 200, fit_restarts: bool = True) -> Identified:
+             progress=None, max_evaluations: int = 200, fit_restarts: bool = True,
+             workers: int | None = None) -> Identified:
     """Fit the groups' parameters of rig ``rig_name`` (a name or path, with ``base_overrides``,
     e.g. an earlier overlay) to the recordings (`replay.load_recording`).
 
@@ -257,7 +340,6 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     error in the inputs that biases the plant's values by more than their intervals."""
     from scipy.optimize import least_squares
 
-    from ..errors import PneumactlError
     from ..rig.recipe import load_rig
     from .replay import compare, restart_fields, restart_samples, simulate
 
@@ -278,13 +360,17 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     lower, upper = np.array([e[2] for e in spec]) / scale, np.array([e[3] for e in spec]) / scale
     fixed = fixed_overrides(rig0, groups)
     weights = {f: 1.0 / _noise_si(rig0, measures) for f, measures in MEASURES.items()}
+    before = [compare(rec, simulate(rec, rig0, None)) for rec in recordings]
+    channels = len(before[0])
+    n_samples = sum(len(rec.t_s) for rec in recordings)
+    problem = _Problem(rig_name, list(base_overrides), fixed, names, scale, ties, list(recordings), weights,
+                       channels * n_samples)
     count = {"n": 0}
 
-    def rig_at(theta):
-        values = dict(zip(names, theta * scale))
-        values.update({a: values[b] for a, b in ties.items()})
-        return load_rig(rig_name, [*base_overrides, *fixed,
-                                   *(f"simulated_plant.{n}={float(v)!r}" for n, v in values.items())])
+    def counted() -> None:
+        count["n"] += 1
+        if progress is not None:
+            progress(count["n"], max_evaluations)
 
     def layout_for(seg):
         rows, restarts, columns, scales = [], [], [], []
@@ -297,49 +383,46 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
             scales.append(np.array([_restart_scale(rig0, rec, f) for f in fields]))
             first_row += len(rec.t_s) * channels
             first_col += len(restarts[-1]) * len(fields)
-        return _Layout(rows, restarts, columns, scales), first_row, first_col
+        return _Layout(rows, restarts, columns, scales), first_col
 
-    def residuals_at(theta, seg, layout):
-        count["n"] += 1
-        if progress is not None:
-            progress(count["n"], max_evaluations)
-        try:
-            rig = rig_at(theta[:p])
-        except PneumactlError:  # a trial value the recipe refuses: far from the data
-            return np.full(n_rows, 1e6)
-        parts = []
-        for k, rec in enumerate(recordings):
-            offsets = layout.offsets(theta[p:], k) if layout is not None else None
-            for f, y in simulate(rec, rig, seg, restart_offsets=offsets).items():
-                r = (y - rec.measured[f]) * weights[f]
-                parts.append(np.where(np.isfinite(r), r, 1e6))
-        return np.concatenate(parts)
-
-    before = [compare(rec, simulate(rec, rig0, None)) for rec in recordings]
-    channels = len(before[0])
+    _use(problem, counted)
     theta0 = np.clip(start / scale, lower, upper)
-    n_rows = channels * sum(len(rec.t_s) for rec in recordings)
-    r0 = residuals_at(theta0, segment_s, None)
-    theta_p = theta0
-    for seg in CONTINUATION_SEGMENTS_S:
-        theta_p = least_squares(lambda th, seg=seg: residuals_at(th, seg, None), theta_p, bounds=(lower, upper), x_scale=1.0,
-                                diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf").x
-    layout = None
-    if fit_restarts and segment_s:
-        layout, _, n_states = layout_for(segment_s)
-        theta_full0 = np.concatenate([theta_p, np.zeros(n_states)])
-        lo = np.concatenate([lower, np.full(n_states, -np.inf)])
-        hi = np.concatenate([upper, np.full(n_states, np.inf)])
-        result = least_squares(lambda th: residuals_at(th, segment_s, layout), theta_full0, bounds=(lo, hi),
-                               x_scale=1.0, diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf",
-                               jac_sparsity=layout.sparsity(p, n_rows), tr_options=TIGHT_LSMR, **TIGHT)
-        jac_p = layout.profile_out(result.jac, p)
-        dof = max(len(result.fun) - len(result.x), 1)
-    else:
-        result = least_squares(lambda th: residuals_at(th, segment_s, None), theta_p, bounds=(lower, upper),
-                               x_scale=1.0, diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf", **TIGHT)
-        jac_p = np.asarray(result.jac)
-        dof = max(len(result.fun) - p, 1)
+    r0 = _Residuals(segment_s)(theta0)
+    pool = _pool(problem, PARALLEL_WORKERS if workers is None else workers, n_samples)
+    parallel = {}
+    if pool is not None:
+        def counted_map(fun, points):  # the workers' simulations, counted here (a worker has no counter)
+            points = list(points)
+            for _ in points:
+                counted()
+            return pool.map(fun, points)
+
+        parallel = {"workers": counted_map}
+    try:
+        theta_p = theta0
+        for seg in CONTINUATION_SEGMENTS_S:
+            theta_p = least_squares(_Residuals(seg), theta_p, bounds=(lower, upper), x_scale=1.0, diff_step=DIFF_STEP,
+                                    max_nfev=max_evaluations, method="trf", **parallel).x
+        if fit_restarts and segment_s:
+            layout, n_states = layout_for(segment_s)
+            theta_full0 = np.concatenate([theta_p, np.zeros(n_states)])
+            lo = np.concatenate([lower, np.full(n_states, -np.inf)])
+            hi = np.concatenate([upper, np.full(n_states, np.inf)])
+            result = least_squares(_Residuals(segment_s, layout), theta_full0, bounds=(lo, hi), x_scale=1.0,
+                                   diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf",
+                                   jac_sparsity=layout.sparsity(p, problem.n_rows), tr_options=TIGHT_LSMR,
+                                   **TIGHT, **parallel)
+            jac_p = layout.profile_out(result.jac, p)
+            dof = max(len(result.fun) - len(result.x), 1)
+        else:
+            result = least_squares(_Residuals(segment_s), theta_p, bounds=(lower, upper), x_scale=1.0,
+                                   diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf", **TIGHT, **parallel)
+            jac_p = np.asarray(result.jac)
+            dof = max(len(result.fun) - p, 1)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+        _use(None)
     theta, r = result.x[:p], result.fun
     blocks = [(len(rec.t_s), channels) for rec in recordings]
     bandwidth = int(round(segment_s * recordings[0].control_rate_hz)) if segment_s else 1000
@@ -352,7 +435,7 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
         corr = cov / np.outer(sigma, sigma)
     value = theta * scale
     half = 1.96 * sigma * scale
-    rig_fit = rig_at(theta)
+    rig_fit = problem.rig_at(theta)
     after = [compare(rec, simulate(rec, rig_fit, None)) for rec in recordings]
     tied = [f"simulated_plant.{a}={float(value[names.index(b)])!r}" for a, b in ties.items()]
     out = Identified(names, start, value, half, corr, before, after, float(r0 @ r0) / 2, float(r @ r) / 2,
