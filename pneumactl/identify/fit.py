@@ -41,8 +41,8 @@ HOPPER_FRICTION = (("viscous_n_s_m", 2.0, 0.0, 1e4), ("coulomb_pos_n", 0.5, 0.0,
 TIES = {"hopper": {"coulomb_neg_n": "coulomb_pos_n"}}
 DIFF_STEP = 1e-2  # finite-difference step, relative to each scaled value: wide enough to step over stick-slip
 # the first passes' segments [s], the plant's values alone: short segments keep the cost nearly
-# quadratic far from the optimum, and each pass starts the next one near its minimum
-CONTINUATION_SEGMENTS_S = (0.1, 0.25)
+# quadratic far from the optimum (on 0.5 s segments from the recipe the fit stalled in a local minimum)
+CONTINUATION_SEGMENTS_S = (0.1,)
 # tolerances of the last pass, its inner LSMR solve included: with scipy's defaults the trust
 # region stopped at 2-5 x the noise floor's cost (festo-slt20-3way, bimba-hopper-proportional)
 TIGHT = {"ftol": 1e-9, "xtol": 1e-9, "gtol": 1e-9}
@@ -51,8 +51,12 @@ TIGHT_LSMR = {"atol": 1e-12, "btol": 1e-12}
 # logs this long or longer: below it a worker's start costs more than it saves
 PARALLEL_WORKERS = 2
 PARALLEL_MIN_SAMPLES = 8000
-SEGMENT_S = 0.5  # multiple-shooting segment [s]: short against a slide's drift, long against each restart's error
+# multiple-shooting segment [s]: short against a slide's drift and a stick-slip's chaos (each restart's
+# state is fitted, so its noise costs nothing); on 0.5 s segments a festo-slt16 step log stayed at
+# 180 x the noise floor's cost, and the truth fell inside its interval for 51 % of values, not 73 %
+SEGMENT_S = 0.1
 WELL_DETERMINED = 0.5  # a 95 % half-width above half the value: the logs did not determine it
+NOISE_FLOOR_FACTOR = 2.0  # a fitted cost above twice the noise's: the model does not reproduce the logs
 CORRELATED = 0.9  # |correlation| above which a pair is reported as badly separated
 
 
@@ -157,6 +161,7 @@ class Identified:
     evaluations: int
     warnings: list[str] = field(default_factory=list)
     fixed: list[str] = field(default_factory=list)
+    noise_floor_cost: float = float("nan")  # what a right model's residuals would cost
 
     def determined(self, i: int) -> bool:
         return bool(np.isfinite(self.half_width_95[i])
@@ -169,7 +174,8 @@ class Identified:
                            for i, (n, s, v, h) in enumerate(zip(self.names, self.start, self.value, self.half_width_95))],
             "correlated_pairs": self.correlated_pairs(),
             "fit_before": self.fit_before, "fit_after": self.fit_after,
-            "cost_before": self.cost_before, "cost_after": self.cost_after, "evaluations": self.evaluations,
+            "cost_before": self.cost_before, "cost_after": self.cost_after, "noise_floor_cost": self.noise_floor_cost,
+            "evaluations": self.evaluations,
             "warnings": self.warnings,
         }
 
@@ -449,6 +455,12 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     for pair in out.correlated_pairs():
         a, b = pair["pair"]
         out.warnings.append(f"{a} and {b} are badly separated (correlation {pair['correlation']:+.2f})")
+    floor = 0.5 * dof  # the cost of white residuals of unit variance: what a right model leaves (the weights)
+    if out.cost_after > NOISE_FLOOR_FACTOR * floor:
+        out.warnings.append(f"the fitted model leaves {out.cost_after / floor:.3g} x the cost of the sensors' noise "
+                            f"({out.cost_after:.4g} against {floor:.4g}): it does not reproduce these logs to the "
+                            "noise, and the intervals, which assume it does, are too narrow")
+    out.noise_floor_cost = floor
     return out
 
 
