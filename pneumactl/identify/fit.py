@@ -322,7 +322,7 @@ def _pool(problem: _Problem, workers: int, n_samples: int):
     (one worker, or logs too short to pay for a worker's start)."""
     import os
 
-    workers = min(workers, os.cpu_count() or 1)
+    workers = min(workers, len(os.sched_getaffinity(0)))  # (the cores this process may use, as study/ counts them)
     if workers < 2 or n_samples < PARALLEL_MIN_SAMPLES:
         return None
     import multiprocessing
@@ -333,15 +333,14 @@ def _pool(problem: _Problem, workers: int, n_samples: int):
 
 
 def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: float = SEGMENT_S,
-             progress=None, max_evaluations: int = 200, fit_restarts: bool = True,
-             workers: int | None = None) -> Identified:
+             progress=None, max_evaluations: int = 200, workers: int | None = None) -> Identified:
     """Fit the groups' parameters of rig ``rig_name`` (a name or path, with ``base_overrides``,
     e.g. an earlier overlay) to the recordings (`replay.load_recording`).
 
     Passes: the plant's values alone on the CONTINUATION_SEGMENTS_S segments, shortest first
     (short segments keep the cost nearly quadratic far from the optimum, where longer ones have
     local minima), then on
-    ``segment_s`` segments with each segment's restart state fitted too (``fit_restarts``): a
+    ``segment_s`` segments with each segment's restart state fitted too: a
     restart from the measured state carries that sample's sensor noise through its segment, an
     error in the inputs that biases the plant's values by more than their intervals."""
     from scipy.optimize import least_squares
@@ -409,27 +408,21 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
         for seg in CONTINUATION_SEGMENTS_S:
             theta_p = least_squares(_Residuals(seg), theta_p, bounds=(lower, upper), x_scale=1.0, diff_step=DIFF_STEP,
                                     max_nfev=max_evaluations, method="trf", **parallel).x
-        if fit_restarts and segment_s:
-            layout, n_states = layout_for(segment_s)
-            theta_full0 = np.concatenate([theta_p, np.zeros(n_states)])
-            lo = np.concatenate([lower, np.full(n_states, -np.inf)])
-            hi = np.concatenate([upper, np.full(n_states, np.inf)])
-            result = least_squares(_Residuals(segment_s, layout), theta_full0, bounds=(lo, hi), x_scale=1.0,
-                                   diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf",
-                                   jac_sparsity=layout.sparsity(p, problem.n_rows), tr_options=TIGHT_LSMR,
-                                   **TIGHT, **parallel)
-            jac_p = layout.profile_out(result.jac, p)
-            dof = max(len(result.fun) - len(result.x), 1)
-        else:
-            result = least_squares(_Residuals(segment_s), theta_p, bounds=(lower, upper), x_scale=1.0,
-                                   diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf", **TIGHT, **parallel)
-            jac_p = np.asarray(result.jac)
-            dof = max(len(result.fun) - p, 1)
+        layout, n_states = layout_for(segment_s)
+        theta_full0 = np.concatenate([theta_p, np.zeros(n_states)])
+        lo = np.concatenate([lower, np.full(n_states, -np.inf)])
+        hi = np.concatenate([upper, np.full(n_states, np.inf)])
+        result = least_squares(_Residuals(segment_s, layout), theta_full0, bounds=(lo, hi), x_scale=1.0,
+                               diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf",
+                               jac_sparsity=layout.sparsity(p, problem.n_rows), tr_options=TIGHT_LSMR,
+                               **TIGHT, **parallel)
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
         _use(None)
     theta, r = result.x[:p], result.fun
+    jac_p = layout.profile_out(result.jac, p)
+    dof = max(len(r) - len(result.x), 1)
     blocks = [(len(rec.t_s), channels) for rec in recordings]
     bandwidth = int(round(segment_s * recordings[0].control_rate_hz)) if segment_s else 1000
     try:  # residuals are correlated within a segment (the restart breaks them): the bandwidth is one segment
@@ -444,8 +437,9 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     rig_fit = problem.rig_at(theta)
     after = [compare(rec, simulate(rec, rig_fit, None)) for rec in recordings]
     tied = [f"simulated_plant.{a}={float(value[names.index(b)])!r}" for a, b in ties.items()]
+    floor = 0.5 * dof  # the cost of white residuals of unit variance: what a right model leaves (the weights)
     out = Identified(names, start, value, half, corr, before, after, float(r0 @ r0) / 2, float(r @ r) / 2,
-                     count["n"], fixed=[*fixed, *tied])
+                     count["n"], fixed=[*fixed, *tied], noise_floor_cost=floor)
     for i, n in enumerate(names):
         if not out.determined(i):
             out.warnings.append(f"simulated_plant.{n}: not determined by these logs (95 % interval "
@@ -455,12 +449,10 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     for pair in out.correlated_pairs():
         a, b = pair["pair"]
         out.warnings.append(f"{a} and {b} are badly separated (correlation {pair['correlation']:+.2f})")
-    floor = 0.5 * dof  # the cost of white residuals of unit variance: what a right model leaves (the weights)
     if out.cost_after > NOISE_FLOOR_FACTOR * floor:
         out.warnings.append(f"the fitted model leaves {out.cost_after / floor:.3g} x the cost of the sensors' noise "
                             f"({out.cost_after:.4g} against {floor:.4g}): it does not reproduce these logs to the "
                             "noise, and the intervals, which assume it does, are too narrow")
-    out.noise_floor_cost = floor
     return out
 
 
