@@ -5,7 +5,7 @@
     python -m pneumactl.bench.identify --tune         # tune on an identified overlay vs on the recipe
 
 Prints medians:
-* `identify` of friction + valve + volume (6 parameters) from one 20 s log of festo-slt16 whose
+* `identify` of friction + valve + volume (7 parameters: the null offset with the flow) from one 20 s log of festo-slt16 whose
   plant differs from the recipe (target: within 60 s on 2 cores), and what it recovered;
 * `replay --mode open` of a 10-minute log (target: within 10 s), as a multiple of real time.
 The logs are simulated first (not timed).
@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 TRUTH = {"viscous_n_s_m": 17.0, "coulomb_pos_n": 4.8, "coulomb_neg_n": 2.1, "valve_flow_scale": 0.85,
-         "dead_volume_a_cm3": 3.6, "dead_volume_b_cm3": 1.2}
+         "valve_null_offset_mv": 30.0, "dead_volume_a_cm3": 3.6, "dead_volume_b_cm3": 1.2}
 
 
 def _truth_rig():
@@ -46,11 +46,12 @@ COVERAGE_CASES = {  # rig: (logs as (scenario, seconds), groups, the plant's tru
     "festo-slt16": ((("step-60mm", 5.0), ("sine-1hz", 5.0)), ("friction", "valve", "volume"), TRUTH, STRIBECK),
     "festo-slt20-3way": ((("impedance-sine-1.5hz", 4.0), ("pressure-10hz", 4.0)), ("friction", "valve", "volume", "spool"),
                          {"viscous_n_s_m": 26.0, "coulomb_pos_n": 3.5, "coulomb_neg_n": 6.5, "valve_flow_scale": 1.15,
-                          "dead_volume_a_cm3": 5.0, "dead_volume_b_cm3": 1.5, "spool_time_constant_ms": 4.5}, []),
+                          "valve_null_offset_mv": -25.0, "dead_volume_a_cm3": 5.0, "dead_volume_b_cm3": 1.5, "spool_time_constant_ms": 4.5}, []),
     "bimba-hopper-proportional": ((("hop-case-2", 4.0),), ("friction", "volume", "leak", "valve"),
                                   {"viscous_n_s_m": 3.6, "coulomb_pos_n": 0.9, "dead_volume_a_cm3": 11.0,
                                    "dead_volume_b_cm3": 5.0, "leak_a_l_s_bar": 0.003, "leak_b_l_s_bar": 0.0015,
-                                   "leak_across_piston_l_s_bar": 0.0008, "valve_flow_scale": 0.9},
+                                   "leak_across_piston_l_s_bar": 0.0008, "valve_flow_scale": 0.9,
+                                   "valve_null_offset_mv": 20.0},
                                   ["simulated_plant.coulomb_neg_n=0.9"]),
 }
 

@@ -33,7 +33,7 @@ def _rig_and_recordings(logs: list[Path], rig: Optional[str], overlay: Optional[
 def identify(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap ...", help="Run logs of the rig (fit jointly).")],
              rig: Annotated[Optional[str], typer.Option(help="Rig name or recipe path (default: the log's rig).")] = None,
              fit: Annotated[str, typer.Option("--fit", metavar="GROUP,...", help="Parameter groups: friction, valve, "
-                                              "stribeck, spool, volume, air, leak, mass.")] = "friction,valve,volume",
+                                              "stribeck, spool, volume, air, leak, mass, sensor.")] = "friction,valve,volume",
              overlay: Annotated[Optional[Path], typer.Option("--overlay", metavar="OVERLAY.toml", help=OVERLAY_HELP)] = None,
              write: Annotated[Optional[Path], typer.Option("--write", metavar="OVERLAY.toml", help="Write the identified "
                                                            "values as a recipe overlay.")] = None,

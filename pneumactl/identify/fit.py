@@ -26,14 +26,22 @@ GROUPS: dict[str, tuple[tuple[str, float, float, float], ...]] = {
     "friction": (("viscous_n_s_m", 10.0, 0.0, 1e4), ("coulomb_pos_n", 3.0, 0.0, 1e4), ("coulomb_neg_n", 3.0, 0.0, 1e4)),
     # Eq. (1)'s excess over the Coulomb level and its velocity: only slow motion both ways shows them
     "stribeck": (("stribeck_n", 1.0, 0.0, 1e4), ("stribeck_velocity_mm_s", 5.0, 0.1, 1e3)),
-    "valve": (("valve_flow_scale", 1.0, 0.05, 20.0),),
+    # (the null offset is a proportional valve's; a rig of solenoids fits the flow alone)
+    "valve": (("valve_flow_scale", 1.0, 0.05, 20.0), ("valve_null_offset_mv", 20.0, -2000.0, 2000.0)),
     "spool": (("spool_time_constant_ms", 2.0, 0.0, 1000.0),),
     "volume": (("dead_volume_a_cm3", 2.0, 0.0, 1e6), ("dead_volume_b_cm3", 2.0, 0.0, 1e6)),
     "air": (("polytropic_index", 1.2, 1.0, 1.4),),
     "leak": (("leak_a_l_s_bar", 1e-3, 0.0, 100.0), ("leak_b_l_s_bar", 1e-3, 0.0, 100.0),
              ("leak_across_piston_l_s_bar", 1e-3, 0.0, 100.0)),
     "mass": (("payload_mass_kg", 0.5, 0.0, 1e5),),
+    # each sensor's calibration offset (only the sensors the logs compare); a position offset is
+    # the dead volumes' twin unless the rod reaches a stop, so the pressures' are the usual ones
+    "sensor": (("sensor_offset_x_mm", 0.1, -100.0, 100.0), ("sensor_offset_y_mm", 0.1, -100.0, 100.0),
+               ("sensor_offset_p_a_kpa", 1.0, -100.0, 100.0), ("sensor_offset_p_b_kpa", 1.0, -100.0, 100.0)),
 }
+POSITION_OFFSETS = ("sensor_offset_x_mm", "sensor_offset_y_mm")
+SIGNED = ("valve_null_offset_mv", "sensor_offset_x_mm", "sensor_offset_y_mm", "sensor_offset_p_a_kpa",
+          "sensor_offset_p_b_kpa")  # values about zero: "determined" against their typical size, not their value
 MOTION_GROUPS = ("friction", "stribeck", "mass")  # what only a moving rod shows
 MIN_TRAVEL_M = 1e-3
 # the hopper's seals have one Coulomb level (plant.hopper): coulomb_neg follows coulomb_pos
@@ -76,7 +84,30 @@ def start_values(rig) -> dict[str, float]:
         "leak_a_l_s_bar": sp.leak_a_m3_s_pa * 1e8, "leak_b_l_s_bar": sp.leak_b_m3_s_pa * 1e8,
         "leak_across_piston_l_s_bar": sp.leak_across_piston_m3_s_pa * 1e8,
         "payload_mass_kg": rig.plant_mass_kg - rig.load.moving_mass_kg,
+        "valve_null_offset_mv": sp.valve_null_offset_v * 1e3,
+        "sensor_offset_x_mm": sp.sensor_offset("x") * 1e3, "sensor_offset_y_mm": sp.sensor_offset("y") * 1e3,
+        "sensor_offset_p_a_kpa": sp.sensor_offset("p_a") * 1e-3, "sensor_offset_p_b_kpa": sp.sensor_offset("p_b") * 1e-3,
     }
+
+
+def parameter_spec(rig, groups, recordings) -> list[tuple[str, float, float, float]]:
+    """The fitted parameters of the groups on this rig and these logs: the hopper's one Coulomb
+    level, a null offset only with a proportional valve, a sensor offset only for a channel the
+    logs measure and the rig has a sensor for."""
+    compared = {MEASURES[f] for rec in recordings for f in rec.measured if f in MEASURES and np.ptp(rec.measured[f]) > 0}
+    sensed = {s.measures for s in rig.sensors.values()}
+    out = []
+    for g in groups:
+        for entry in (HOPPER_FRICTION if g == "friction" and rig.plant == "hopper" else GROUPS[g]):
+            name = entry[0]
+            if name == "valve_null_offset_mv" and all(vb.is_solenoid for vb in rig.valves):
+                continue
+            if name.startswith("sensor_offset_"):
+                measures = name[len("sensor_offset_"):].rsplit("_", 1)[0]
+                if measures not in compared or measures not in sensed:
+                    continue
+            out.append(entry)
+    return out
 
 
 def fixed_overrides(rig, groups) -> list[str]:
@@ -164,8 +195,10 @@ class Identified:
     noise_floor_cost: float = float("nan")  # what a right model's residuals would cost
 
     def determined(self, i: int) -> bool:
-        return bool(np.isfinite(self.half_width_95[i])
-                    and self.half_width_95[i] <= WELL_DETERMINED * max(abs(self.value[i]), 1e-12))
+        size = abs(self.value[i])
+        if self.names[i] in SIGNED:  # an offset about zero: against its typical size
+            size = max(size, next(e[1] for g in GROUPS.values() for e in g if e[0] == self.names[i]))
+        return bool(np.isfinite(self.half_width_95[i]) and self.half_width_95[i] <= WELL_DETERMINED * max(size, 1e-12))
 
     def to_json(self) -> dict:
         return {
@@ -354,8 +387,15 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     if moving and all(np.ptp(rec.measured.get("x_m", np.zeros(1))) < MIN_TRAVEL_M for rec in recordings):
         raise UsageError(f"--fit {moving[0]}: the logs hold no motion (the rod moved less than "
                          f"{MIN_TRAVEL_M * 1e3:g} mm); it cannot be identified from them")
-    spec = [entry for g in groups for entry in (HOPPER_FRICTION if g == "friction" and rig0.plant == "hopper"
-                                                 else GROUPS[g])]
+    spec = parameter_spec(rig0, groups, recordings)
+    notes = []
+    if "volume" in groups:  # x + dx in a chamber's volume is a dead volume's change: the two are one
+        for n in [e[0] for e in spec if e[0] in POSITION_OFFSETS]:
+            notes.append(f"simulated_plant.{n} left out: with the dead volumes fitted it is not separable from them "
+                         "(a position offset moves volume from one chamber to the other); fit it without volume")
+        spec = [e for e in spec if e[0] not in POSITION_OFFSETS]
+    if not spec:
+        raise UsageError(f"--fit {','.join(groups)}: nothing of these groups is on rig {rig0.name} or in these logs")
     ties = {a: b for a, b in TIES.get(rig0.plant, {}).items() if b in [e[0] for e in spec]}
     names = [e[0] for e in spec]
     p = len(names)
@@ -439,7 +479,7 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     tied = [f"simulated_plant.{a}={float(value[names.index(b)])!r}" for a, b in ties.items()]
     floor = 0.5 * dof  # the cost of white residuals of unit variance: what a right model leaves (the weights)
     out = Identified(names, start, value, half, corr, before, after, float(r0 @ r0) / 2, float(r @ r) / 2,
-                     count["n"], fixed=[*fixed, *tied], noise_floor_cost=floor)
+                     count["n"], warnings=notes, fixed=[*fixed, *tied], noise_floor_cost=floor)
     for i, n in enumerate(names):
         if not out.determined(i):
             out.warnings.append(f"simulated_plant.{n}: not determined by these logs (95 % interval "

@@ -224,6 +224,11 @@ def simulate(rec: Recording, rig, segment_s: float | None = None, options: dict 
     valves.reset(closed=True)
     fields = [f for f in COMPARED if f in rec.measured and plant.truth_index(f) >= 0]
     cols = [plant.truth_index(f) for f in fields]
+    # a sensor's own offset ([simulated_plant] sensor_offset_*): it reads truth + offset, so a
+    # restart's true state is the measured one less it, and the simulated reading has it on top
+    sensor = {f: rig.simulated_plant.sensor_offset(MEASURES[f]) for f in COMPARED}
+    sensor.update({f"d/dt {f}": 0.0 for f in COMPARED})
+    read_offset = np.array([sensor[f] for f in fields])
     t, n = rec.read_s, len(rec.t_s)
     latency = rec.latency_s
     out = np.empty((n, len(fields)))
@@ -232,9 +237,10 @@ def simulate(rec: Recording, rig, segment_s: float | None = None, options: dict 
     for k in range(n):
         if segment < len(starts) and k == starts[segment]:
             for q, (f, i) in enumerate(zip(fields_set, index)):  # multiple shooting: restart at the measured state
-                plant.s[i] = _measured_state(rec, f, k) + (restart_offsets[segment, q] if restart_offsets is not None else 0.0)
+                plant.s[i] = (_measured_state(rec, f, k) - sensor[f]
+                              + (restart_offsets[segment, q] if restart_offsets is not None else 0.0))
             segment += 1
-        out[k] = plant.truth(t[k])[cols]
+        out[k] = plant.truth(t[k])[cols] + read_offset
         if k + 1 < n:
             dt = t[k + 1] - t[k]
             if latency is not None and k > 0 and 0.0 < latency[k] < dt:  # live: the old command acts while the law computes

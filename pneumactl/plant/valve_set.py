@@ -110,7 +110,9 @@ def plant_area_table(rig, binding) -> tuple[np.ndarray, np.ndarray]:
 
     valve = binding.valve
     u = np.linspace(valve.min_voltage_v, valve.max_voltage_v, LUT_POINTS)
-    area = np.asarray(valve.area(u), dtype=float)
+    # a null error: the plant's spool sits where the law's would at u - offset
+    shift = rig.simulated_plant.valve_null_offset_v
+    area = np.asarray(valve.area(u - shift), dtype=float)
     table_path = rig.simulated_plant.valve_characteristic
     if table_path:
         from ..rig.flow_table import load_flow_table
@@ -123,8 +125,8 @@ def plant_area_table(rig, binding) -> tuple[np.ndarray, np.ndarray]:
                   / psi(test["nominal_p_up"], test["nominal_p_down"], valve.discharge_coefficient,
                         test["nominal_temperature"]))  # Eq. (35), ch. II, for the area
         null = valve.null_voltage_v
-        d = np.abs(u - null)
-        area = np.sign(u - null) * np.interp(null + d, v_meas, a_meas, left=0.0, right=a_meas[-1])
+        d = np.abs(u - shift - null)
+        area = np.sign(u - shift - null) * np.interp(null + d, v_meas, a_meas, left=0.0, right=a_meas[-1])
     return u, np.ascontiguousarray(area * rig.simulated_plant.valve_flow_scale)
 
 

@@ -25,6 +25,13 @@ def _friction_text(fr) -> str:
     return text
 
 
+def _zero(rig, base: str) -> str:
+    """The override setting [simulated_plant] ``base`` to zero, in the unit it was written with
+    (an override in another unit would be the same key given twice)."""
+    key = next((e.written for e in rig.entries if e.key == f"simulated_plant.{base}"), None)
+    return f"simulated_plant.{key}=0" if key else f"simulated_plant.{base}=0"
+
+
 def plant_differences(rig) -> list[dict]:
     """Each way the plant is not the laws' model: {"what", "plant", "law", "undo"} with ``undo``
     the rig overrides that make that one aspect the law's again."""
@@ -87,6 +94,16 @@ def plant_differences(rig) -> list[dict]:
     if sp.valve_flow_scale != 1.0:
         out.append({"what": "valve flow", "plant": f"every valve's flow x {sp.valve_flow_scale:g}",
                     "law": "the valve recipes' flow", "undo": ["simulated_plant.valve_flow_scale=1.0"]})
+    if sp.valve_null_offset_v and any(not vb.is_solenoid for vb in rig.valves):
+        out.append({"what": "valve null", "plant": f"each spool centred at the null {sp.valve_null_offset_v * 1e3:+g} mV",
+                    "law": "a spool centred at the valve recipe's null voltage",
+                    "undo": [_zero(rig, "valve_null_offset")]})
+    if any(v for _, v in sp.sensor_offsets):
+        units = {"x": (1e3, "mm"), "y": (1e3, "mm"), "p_a": (1e-3, "kPa"), "p_b": (1e-3, "kPa")}
+        out.append({"what": "sensor offsets",
+                    "plant": ", ".join(f"{m} reads {v * units[m][0]:+g} {units[m][1]}" for m, v in sp.sensor_offsets if v),
+                    "law": "sensors as their recipes calibrate them",
+                    "undo": [_zero(rig, f"sensor_offset_{m}") for m, v in sp.sensor_offsets if v]})
     if rig.plant_mass_kg != rig.load.total_mass_kg:
         out.append({"what": "mass", "plant": f"moving mass {rig.plant_mass_kg:g} kg",
                     "law": f"moving mass {rig.load.total_mass_kg:g} kg",
@@ -104,7 +121,8 @@ def ablations(rig) -> dict[str, list[str]]:
     """Name -> overrides undoing one difference of the plant from the laws' model."""
     names = {"friction": "the law's friction", "axis_z friction": "the law's Z friction", "air": "the law's air",
              "valve": "catalogue valve", "spool": "ideal spool", "leakage": "no leakage", "ground": "the law's ground",
-             "volume": "the law's dead volumes", "valve flow": "the law's valve flow", "mass": "the law's mass"}
+             "volume": "the law's dead volumes", "valve flow": "the law's valve flow", "mass": "the law's mass",
+             "valve null": "the law's valve null", "sensor offsets": "calibrated sensors"}
     out = {}
     for d in plant_differences(rig):
         if d["undo"]:

@@ -165,6 +165,13 @@ RIG_SCHEMA: dict[str, Section] = {
         within("dead_volume_a", "volume", 0.0, 1.0, "0 ... 1 m3", required=False),  # the plant's plumbing
         within("dead_volume_b", "volume", 0.0, 1.0, "0 ... 1 m3", required=False),
         N("valve_flow_scale", required=False, check=lambda v: 0.05 <= v <= 20.0, check_text="a 0.05 ... 20 x"),
+        # a proportional valve's null error: its spool is centred at the law's null + this (every such valve)
+        within("valve_null_offset", "voltage", -2.0, 2.0, "-2 ... 2 V", required=False),
+        # what each sensor reads beyond its recipe's calibration (the sensor of x, y, P_a, P_b)
+        within("sensor_offset_x", "length", -0.1, 0.1, "-100 ... 100 mm", required=False),
+        within("sensor_offset_y", "length", -0.1, 0.1, "-100 ... 100 mm", required=False),
+        within("sensor_offset_p_a", "pressure", -1e5, 1e5, "-1 ... 1 bar", required=False),
+        within("sensor_offset_p_b", "pressure", -1e5, 1e5, "-1 ... 1 bar", required=False),
         within("payload_mass", "mass", 0.0, 1e5, "0 ... 100 t", required=False),  # what the plant really carries
         non_negative("axis_z_viscous", "damping", required=False),  # a 2-DOF rig's Z slide
         non_negative("axis_z_coulomb", "force", required=False),
@@ -406,6 +413,12 @@ class SimulatedPlant:
     dead_volume_b_m3: float | None = None
     valve_flow_scale: float = 1.0  # every valve's flow (area or sonic conductance) times this: C_f / C_f,law
     payload_mass_kg: float | None = None  # the plant's payload (None: [load]'s, which the laws assume)
+    valve_null_offset_v: float = 0.0  # every proportional valve's spool is centred at null + this
+    # (sensor `measures`, what that sensor reads beyond the truth: its calibration's offset, SI)
+    sensor_offsets: tuple[tuple[str, float], ...] = ()
+
+    def sensor_offset(self, measures: str) -> float:
+        return dict(self.sensor_offsets).get(measures, 0.0)
 
     @property
     def leaks(self) -> bool:
@@ -675,7 +688,11 @@ def _simulated_plant(path, entries, air, r) -> SimulatedPlant:
                           sp.get("ground_damping"), sp.get("axis_z_viscous"), sp.get("axis_z_coulomb"),
                           sp.get("axis_z_stribeck", 0.0), sp.get("axis_z_stribeck_velocity", 1.0),
                           sp.get("dead_volume_a"), sp.get("dead_volume_b"), sp.get("valve_flow_scale", 1.0),
-                          sp.get("payload_mass"))
+                          sp.get("payload_mass"), sp.get("valve_null_offset", 0.0),
+                          tuple((m, sp[f"sensor_offset_{m}"]) for m in SENSOR_OFFSETS if f"sensor_offset_{m}" in sp))
+
+
+SENSOR_OFFSETS = ("x", "y", "p_a", "p_b")  # the sensors ([sensors] `measures`) a [simulated_plant] may offset
 
 
 def _check_own_channels(path, sensors: dict, valves: list) -> None:

@@ -48,7 +48,7 @@ def within(name, dimension, low_si, high_si, text, required=True) -> Field:
     """A quantity inside the range the models are built for (SI bounds; ``text`` says them in
     the units a person reads, e.g. "1 mm ... 1 m"): a value beyond it is a typo or a wrong
     unit, and would only overflow or divide by zero deeper down."""
-    sign = "a positive" if low_si > 0.0 else "a non-negative"
+    sign = "a positive" if low_si > 0.0 else "a non-negative" if low_si == 0.0 else "a"
     return Field(name, "quantity", dimension, None, required, lambda v: low_si <= v <= high_si, sign,
                  range_text=text)
 
