@@ -86,7 +86,7 @@ def coverage(seeds: int) -> None:
                 result = identify(rig_name, recs, list(groups), base_overrides=base)
                 for n, v, h in zip(result.names, result.value, result.half_width_95):
                     errors.setdefault(n, []).append(v / truth[n] - 1.0)
-                    halves.setdefault(n, []).append(h / truth[n])
+                    halves.setdefault(n, []).append(h / abs(truth[n]))
                     inside += abs(v - truth[n]) <= h
                     total += 1
             print(f"{rig_name} ({seeds} seeds): error of the estimate, its spread over seeds, and the reported 95 % half-width")

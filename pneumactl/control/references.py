@@ -12,7 +12,14 @@ import math
 import numpy as np
 from .._jit import njit
 
-KINDS = {"constant": 0, "square": 1, "sine": 2, "ramp": 3, "table": 4}
+KINDS = {"constant": 0, "square": 1, "sine": 2, "ramp": 3, "table": 4, "excitation": 5}
+# "excitation" (`pneumactl identify`'s data): one 20 s cycle, repeated, inside offset +- amplitude A:
+EXCITE_PERIOD_S = 20.0
+EXCITE_STEPS = (0.5, -0.5, 1.0, -1.0)  # 0-4 s: steps of two sizes both ways, 1 s each (breakaways, rests)
+EXCITE_SWEEP_END_S = 8.0  # 4-8 s: a slow sweep -A -> +A -> -A at A per second (friction at low speed)
+EXCITE_CHIRP_END_S = 16.0  # 8-16 s: a chirp of A / 2, f0 -> the reference's frequency (valve, volumes, spool)
+EXCITE_CHIRP_F0_HZ = 0.25
+EXCITE_PRBS_SLOT_S = 0.125  # 16-20 s: a pseudo-random binary sequence of +-A / 2, 32 slots (7-bit LFSR)
 (KIND, OFFSET, AMPLITUDE, FREQUENCY, RATE, N_REF) = range(6)
 (T0, DT, N_POINTS, TABLE) = range(N_REF, N_REF + 4)  # a table's grid, then r[n], r'[n], r''[n]
 
@@ -76,6 +83,8 @@ def evaluate(p, t, out):
             for k in range(3):
                 a = p[TABLE + k * n + i]
                 out[k] = a + w * (p[TABLE + k * n + i + 1] - a)
+    elif kind == 5:
+        excitation(p[OFFSET], p[AMPLITUDE], p[FREQUENCY], t, out)
     elif kind == 3:
         rate = abs(p[RATE]) * (1.0 if p[AMPLITUDE] >= 0.0 else -1.0)
         t_end = abs(p[AMPLITUDE]) / abs(p[RATE]) if p[RATE] != 0.0 else 0.0
@@ -86,3 +95,38 @@ def evaluate(p, t, out):
         out[0] = p[OFFSET]
         out[1] = 0.0
         out[2] = 0.0
+
+
+@njit(cache=True)
+def prbs_bit(i):
+    """Bit i of the maximal-length sequence of x^7 + x^6 + 1 from the state 1 (period 127)."""
+    state = 1
+    for _ in range(i % 127):
+        state = ((state << 1) | (((state >> 6) ^ (state >> 5)) & 1)) & 0x7F
+    return state & 1
+
+
+@njit(cache=True)
+def excitation(offset, a, f1, t, out):
+    """The identification cycle (EXCITE_*): steps, a slow sweep, a chirp, a PRBS; r, r', r''."""
+    tau = t % EXCITE_PERIOD_S
+    if tau < 4.0:
+        out[0], out[1], out[2] = offset + a * EXCITE_STEPS[int(tau)], 0.0, 0.0
+    elif tau < EXCITE_SWEEP_END_S:
+        s = tau - 4.0  # -A at 4 s, +A at 6 s, -A at 8 s
+        up = s < 2.0
+        out[0] = offset + (a * (s - 1.0) if up else a * (3.0 - s))
+        out[1] = a if up else -a
+        out[2] = 0.0
+    elif tau < EXCITE_CHIRP_END_S:
+        s, span = tau - EXCITE_SWEEP_END_S, EXCITE_CHIRP_END_S - EXCITE_SWEEP_END_S
+        k = (f1 - EXCITE_CHIRP_F0_HZ) / span  # the frequency's rate [Hz/s]: f(s) = f0 + k s
+        phase = 2.0 * math.pi * (EXCITE_CHIRP_F0_HZ * s + 0.5 * k * s * s)
+        w = 2.0 * math.pi * (EXCITE_CHIRP_F0_HZ + k * s)
+        half = 0.5 * a
+        out[0] = offset + half * math.sin(phase)
+        out[1] = half * w * math.cos(phase)
+        out[2] = half * (2.0 * math.pi * k * math.cos(phase) - w * w * math.sin(phase))
+    else:
+        bit = prbs_bit(int((tau - EXCITE_CHIRP_END_S) / EXCITE_PRBS_SLOT_S))
+        out[0], out[1], out[2] = offset + 0.5 * a * (1.0 if bit else -1.0), 0.0, 0.0

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import UsageError
-from .replay import MEASURES
+from .replay import MEASURES, sensor_noise_si, slope_noise_si
 
 # group -> ([simulated_plant] key as written, typical magnitude for scaling, lower, upper)
 GROUPS: dict[str, tuple[tuple[str, float, float, float], ...]] = {
@@ -54,6 +54,7 @@ CONTINUATION_SEGMENTS_S = (0.1,)
 # tolerances of the last pass, its inner LSMR solve included: with scipy's defaults the trust
 # region stopped at 2-5 x the noise floor's cost (festo-slt20-3way, bimba-hopper-proportional)
 TIGHT = {"ftol": 1e-9, "xtol": 1e-9, "gtol": 1e-9}
+OFFSETS_FIRST = True  # fit the restart offsets alone (plant held) before the joint pass
 TIGHT_LSMR = {"atol": 1e-12, "btol": 1e-12}
 # the finite differences are simulated on this many worker processes (scipy's `workers`), for
 # logs this long or longer: below it a worker's start costs more than it saves
@@ -170,14 +171,6 @@ def sandwich_covariance(jac: np.ndarray, r: np.ndarray, blocks: list, bandwidth:
     return bread @ omega @ bread
 
 
-def _noise_si(rig, measures: str) -> float:
-    """A sensor's noise in SI: its rms noise and its ADC's quantisation (LSB / sqrt 12)."""
-    for s in rig.sensors.values():
-        if s.measures == measures:
-            return math.hypot(s.noise_rms_v, s.lsb_v / math.sqrt(12.0)) * abs(s.si_per_volt)
-    return 1.0
-
-
 @dataclass
 class Identified:
     names: list[str]
@@ -193,6 +186,8 @@ class Identified:
     warnings: list[str] = field(default_factory=list)
     fixed: list[str] = field(default_factory=list)
     noise_floor_cost: float = float("nan")  # what a right model's residuals would cost
+    segments: int = 0  # the last pass's multiple-shooting segments ...
+    segments_left_out: int = 0  # ... and those left out, restarting in a creep (`replay.creeping`)
 
     def determined(self, i: int) -> bool:
         size = abs(self.value[i])
@@ -208,7 +203,8 @@ class Identified:
             "correlated_pairs": self.correlated_pairs(),
             "fit_before": self.fit_before, "fit_after": self.fit_after,
             "cost_before": self.cost_before, "cost_after": self.cost_after, "noise_floor_cost": self.noise_floor_cost,
-            "evaluations": self.evaluations,
+            "evaluations": self.evaluations, "segments": self.segments,
+            "segments_left_out_creeping": self.segments_left_out,
             "warnings": self.warnings,
         }
 
@@ -226,14 +222,9 @@ class Identified:
 def _restart_scale(rig, rec, field: str) -> float:
     """A restart state's typical error, for scaling its fitted offset: the sensor's noise, or for
     a velocity the noise of the +-8-sample slope through it."""
-    from .replay import SLOPE_HALF_WINDOW
-
-    derivative = field.startswith("d/dt ")
-    sigma = _noise_si(rig, MEASURES[field[5:] if derivative else field])
-    if not derivative:
-        return sigma
-    m = 2 * SLOPE_HALF_WINDOW + 1
-    return sigma / (math.sqrt(m * (m * m - 1) / 12.0) / rec.control_rate_hz)
+    if field.startswith("d/dt "):
+        return slope_noise_si(rig, rec, MEASURES[field[5:]])
+    return sensor_noise_si(rig, MEASURES[field])
 
 
 @dataclass
@@ -310,7 +301,7 @@ class _Problem:
         return load_rig(self.rig_name, [*self.base, *self.fixed,
                                         *(f"simulated_plant.{n}={float(v)!r}" for n, v in values.items())])
 
-    def residuals(self, theta, segment_s, layout) -> np.ndarray:
+    def residuals(self, theta, segment_s, layout, kept=None) -> np.ndarray:
         from ..errors import PneumactlError
         from .replay import simulate
 
@@ -324,6 +315,8 @@ class _Problem:
             offsets = layout.offsets(theta[p:], k) if layout is not None else None
             for f, y in simulate(rec, rig, segment_s, restart_offsets=offsets).items():
                 r = (y - rec.measured[f]) * self.weights[f]
+                if kept is not None:  # segments that start in a creep are left out (`replay.creeping`)
+                    r = r * kept[k]
                 parts.append(np.where(np.isfinite(r), r, 1e6))
         return np.concatenate(parts)
 
@@ -343,11 +336,15 @@ class _Residuals:
 
     segment_s: float | None
     layout: object = None
+    kept: list | None = None  # per log: 1 for a sample the fit uses, 0 for one left out
+    plant: np.ndarray | None = None  # the plant's values held: theta is the restart offsets alone
 
     def __call__(self, theta) -> np.ndarray:
         if _COUNTED is not None:
             _COUNTED()
-        return _PROBLEM.residuals(theta, self.segment_s, self.layout)
+        if self.plant is not None:
+            theta = np.concatenate([self.plant, theta])
+        return _PROBLEM.residuals(theta, self.segment_s, self.layout, self.kept)
 
 
 def _pool(problem: _Problem, workers: int, n_samples: int):
@@ -379,7 +376,7 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     from scipy.optimize import least_squares
 
     from ..rig.recipe import load_rig
-    from .replay import compare, restart_fields, restart_samples, simulate
+    from .replay import compare, creeping, restart_fields, restart_samples, simulate
 
     rig0 = load_rig(rig_name, list(base_overrides))
     groups = check_groups(rig0, groups)
@@ -404,7 +401,7 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     scale = np.array([max(abs(start_all[n]), e[1]) for n, e in zip(names, spec)])
     lower, upper = np.array([e[2] for e in spec]) / scale, np.array([e[3] for e in spec]) / scale
     fixed = fixed_overrides(rig0, groups)
-    weights = {f: 1.0 / _noise_si(rig0, measures) for f, measures in MEASURES.items()}
+    weights = {f: 1.0 / sensor_noise_si(rig0, measures) for f, measures in MEASURES.items()}
     before = [compare(rec, simulate(rec, rig0, None)) for rec in recordings]
     channels = len(before[0])
     n_samples = sum(len(rec.t_s) for rec in recordings)
@@ -430,6 +427,18 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
             first_col += len(restarts[-1]) * len(fields)
         return _Layout(rows, restarts, columns, scales), first_col
 
+    def kept_for(seg):
+        out = []
+        for rec in recordings:
+            starts = restart_samples(rec, seg)
+            creep = creeping(rec, rig0)
+            keep = np.ones(len(rec.t_s))
+            for a, b in zip(starts, [*starts[1:], len(rec.t_s)]):
+                if creep[a]:
+                    keep[a:b] = 0.0
+            out.append(keep)
+        return out
+
     _use(problem, counted)
     theta0 = np.clip(start / scale, lower, upper)
     r0 = _Residuals(segment_s)(theta0)
@@ -446,13 +455,19 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     try:
         theta_p = theta0
         for seg in CONTINUATION_SEGMENTS_S:
-            theta_p = least_squares(_Residuals(seg), theta_p, bounds=(lower, upper), x_scale=1.0, diff_step=DIFF_STEP,
-                                    max_nfev=max_evaluations, method="trf", **parallel).x
+            theta_p = least_squares(_Residuals(seg, None, kept_for(seg)), theta_p, bounds=(lower, upper), x_scale=1.0,
+                                    diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf", **parallel).x
         layout, n_states = layout_for(segment_s)
-        theta_full0 = np.concatenate([theta_p, np.zeros(n_states)])
+        kept = kept_for(segment_s)
+        offsets0 = np.zeros(n_states)
+        if OFFSETS_FIRST:  # each segment's own few values, nearly linear: cheap, and the joint pass starts near
+            offsets0 = least_squares(_Residuals(segment_s, layout, kept, plant=theta_p), offsets0, x_scale=1.0,
+                                     diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf",
+                                     jac_sparsity=layout.sparsity(0, problem.n_rows), **parallel).x
+        theta_full0 = np.concatenate([theta_p, offsets0])
         lo = np.concatenate([lower, np.full(n_states, -np.inf)])
         hi = np.concatenate([upper, np.full(n_states, np.inf)])
-        result = least_squares(_Residuals(segment_s, layout), theta_full0, bounds=(lo, hi), x_scale=1.0,
+        result = least_squares(_Residuals(segment_s, layout, kept), theta_full0, bounds=(lo, hi), x_scale=1.0,
                                diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf",
                                jac_sparsity=layout.sparsity(p, problem.n_rows), tr_options=TIGHT_LSMR,
                                **TIGHT, **parallel)
@@ -462,11 +477,14 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
         _use(None)
     theta, r = result.x[:p], result.fun
     jac_p = layout.profile_out(result.jac, p)
-    dof = max(len(r) - len(result.x), 1)
+    left_out = int(sum(channels * np.sum(k == 0.0) for k in kept))  # residual rows
+    segments_left_out = sum(int(np.sum(k[s] == 0.0)) for k, s in zip(kept, layout.restarts))
+    unused = sum(int(np.sum(k[s] == 0.0)) * q for k, s, (_, q) in zip(kept, layout.restarts, layout.columns))
+    dof = max(len(r) - left_out - (len(result.x) - unused), 1)  # (a left-out segment's offsets fit nothing)
     blocks = [(len(rec.t_s), channels) for rec in recordings]
     bandwidth = int(round(segment_s * recordings[0].control_rate_hz)) if segment_s else 1000
     try:  # residuals are correlated within a segment (the restart breaks them): the bandwidth is one segment
-        cov = sandwich_covariance(jac_p, r, blocks, bandwidth) * len(r) / dof
+        cov = sandwich_covariance(jac_p, r, blocks, bandwidth) * (len(r) - left_out) / dof
     except np.linalg.LinAlgError:
         cov = np.full((p, p), np.nan)
     sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
@@ -479,7 +497,8 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     tied = [f"simulated_plant.{a}={float(value[names.index(b)])!r}" for a, b in ties.items()]
     floor = 0.5 * dof  # the cost of white residuals of unit variance: what a right model leaves (the weights)
     out = Identified(names, start, value, half, corr, before, after, float(r0 @ r0) / 2, float(r @ r) / 2,
-                     count["n"], warnings=notes, fixed=[*fixed, *tied], noise_floor_cost=floor)
+                     count["n"], warnings=notes, fixed=[*fixed, *tied], noise_floor_cost=floor,
+                     segments=sum(len(s) for s in layout.restarts), segments_left_out=segments_left_out)
     for i, n in enumerate(names):
         if not out.determined(i):
             out.warnings.append(f"simulated_plant.{n}: not determined by these logs (95 % interval "

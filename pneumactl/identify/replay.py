@@ -36,6 +36,14 @@ STATE_MODULE = {"wall": "cylinder", "oscillator": "cylinder"}  # plants that are
 MEASURES = {"x_m": "x", "y_m": "y", "p_a_pa": "p_a", "p_b_pa": "p_b"}  # compared field -> the sensor's `measures`
 NOISE_DOMINATED = 3.0  # a channel whose spread is within 3 x its noise: fit % not defined
 SLOPE_HALF_WINDOW = 8  # samples each side of a restart for its velocity (+-8 ms at 1 kHz)
+# A segment that starts while the rod creeps (faster than 3 x the slope's noise, not at rest, and
+# slower than 2 x the plant's Stribeck velocity, friction steep in the speed) is left out of the
+# fit: there a restart state's small error decides between sticking and sliding. Measured on a
+# festo-slt16 identification cycle: the 12 of 200 restarts at 2-10 mm/s held 66 % of the fit's
+# cost above the noise floor (postponing such restarts instead, up to 1 s, made it 10 x worse).
+CREEP_NOISE_FACTOR = 3.0
+CREEP_STRIBECK_FACTOR = 2.0
+CREEP_STRIBECK_DEFAULT_M_S = 5e-3  # a plant friction without a Stribeck excess: a seal's typical
 
 
 def _measured_state(rec: "Recording", field: str, k: int) -> float:
@@ -181,6 +189,39 @@ def sensor_span(rig, field: str) -> tuple[float, float]:
             a, b = s.to_si(lo_v), s.to_si(hi_v)
             return min(a, b), max(a, b)
     return -np.inf, np.inf
+
+
+def sensor_noise_si(rig, measures: str) -> float:
+    """A sensor's noise in SI: its rms noise and its ADC's quantisation (LSB / sqrt 12)."""
+    import math
+
+    for s in rig.sensors.values():
+        if s.measures == measures:
+            return math.hypot(s.noise_rms_v, s.lsb_v / math.sqrt(12.0)) * abs(s.si_per_volt)
+    return 1.0
+
+
+def slope_noise_si(rig, rec: "Recording", measures: str) -> float:
+    """The noise of the least-squares slope over +-SLOPE_HALF_WINDOW samples of a sensor."""
+    m = 2 * SLOPE_HALF_WINDOW + 1
+    return sensor_noise_si(rig, measures) / (np.sqrt(m * (m * m - 1) / 12.0) / rec.control_rate_hz)
+
+
+def creeping(rec: Recording, rig) -> np.ndarray:
+    """Per sample: does the rod creep there (CREEP_*)? From the +-8-sample slope of x."""
+    x = rec.measured.get("x_m")
+    if x is None or len(x) < 2 * SLOPE_HALF_WINDOW + 1:
+        return np.zeros(len(rec.t_s), dtype=bool)
+    i = np.arange(-SLOPE_HALF_WINDOW, SLOPE_HALF_WINDOW + 1, dtype=float)
+    dt = float(np.median(np.diff(rec.t_s)))
+    v = np.zeros(len(x))
+    v[SLOPE_HALF_WINDOW:-SLOPE_HALF_WINDOW] = np.correlate(x, i / (np.sum(i * i) * dt), mode="valid")
+    fr = rig.plant_friction
+    v_s = fr.stribeck_velocity_m_s if fr.stribeck_n > 0 and np.isfinite(fr.stribeck_velocity_m_s) else CREEP_STRIBECK_DEFAULT_M_S
+    lo, hi = CREEP_NOISE_FACTOR * slope_noise_si(rig, rec, "x"), CREEP_STRIBECK_FACTOR * v_s
+    out = (np.abs(v) > lo) & (np.abs(v) < hi)
+    out[:SLOPE_HALF_WINDOW] = out[len(x) - SLOPE_HALF_WINDOW:] = False  # (no full window: as the old rule)
+    return out
 
 
 def restart_samples(rec: Recording, segment_s: float | None) -> np.ndarray:

@@ -17,7 +17,7 @@ _BASE = {
         within("duration", "time", 1e-3, 86400.0, "1 ms ... 24 h"), I("seed", check=lambda v: v >= 0, check_text="a non-negative"),
     )),
     "reference": Section((
-        C("quantity", ["position", "force", "pressure"]), C("kind", ["constant", "square", "sine", "ramp"]),
+        C("quantity", ["position", "force", "pressure"]), C("kind", ["constant", "square", "sine", "ramp", "excitation"]),
         Q("offset", dimension_from="quantity"), Q("amplitude", dimension_from="quantity"),
         non_negative("frequency", "frequency"),
         # a ramp's speed: per second in the quantity's unit (mm_s for a position)
@@ -56,6 +56,13 @@ _BASE = {
         S("valve"), non_negative("t", "time"),
         N("opening", required=False, check=lambda v: -1.0 <= v <= 1.0, check_text="a -1 ... 1"),
         Q("volts", "voltage", required=False), B("ramp", required=False),
+        # an identification signal about `opening` (`pneumactl identify`): a chirp from 0.25 Hz
+        # to `frequency`, or a PRBS on `slot` slots, of +- `amplitude`, for `duration`
+        C("signal", ["step", "chirp", "prbs"], required=False),
+        within("duration", "time", 1e-3, 3600.0, "1 ms ... 1 h", required=False),
+        N("amplitude", required=False, check=lambda v: 0.0 < v <= 1.0, check_text="a 0 ... 1 (an opening)"),
+        within("frequency", "frequency", 0.01, 500.0, "0.01 ... 500 Hz", required=False),
+        within("slot", "time", 1e-3, 60.0, "1 ms ... 60 s", required=False),
     ), required=False, many="array"),
 }
 
@@ -148,9 +155,62 @@ def _commands(path, entries) -> tuple[dict, ...]:
         c = _values(entries, f"command[{i}]")
         if ("opening" in c) == ("volts" in c):
             raise RecipeError(path, f"command[{i}]", "expected one of opening (-1 ... 1) or volts")
-        out.append({"valve": c["valve"], "t_s": c["t"], "opening": c.get("opening"), "volts": c.get("volts"),
-                    "ramp": bool(c.get("ramp", False))})
-    return tuple(sorted(out, key=lambda c: c["t_s"]))
+        signal = c.get("signal", "step")
+        if signal == "step":
+            out.append({"valve": c["valve"], "t_s": c["t"], "opening": c.get("opening"), "volts": c.get("volts"),
+                        "ramp": bool(c.get("ramp", False))})
+            continue
+        need = ("opening", "amplitude", "duration", "frequency" if signal == "chirp" else "slot")
+        missing = [k for k in need if k not in c]
+        if missing:
+            raise RecipeError(path, f"command[{i}].{missing[0]}", f"missing: a {signal} needs {', '.join(need)}")
+        out += [{"valve": c["valve"], "t_s": t, "opening": o, "volts": None, "ramp": ramp, "signal_of": i}
+                for t, o, ramp in signal_points(signal, c["t"], c["opening"], c["amplitude"], c["duration"],
+                                                c.get("frequency"), c.get("slot"))]
+    out.sort(key=lambda c: c["t_s"])
+    spans: dict[int, list] = {}  # signal -> [valve, first t, last t]
+    for c in out:
+        if "signal_of" in c:
+            span = spans.setdefault(c["signal_of"], [c["valve"], c["t_s"], c["t_s"]])
+            span[2] = c["t_s"]
+    for i, (valve, t0, t1) in spans.items():
+        for c in out:
+            same_valve = "*" in (valve, c["valve"]) or c["valve"] == valve
+            if same_valve and c.get("signal_of") != i and t0 <= c["t_s"] <= t1:
+                raise RecipeError(path, f"command[{i}]", f"another [[command]] for valve {c['valve']} falls "
+                                  f"inside this {t0:g} ... {t1:g} s signal")
+    return tuple(out)
+
+
+CHIRP_F0_HZ = 0.25  # a [[command]] chirp starts here (as the excitation reference's)
+CHIRP_POINTS_PER_CYCLE = 20  # the chirp as line segments: 20 per cycle at its top frequency
+
+
+def signal_points(signal: str, t0: float, centre: float, amplitude: float, duration: float, f1, slot):
+    """A [[command]] signal as (t, opening, ramp) points: a chirp as line segments (to its last zero
+    crossing), a PRBS as steps (the excitation reference's x^7 + x^6 + 1 sequence), then the centre."""
+    import math
+
+    from ..control.references import prbs_bit
+
+    clip = lambda o: min(max(o, -1.0), 1.0)  # noqa: E731
+    points = []
+    if signal == "chirp":
+        k = (f1 - CHIRP_F0_HZ) / duration
+        # it ends at its last zero crossing inside the duration, so the line back to the centre is the sine's
+        half_cycles = math.floor(2.0 * (CHIRP_F0_HZ * duration + 0.5 * k * duration * duration))
+        end = (-CHIRP_F0_HZ + math.sqrt(CHIRP_F0_HZ**2 + k * half_cycles)) / k if k > 0 else half_cycles / (2 * CHIRP_F0_HZ)
+        n = max(2, int(math.ceil(end * f1 * CHIRP_POINTS_PER_CYCLE)))
+        for j in range(n):
+            s = end * j / n
+            phase = 2.0 * math.pi * (CHIRP_F0_HZ * s + 0.5 * k * s * s)
+            points.append((t0 + s, clip(centre + amplitude * math.sin(phase)), j > 0))
+        points.append((t0 + end, clip(centre), True))
+    else:
+        n = max(1, int(round(duration / slot)))
+        points = [(t0 + j * slot, clip(centre + (amplitude if prbs_bit(j) else -amplitude)), False) for j in range(n)]
+        points.append((t0 + n * slot, clip(centre), False))
+    return points
 
 
 def _plant_options(path, entries, plant: dict) -> dict:
