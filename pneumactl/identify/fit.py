@@ -459,7 +459,7 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
                                     diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf", **parallel).x
         layout, n_states = layout_for(segment_s)
         kept = kept_for(segment_s)
-        offsets0 = np.zeros(n_states)
+        offsets0 = np.zeros(n_states)  # (with restart offsets a restart is the measured state plus them)
         if OFFSETS_FIRST:  # each segment's own few values, nearly linear: cheap, and the joint pass starts near
             offsets0 = least_squares(_Residuals(segment_s, layout, kept, plant=theta_p), offsets0, x_scale=1.0,
                                      diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf",

@@ -250,7 +250,10 @@ def simulate(rec: Recording, rig, segment_s: float | None = None, options: dict 
              restart_offsets: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The plant's compared quantities at each measured time, the recorded commands in.
     ``restart_offsets`` (restarts x `restart_fields`, SI) are added to the measured state at each
-    restart: `identify` fits them, since a measured state carries its sensor's noise."""
+    restart: `identify` fits them, since a measured state carries its sensor's noise. With them,
+    a restart is the measured state plus its offset alone: they then hold the sensors' offsets
+    too (a sensor offset that also moved every restart would be nearly the sum of the restart
+    offsets, and the trust region crawled: 200 evaluations on two 3 s logs, not converged)."""
     from ..plant import base
     from ..plant.valve_set import ValveSet
 
@@ -278,8 +281,8 @@ def simulate(rec: Recording, rig, segment_s: float | None = None, options: dict 
     for k in range(n):
         if segment < len(starts) and k == starts[segment]:
             for q, (f, i) in enumerate(zip(fields_set, index)):  # multiple shooting: restart at the measured state
-                plant.s[i] = (_measured_state(rec, f, k) - sensor[f]
-                              + (restart_offsets[segment, q] if restart_offsets is not None else 0.0))
+                plant.s[i] = _measured_state(rec, f, k) + (restart_offsets[segment, q] if restart_offsets is not None
+                                                          else -sensor[f])
             segment += 1
         out[k] = plant.truth(t[k])[cols] + read_offset
         if k + 1 < n:
