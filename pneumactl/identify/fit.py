@@ -66,6 +66,7 @@ PARALLEL_MIN_SAMPLES = 8000
 SEGMENT_S = 0.1
 WELL_DETERMINED = 0.5  # a 95 % half-width above half the value: the logs did not determine it
 NOISE_FLOOR_FACTOR = 2.0  # a fitted cost above twice the noise's: the model does not reproduce the logs
+UNSEPARATED = 1e-6  # a value's Jacobian column this small once the restart offsets are partialled out
 CORRELATED = 0.9  # |correlation| above which a pair is reported as badly separated
 
 
@@ -488,6 +489,11 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     except np.linalg.LinAlgError:
         cov = np.full((p, p), np.nan)
     sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    # a value whose effect the restart offsets alone reproduce (a position offset on a held rod)
+    # has nothing left to be determined by: an unbounded interval, not pinv's zero
+    raw = np.linalg.norm(np.asarray(result.jac[:, :p].todense() if hasattr(result.jac, "todense") else result.jac[:, :p]),
+                         axis=0)
+    sigma[np.linalg.norm(jac_p, axis=0) <= UNSEPARATED * raw] = np.inf
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sigma, sigma)
     value = theta * scale
