@@ -2,6 +2,7 @@
 
     python -m pneumactl.bench.identify [--repeats 3]
     python -m pneumactl.bench.identify --coverage 3   # interval coverage over rigs and noise seeds
+    python -m pneumactl.bench.identify --long-logs 3  # the same on 20 s step / excitation logs
     python -m pneumactl.bench.identify --tune         # tune on an identified overlay vs on the recipe
 
 Prints medians:
@@ -97,6 +98,34 @@ def coverage(seeds: int) -> None:
     print(f"truth inside its 95 % interval: {inside}/{total} ({100.0 * inside / total:.0f} %; the issue asks for 90 %)")
 
 
+def coverage_long(seeds: int) -> None:
+    """The benchmark's 20 s festo-slt16 fit on `step-60mm` and on `identify-excitation` logs, one
+    per noise seed: how often each truth lies inside its interval, and the fit's cost against the
+    noise floor."""
+    from ..identify.fit import identify
+    from ..identify.replay import load_recording
+    from ..rig.recipe import load_rig
+    from ..sim.run import run_simulation
+    from ..sim.scenario import load_scenario
+
+    rig = load_rig("festo-slt16")
+    with tempfile.TemporaryDirectory() as d:
+        for scenario in ("step-60mm", "identify-excitation"):
+            inside = total = 0
+            for seed in range(1, seeds + 1):
+                path = Path(d) / f"{scenario}-{seed}.mcap"
+                run_simulation(load_scenario(scenario, ["scenario.duration_s=20", f"scenario.seed={seed}"]), _truth_rig(),
+                               path, keep=False)
+                t0 = time.perf_counter()
+                result = identify("festo-slt16", [load_recording(path, rig)], ["friction", "valve", "volume"])
+                hits = [abs(v - TRUTH[n]) <= h for n, v, h in zip(result.names, result.value, result.half_width_95)]
+                inside, total = inside + sum(hits), total + len(hits)
+                print(f"{scenario} seed {seed}: {sum(hits)}/{len(hits)} inside, cost {result.cost_after / result.noise_floor_cost:.3f}"
+                      f" x the noise floor, {result.segments_left_out}/{result.segments} segments left out (creep), "
+                      f"{time.perf_counter() - t0:.0f} s")
+            print(f"{scenario}, 20 s: truth inside its 95 % interval {inside}/{total}")
+
+
 # tune's step specification (ch. II sec. 5: a 10-90 % rise of 200 ms +-25 %, no more than 5 % overshoot)
 TUNE_ARGS = ["--scenario", "step-60mm", "--set", "scenario.duration_s=3.5", "--set", "controller.kp=50",
              "--set", "controller.kv=5", "--param", "controller.kp=50:2000:log", "--param", "controller.kv=5:200:log",
@@ -152,6 +181,8 @@ def main(argv=None) -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--coverage", type=int, metavar="SEEDS", default=0,
                         help="Instead: the interval coverage over the test rigs and this many noise seeds.")
+    parser.add_argument("--long-logs", type=int, metavar="SEEDS", default=0,
+                        help="Instead: coverage of the 20 s festo-slt16 fit, step and excitation logs, this many seeds.")
     parser.add_argument("--tune", action="store_true",
                         help="Instead: gains tuned on an identified overlay vs on the recipe, run on the rig.")
     args = parser.parse_args(argv)
@@ -160,6 +191,9 @@ def main(argv=None) -> None:
         return
     if args.coverage:
         coverage(args.coverage)
+        return
+    if args.long_logs:
+        coverage_long(args.long_logs)
         return
     from ..identify.fit import identify
     from ..identify.replay import load_recording, simulate
