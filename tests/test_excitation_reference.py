@@ -94,13 +94,8 @@ def test_a_command_chirp_and_prbs_are_the_valves_schedule(tmp_path):
     law = OpenLoop(rig, sc.commands)
     v = rig.valves[0].valve
     span = v.max_voltage_v - v.null_voltage_v
-    t = np.arange(0.0, 2.2, 1e-3)
-    kernel, prm, state = law._kernel, law._prm, law._state
-    out, terms = np.zeros(len(rig.valves)), np.zeros(len(rig.valves))
-    u = []
-    for x in t:
-        kernel(x, 1e-3, np.zeros(16), prm, state, terms, out)
-        u.append(out[0])
+    t = np.arange(0.0, 2.2, 1e-3)  # (the law's own clock: the sum of the dt it is given)
+    u = [float(law.step(np.zeros(16), 1e-3)[0]) for _ in t]
     opening = (np.array(u) - v.null_voltage_v) / span
     s = t - 0.1
     chirp = (s > 0) & (s < 0.98)  # (it ends at its last zero crossing, 0.987 s in)
@@ -108,10 +103,10 @@ def test_a_command_chirp_and_prbs_are_the_valves_schedule(tmp_path):
     expected = 0.05 + 0.2 * np.sin(2 * np.pi * (0.25 * s + 0.5 * k * s * s))
     assert np.max(np.abs(opening[chirp] - expected[chirp])) < 0.2 * (1 - np.cos(np.pi / 20)) + 1e-9  # 20 lines a cycle
     assert np.all(opening[(t > 1.11) & (t < 1.49)] == pytest.approx(0.05))  # back at its centre
-    prbs = opening[(t >= 1.5) & (t < 2.0)]
+    prbs = opening[(t > 1.5005) & (t < 1.9995)]  # (off the slots' edges: the law's clock is a sum of dt)
     assert set(np.round(prbs, 9)) == {0.1, -0.1}
-    slots = np.round(prbs[::20], 9)
-    assert np.array_equal(slots > 0, np.array([prbs_bit(j) for j in range(25)], dtype=bool))
+    centres = np.searchsorted(t, 1.5 + 0.02 * np.arange(25) + 0.01)
+    assert np.array_equal(opening[centres] > 0, np.array([prbs_bit(j) for j in range(25)], dtype=bool))
     assert np.all(opening[t > 2.01] == 0.0)
 
 

@@ -193,7 +193,9 @@ def signal_points(signal: str, t0: float, centre: float, amplitude: float, durat
 
     from ..control.references import prbs_bit
 
-    clip = lambda o: min(max(o, -1.0), 1.0)  # noqa: E731
+    def clip(opening: float) -> float:
+        return min(max(opening, -1.0), 1.0)
+
     points = []
     if signal == "chirp":
         k = (f1 - CHIRP_F0_HZ) / duration
