@@ -220,7 +220,7 @@ def creeping(rec: Recording, rig) -> np.ndarray:
     v_s = fr.stribeck_velocity_m_s if fr.stribeck_n > 0 and np.isfinite(fr.stribeck_velocity_m_s) else CREEP_STRIBECK_DEFAULT_M_S
     lo, hi = CREEP_NOISE_FACTOR * slope_noise_si(rig, rec, "x"), CREEP_STRIBECK_FACTOR * v_s
     out = (np.abs(v) > lo) & (np.abs(v) < hi)
-    out[:SLOPE_HALF_WINDOW] = out[len(x) - SLOPE_HALF_WINDOW:] = False  # (no full window: as the old rule)
+    out[:SLOPE_HALF_WINDOW] = out[len(x) - SLOPE_HALF_WINDOW:] = False  # (no full window at the ends: not judged)
     return out
 
 
