@@ -40,8 +40,8 @@ GROUPS: dict[str, tuple[tuple[str, float, float, float], ...]] = {
                ("sensor_offset_p_a_kpa", 1.0, -100.0, 100.0), ("sensor_offset_p_b_kpa", 1.0, -100.0, 100.0)),
 }
 POSITION_OFFSETS = ("sensor_offset_x_mm", "sensor_offset_y_mm")
-SIGNED = ("valve_null_offset_mv", "sensor_offset_x_mm", "sensor_offset_y_mm", "sensor_offset_p_a_kpa",
-          "sensor_offset_p_b_kpa")  # values about zero: "determined" against their typical size, not their value
+# values about zero (a negative lower bound) -> their typical size: "determined" against it, not their value
+SIGNED = {e[0]: e[1] for group in GROUPS.values() for e in group if e[2] < 0.0}
 MOTION_GROUPS = ("friction", "stribeck", "mass")  # what only a moving rod shows
 MIN_TRAVEL_M = 1e-3
 # the hopper's seals have one Coulomb level (plant.hopper): coulomb_neg follows coulomb_pos
@@ -192,8 +192,7 @@ class Identified:
 
     def determined(self, i: int) -> bool:
         size = abs(self.value[i])
-        if self.names[i] in SIGNED:  # an offset about zero: against its typical size
-            size = max(size, next(e[1] for g in GROUPS.values() for e in g if e[0] == self.names[i]))
+        size = max(size, SIGNED.get(self.names[i], 0.0))  # an offset about zero: against its typical size
         return bool(np.isfinite(self.half_width_95[i]) and self.half_width_95[i] <= WELL_DETERMINED * max(size, 1e-12))
 
     def to_json(self) -> dict:

@@ -193,11 +193,9 @@ def sensor_span(rig, field: str) -> tuple[float, float]:
 
 def sensor_noise_si(rig, measures: str) -> float:
     """A sensor's noise in SI: its rms noise and its ADC's quantisation (LSB / sqrt 12)."""
-    import math
-
     for s in rig.sensors.values():
         if s.measures == measures:
-            return math.hypot(s.noise_rms_v, s.lsb_v / math.sqrt(12.0)) * abs(s.si_per_volt)
+            return float(np.hypot(s.noise_rms_v, s.lsb_v / np.sqrt(12.0)) * abs(s.si_per_volt))
     return 1.0
 
 
