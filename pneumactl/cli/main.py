@@ -10,7 +10,7 @@ import typer
 
 from .. import __version__
 from .common import handle_errors, new_app, quiet_end_of_pipe
-from . import analyze, design, identify, paper, rigs, run, scenarios, sim, study, valve
+from . import analyze, design, identify, layout, paper, rigs, run, scenarios, sim, study, valve
 
 app = new_app(
     name="pneumactl",
@@ -24,6 +24,7 @@ app.add_typer(valve.app, name="valve")
 app.add_typer(design.app, name="design")
 app.add_typer(scenarios.app, name="scenarios")
 app.add_typer(paper.app, name="paper")
+app.add_typer(layout.app, name="layout")
 
 
 def _command(name: str, help_text: str, fn) -> None:
