@@ -234,3 +234,23 @@ def test_run_cli_on_the_sim_driver(runner, app, tmp_path):
     assert 0 < loop["last_cycle_t_s"] < 2.0 and data["samples"] > 100
     bad = runner.invoke(app, ["run", "mrac", "--driver", "bogus", "-o", str(tmp_path / "b.mcap")])
     assert bad.exit_code == 2 and "unknown driver" in bad.stderr
+
+
+def test_run_takes_rig_values_and_the_sim_driver_tolerates_a_loaded_machine(runner, app, tmp_path):
+    """On the sim driver the late-streak limit is 0.5 s of cycles unless --set says otherwise, and the
+    start events say so; a rig key given with --set reaches the rig (the scenario has no [limits])."""
+    def start_events(*sets):
+        out = tmp_path / f"r{len(sets)}.mcap"
+        result = runner.invoke(app, ["run", "mrac", "--duration", "0.3", "-o", str(out), "--json",
+                                     *[a for s in sets for a in ("--set", s)]])
+        assert result.exit_code == 0, result.output
+        return [e["message"] for e in read_log(out).events[:3]]  # the start events come first
+
+    default = start_events()
+    assert any("late-cycle limit 500 consecutive cycles (0.5 s) on the sim driver" in m and "recipe's 25" in m
+               for m in default)
+    chosen = start_events("limits.max_consecutive_late_cycles=40", "controller.kp=410")
+    assert not any("late-cycle limit" in m for m in chosen)
+    bad = runner.invoke(app, ["run", "mrac", "--duration", "0.3", "-o", str(tmp_path / "b.mcap"),
+                              "--set", "limits.bogus=4"])
+    assert bad.exit_code == 2 and "limits.bogus" in bad.stderr and "max_consecutive_late_cycles" in bad.stderr

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -14,6 +15,18 @@ from .sim import DEFAULT_SCENARIO, FROM_HELP, recording_overrides
 
 
 MAX_RUN_S = 86400.0
+LATE_KEY = "limits.max_consecutive_late_cycles"
+# on the sim driver: a late streak this long is tolerated (a loaded 2-core machine stalls the loop
+# for tens to hundreds of ms while another process compiles or swaps; measured in the closing note)
+SIM_LATE_STREAK_S = 0.5
+
+
+def split_sets(sets: list[str]) -> tuple[list[str], list[str]]:
+    """--set items as (rig overrides, scenario overrides): a key of a rig recipe section goes to the rig."""
+    from ..rig.recipe import RIG_SCHEMA
+
+    rig = [s for s in sets if s.split("=", 1)[0].strip().split(".", 1)[0] in RIG_SCHEMA]
+    return rig, [s for s in sets if s not in rig]
 
 
 def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, teach, playback, sigmoid-contact, passive-force, pressure-smc, impedance, hop-energetic, hop-solenoid, hop-raibert, oscillator.")],
@@ -23,7 +36,7 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
         duration: Annotated[Optional[float], typer.Option(help="Run length [s] (default: the scenario's).")] = None,
         output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Log file, or a folder for the default name (default runs/<time>-<controller>-<scenario>.mcap).")] = None,
         force: Annotated[bool, typer.Option("--force", help="Replace an existing log file.")] = False,
-        set_: Annotated[Optional[list[str]], typer.Option("--set", metavar="SECTION.KEY=VALUE", help="Override a scenario value; repeatable.")] = None,
+        set_: Annotated[Optional[list[str]], typer.Option("--set", metavar="SECTION.KEY=VALUE", help="Override a scenario or rig value (controller.kp=500, limits.max_consecutive_late_cycles=100); repeatable.")] = None,
         recording: Annotated[Optional[Path], typer.Option("--from", metavar="TEACH.mcap", help=FROM_HELP)] = None,
         overlay: Annotated[Optional[Path], typer.Option("--overlay", metavar="OVERLAY.toml", help=OVERLAY_HELP
                                                         + " (the sim driver's plant)")] = None,
@@ -43,11 +56,21 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     from ..sim.scenario import check_fits_rig, load_scenario
 
     spec = controller_spec(controller)
+    rig_sets, scenario_sets = split_sets(set_ or [])
     sc = load_scenario(scenario or DEFAULT_SCENARIO.get(controller, ""),
-                       recording_overrides(controller, recording, set_ or [], None if duration else "scenario.duration_s"))
+                       recording_overrides(controller, recording, scenario_sets, None if duration else "scenario.duration_s"))
     if sc.controller != controller:
         raise UsageError(f"scenario {sc.name} is for controller {sc.controller}, not {controller}")
-    r = load_rig(rig or sc.rig, overlay_sets(overlay))
+    r = load_rig(rig or sc.rig, overlay_sets(overlay) + rig_sets)
+    notes = []
+    if driver == "sim" and not any(o.split("=", 1)[0].strip() == LATE_KEY for o in rig_sets):
+        # a simulated rig cannot be harmed by a late cycle: tolerate what a loaded machine stalls for
+        tolerated = max(r.limits.max_consecutive_late_cycles, math.ceil(SIM_LATE_STREAK_S * r.control_rate_hz))
+        if tolerated > r.limits.max_consecutive_late_cycles:
+            notes.append(f"late-cycle limit {tolerated} consecutive cycles ({SIM_LATE_STREAK_S:g} s) on the sim "
+                         f"driver, which no late cycle can harm; the recipe's {r.limits.max_consecutive_late_cycles} "
+                         f"holds on hardware (--set {LATE_KEY}=N to choose)")
+            r = load_rig(rig or sc.rig, overlay_sets(overlay) + rig_sets + [f"{LATE_KEY}={tolerated}"])
     check_fits_rig(sc, r)
     ctrl = spec.build(r, sc.controller_settings, sc.reference, sc)
     x0 = sc.initial_position_m
@@ -63,7 +86,8 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     try:
         import sys
 
-        outcome = run_live(r, sc, ctrl, drv, path, length, stop, display=sys.stderr.isatty() and not as_json)
+        outcome = run_live(r, sc, ctrl, drv, path, length, stop, display=sys.stderr.isatty() and not as_json,
+                           notes=notes)
     except BaseException:
         release_if_empty(path)
         raise

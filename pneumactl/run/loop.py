@@ -171,12 +171,13 @@ class _Display(threading.Thread):
 
 
 def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: float, stop: StopRequest,
-             display: bool = False, clock=time.perf_counter) -> LiveOutcome:
+             display: bool = False, clock=time.perf_counter, notes: list[str] | tuple[str, ...] = ()) -> LiveOutcome:
     """Run until the duration ends, an interlock trips, a signal arrives or anything fails.
 
     Raises only before the run exists (the driver cannot open, the log cannot be started);
     from then on every ending is a LiveOutcome: the outputs are put safe (each on its own, what
-    the device refused named in the log), the driver closed, the log closed with its run_end."""
+    the device refused named in the log), the driver closed, the log closed with its run_end.
+    ``notes`` go to the log as start events."""
     dt = 1.0 / rig.control_rate_hz
     names = driver.inputs
     table = scaling_table(rig, names)
@@ -240,6 +241,8 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
         watchdog = str(getattr(driver, "watchdog", "none (the driver does not say)"))
         writer.event(0.0, schemas.INFO, f"live run of {controller.name} on {rig.name} through {driver.name} started; "
                                         f"output watchdog: {watchdog}")
+        for note in notes:  # what the command changed for this run (the sim driver's late-cycle limit)
+            writer.event(0.0, schemas.INFO, note)
         if watchdog.startswith(("none:", "partial:")):
             writer.event(0.0, schemas.WARNING, f"no hardware output watchdog on every output ({watchdog})"
                          if watchdog.startswith("partial:") else f"no hardware output watchdog ({watchdog})")
