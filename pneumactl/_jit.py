@@ -70,7 +70,9 @@ from numba.core import event  # noqa: E402
 
 class _SayCompilingOnce(event.Listener):
     """numba fires `numba:compile` only when a kernel is really compiled (not on a cache hit):
-    say so once on stderr, so the first command after an install or upgrade does not look hung."""
+    say so once per process on stderr, so the first command after an install or upgrade, or the
+    first on a plant and law not run before, does not look hung. Kernels compile per (plant, law)
+    pair as they are first used, so a later command on another pair says it again, truthfully."""
 
     said = False
 
@@ -79,8 +81,9 @@ class _SayCompilingOnce(event.Listener):
             _SayCompilingOnce.said = True
             import sys
 
-            sys.stderr.write("pneumactl: compiling the simulation kernels for this version "
-                             "(once, about 10 s; later runs load them from the cache)\n")
+            # measured (2-core machine, empty cache): 11 s for the first plant and law, 7 s for a new pair
+            sys.stderr.write("pneumactl: compiling the simulation kernels this plant and controller have not "
+                             "used yet (10 s for the first, about 7 s for each new pair; cached for later runs)\n")
             sys.stderr.flush()
 
     def on_end(self, ev) -> None:

@@ -6,6 +6,7 @@ import json
 import os
 import signal
 
+import numpy as np
 import pytest
 
 from pneumactl.study.evaluate import Job, evaluate
@@ -152,6 +153,10 @@ def test_tune_finds_gains_meeting_the_step_specification(runner, app, tmp_path):
     assert 0.15 <= best["min_rise_time_s"] and best["max_rise_time_s"] <= 0.25
     assert best["max_steady_state_error_m"] <= 0.1e-3 and best["max_overshoot_pct"] <= 5
     assert out["best"]["values"]["controller.kp"] != 50.0
+    import re
+
+    counts = [(int(a), int(b)) for a, b in re.findall(r"tune mrac: (\d+)/(\d+)", result.stderr)]
+    assert counts[0][0] == 0 and all(done <= total == 7 * 16 for done, total in counts)  # from the start, never over
     again = runner.invoke(app, ["sim", "mrac", "--scenario", str(tuned), "-o", str(tmp_path / "t.mcap"), "--json"])
     assert again.exit_code == 0, again.output
     (step,) = json.loads(again.stdout)["report"]["steps"]
@@ -183,3 +188,23 @@ def test_sweep_command_reports_spread_failures_and_sensitivity(runner, app, tmp_
     assert len(pd.read_csv(csv)) == 6 and pd.read_csv(csv)["sample"].dtype.kind == "i"
     assert spec["command"] == "sweep" and spec["seed"] == 1 and "pneumactl_version" in spec
     assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("population,n_params", [(2, 1), (4, 4), (6, 3), (3, 7)])
+def test_tune_progress_total_is_scipys_evaluation_count(population, n_params):
+    """tune's progress total is the count differential evolution really evaluates when it runs
+    every generation (tol=0), for populations scipy rounds up (to 5, to a power of two) or not."""
+    from scipy.optimize import differential_evolution
+
+    from pneumactl.study.tune import max_evaluations
+
+    calls = []
+
+    def each(fn, xs):
+        xs = list(xs)
+        calls.append(len(xs))
+        return [float(np.sum(np.square(x))) for x in xs]
+
+    differential_evolution(lambda x: 0.0, [(0.0, 1.0)] * n_params, workers=each, updating="deferred", maxiter=3,
+                           popsize=population, seed=1, polish=False, tol=0.0, atol=0.0, init="sobol")
+    assert sum(calls) == max_evaluations(n_params, population, 3)

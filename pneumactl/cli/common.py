@@ -190,7 +190,7 @@ class ProgressBar:
     def __init__(self, label: str, total: int):
         self.label, self.total, self.t0, self.tty = label, total, time.perf_counter(), sys.stderr.isatty()
         self.bar = self.task = None
-        self.next_line = 5.0
+        self.next_line = 0.0  # the first update prints: the work has started
 
     def update(self, done: int, extra: str = "") -> None:
         elapsed = time.perf_counter() - self.t0

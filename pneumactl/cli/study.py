@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import Annotated, Optional
@@ -186,7 +185,7 @@ def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force
     by differential evolution over simulated runs (scipy.optimize)."""
     from ..study.execute import StudyLost, make_executor
     from ..study.spec import Objective, Param, Requirement
-    from ..study.tune import run_tune, write_tuned_scenario
+    from ..study.tune import max_evaluations, run_tune, write_tuned_scenario
 
     _check_options(seed, workers, batch, export)
     params = [Param.parse(p) for p in param]
@@ -203,9 +202,8 @@ def tune(controller: Annotated[str, typer.Argument(help="Controller: mrac, force
     start = _starting_point(sc, params)
     terminate_as_interrupt()
     executor = make_executor(scheduler, workers, batch)
-    # scipy rounds a Sobol initial population up to a power of two
-    total = 2 ** math.ceil(math.log2(population * len(params))) * (generations + 1)
-    bar = ProgressBar(f"tune {controller}", total)
+    bar = ProgressBar(f"tune {controller}", max_evaluations(len(params), population, generations))
+    bar.update(0, "starting the workers")  # the first batch may wait for the kernels to compile
     t0 = time.perf_counter()
     try:
         result = run_tune(job, params, obj, reqs, executor, start, generations, population, seed,

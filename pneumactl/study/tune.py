@@ -73,6 +73,14 @@ class _Evaluations:
         return scores
 
 
+def max_evaluations(n_params: int, population: int, generations: int) -> int:
+    """The evaluations differential_evolution makes at most (it may stop earlier, at its tol): a
+    population of popsize x N members, at least 5, rounded up to a power of two for the Sobol
+    start, evaluated once at the start and once per generation (scipy's DifferentialEvolutionSolver)."""
+    members = max(5, population * max(1, n_params))
+    return 2 ** math.ceil(math.log2(members)) * (generations + 1)
+
+
 def run_tune(job, params: list[Param], objective: Objective, requires: list[Requirement], executor,
              start: dict[str, float] | None = None, generations: int = 12, population: int = 6, seed: int = 1,
              progress=None) -> TuneResult:
