@@ -135,9 +135,10 @@ def test_playback_from_the_cli_and_its_errors(runner, app, teach_log, tmp_path):
     cut = tmp_path / "cut.mcap"  # a teach log cut short (a crash, a full disk): replayed as far as it reads
     cut.write_bytes(teach_log.read_bytes()[:teach_log.stat().st_size // 2])
     part = runner.invoke(app, ["sim", "playback", "--from", str(cut), "-o", str(tmp_path / "f.mcap"), "--json"])
-    assert part.exit_code == 0, part.output
+    assert part.exit_code == 3, part.output  # finished, on partial input: data loss
     summary = json.loads(part.stdout)
     assert summary["playback"]["recording_complete"] is False and 2.0 < summary["duration_s"] < 9.0
+    assert "the teach log was damaged or unfinished" in part.stderr and (tmp_path / "f.mcap").stat().st_size > 0
     missing = runner.invoke(app, ["sim", "playback", "--from", str(tmp_path / "nope.mcap"), "-o", str(tmp_path / "c.mcap")])
     assert missing.exit_code == 65 and "no such file" in missing.stderr
     wrong = runner.invoke(app, ["sim", "mrac", "--from", str(teach_log), "-o", str(tmp_path / "d.mcap")])
@@ -182,3 +183,22 @@ def test_analyze_plots_a_teach_log_beside_its_playback(runner, app, teach_log, t
     assert res.exit_code == 0, res.output
     height, width = matplotlib.image.imread(out).shape[:2]
     assert height > 0.8 * width  # three stacked panels
+
+
+@pytest.mark.parametrize("damage", ["cut-10", "cut-99", "flipped"])
+def test_playback_of_a_damaged_teach_log_finishes_with_exit_3(runner, app, teach_log, tmp_path, damage):
+    data = bytearray(teach_log.read_bytes())
+    if damage == "flipped":  # bytes flipped inside a chunk: its CRC fails, the reader resyncs past it
+        mid = len(data) // 2
+        data[mid:mid + 64] = bytes(b ^ 0xFF for b in data[mid:mid + 64])
+    else:
+        data = data[:len(data) * int(damage.split("-")[1]) // 100]
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    res = runner.invoke(app, ["sim", "playback", "--from", str(bad), "--set", "scenario.duration_s=0.5",
+                              "-o", str(tmp_path / "p.mcap"), "--json"])
+    assert res.exit_code == 3, res.output
+    assert json.loads(res.stdout)["playback"]["recording_complete"] is False
+    lines = [line for line in res.stderr.splitlines() if line.startswith("pneumactl: warning")]
+    assert lines == ["pneumactl: warning: the teach log was damaged or unfinished; it was played back as far as "
+                     "it reads (exit 3)"]

@@ -11,7 +11,7 @@ import typer
 from ..errors import PneumactlError, UsageError
 from .common import OVERLAY_HELP, console, overlay_sets, print_json, styled
 from .report_view import print_chapter2, print_sections
-from .sim import DEFAULT_SCENARIO, FROM_HELP, recording_overrides
+from .sim import DEFAULT_SCENARIO, FROM_HELP, exit_if_recording_partial, recording_overrides
 
 
 MAX_RUN_S = 86400.0
@@ -124,6 +124,7 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
             tail = "outputs were put safe" if safe else "outputs NOT confirmed safe: see the log's last events"
             typer.echo(f"pneumactl: error: {_escape_newlines(outcome.reason)}; {tail}", err=True)
         raise typer.Exit(outcome.exit_code)
+    exit_if_recording_partial(report)
 
 
 def _escape_newlines(text: str) -> str:

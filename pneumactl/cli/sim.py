@@ -95,6 +95,18 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     if outcome.exit_status == "fail":
         typer.echo(f"pneumactl: error: {outcome.reason}; the log keeps the run up to there", err=True)
         raise typer.Exit(1)
+    exit_if_recording_partial(full)
+
+
+def exit_if_recording_partial(report: dict) -> None:
+    """A playback of a damaged or unfinished teach log ran on partial input: exit 3, as `analyze`
+    of a partial log does (the run and its log are whole; what it replayed was not)."""
+    from ..errors import EXIT_DATA_LOSS
+
+    if report.get("playback", {}).get("recording_complete") is False:
+        typer.echo("pneumactl: warning: the teach log was damaged or unfinished; it was played back as far as "
+                   "it reads (exit 3)", err=True)
+        raise typer.Exit(EXIT_DATA_LOSS)
 
 
 class _LazyProgress:
