@@ -368,3 +368,32 @@ def test_the_live_status_line_says_absolute():
 
     line = status_line({"t": 1.0, "x": 0.01, "x_d": 0.012, "p_a": 3e5, "p_b": 4e5, "period": 1e-3, "late": 0})
     assert line.count("bar abs") == 2 and "mm" in line and " s " in line
+
+
+# --- ch. III / IV values no experiment can mean (issue 25) ------------------------------------
+
+@pytest.mark.parametrize("controller, setting, words", [
+    ("passive-force", "environment.wall_position_mm=1000", ["wall_position 1000 mm", "beyond the travel limits",
+                                                              "never meet it"]),
+    ("sigmoid-contact", "environment.wall_position_mm=-100", ["wall_position -100 mm", "never meet it"]),
+    ("passive-force", "controller.f_d_n=1e6", ["controller.f_d = 1e+06 N", "can press with"]),
+    ("impedance", "controller.k_n_m=0", ["controller.k = 0", "Eq. 52"]),
+    ("impedance", "controller.p_sum_kpa=50", ["controller.p_sum = 50 kPa abs", "202.65"]),  # 2 x atmosphere
+    ("hop-energetic", "controller.p_a0_kpa=50", ["controller.p_a0 = 50 kPa abs", "101.325 ... 701.325"]),
+    ("hop-solenoid", "controller.p_a0_kpa=50", ["controller.p_a0 = 50 kPa abs"]),
+])
+def test_ch3_and_ch4_values_no_experiment_can_mean_are_usage_errors(runner, app, tmp_path, controller, setting, words):
+    out = tmp_path / "n.mcap"
+    result = runner.invoke(app, ["sim", controller, "--set", setting, *SHORT, "-o", str(out)])
+    one_error_line(result, 2, *words)
+    assert not out.exists()  # refused before the run: no empty log left behind
+
+
+def test_a_hopping_run_that_never_hopped_says_so(runner, app, tmp_path):
+    result = runner.invoke(app, ["sim", "hop-energetic", "--set", "scenario.duration_s=0.1", "-o",
+                                 str(tmp_path / "h.mcap"), "--json"])
+    assert result.exit_code == 0, result.output
+    hop = json.loads(result.stdout)["hopping"]
+    assert hop["count"] == 0 and hop["hops"] == [] and "never left the ground" in hop["note"]
+    table = runner.invoke(app, ["analyze", str(tmp_path / "h.mcap")])
+    assert "hopping: no hop: the foot never left the ground" in table.stdout

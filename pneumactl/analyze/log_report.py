@@ -125,8 +125,13 @@ def _hopping(ch: Channels, log: RunLog) -> dict | None:
     switches = {f: ch.col(cmd, f) for f in SWITCH_FIELDS if ch.has(cmd, f)}
     if switches and len(next(iter(switches.values()))) != len(y):
         switches = {}  # (a command channel that lost messages is not on the state's grid)
-    return hopping_report(ch.col(st, "t_s"), ch.col(st, "x_m"), y, **_supply(ch), switch_signals=switches or None,
-                          air=_air(log))
+    out = hopping_report(ch.col(st, "t_s"), ch.col(st, "x_m"), y, **_supply(ch), switch_signals=switches or None,
+                         air=_air(log))
+    if out is None and log.metadata.get(schemas.RUN_METADATA, {}).get("controller", "").startswith("hop-"):
+        # a hopping law whose foot never left the ground: say so rather than leave the section out
+        return {"hops": [], "count": 0, "bounces": 0,
+                "note": "no hop: the foot never left the ground (the housing never lifted it)"}
+    return out
 
 
 def _supply(ch: Channels) -> dict:

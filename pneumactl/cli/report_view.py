@@ -45,6 +45,9 @@ def print_hopping(con, hop: dict | None) -> None:
     """Ch. IV: the steady hop (after the first three) and its spread, then each hop."""
     if not hop:
         return
+    if hop.get("note"):
+        con.print(f"  hopping: {hop['note']}")
+        return
     if "steady_t_hop_s" in hop:
         con.print(f"  hopping, {hop['steady_hops']} steady hops: T_hop {hop['steady_t_hop_s']:.3f} s "
                   f"(spread {hop['steady_t_hop_spread'] * 100:.1f} %), T_air {hop['steady_t_air_s']:.3f} s "

@@ -18,6 +18,7 @@ class ControllerSpec:
     settings: Section
     build: Callable  # (rig, settings dict, reference dict, scenario) -> Controller
     plays_commands: bool = False  # it plays the scenario's [[command]] tables (open loop)
+    presses_on_a_wall: bool = False  # its experiment is a contact: the scenario's wall must be in reach
 
 
 def _build_mrac(rig, s: dict, ref: dict, scenario=None):
@@ -54,11 +55,29 @@ def _build_hop_energetic(rig, s: dict, ref: dict, scenario=None):
     from .hop_energetic import HopEnergetic
 
     return HopEnergetic(rig, t_hop_s=s["t_hop"], t_air_s=s["t_air"], lambda1=s["lambda1"], lambda2=s["lambda2"],
-                        k2=s["k2"], contact_height_m=s["contact_height"], **_law_settings(s))
+                        k2=s["k2"], contact_height_m=s["contact_height"], **_law_settings(s, rig))
 
 
-def _law_settings(s: dict) -> dict:
+def _refuse(text: str):
+    from ..errors import UsageError
+
+    raise UsageError(text)
+
+
+def _chamber_pressure(rig, key: str, value_pa: float | None, low_pa: float | None = None, high_pa: float | None = None,
+                      what: str = ""):
+    """A pressure a chamber must hold: between atmosphere and the supply (absolute), or it can never be made."""
+    low = rig.air.p_atm_pa if low_pa is None else low_pa
+    high = rig.air.p_supply_pa if high_pa is None else high_pa
+    if value_pa is not None and not low <= value_pa <= high:
+        _refuse(f"controller.{key} = {value_pa / 1e3:g} kPa abs{what}: outside what rig {rig.name}'s valves can "
+                f"make ({low / 1e3:g} ... {high / 1e3:g} kPa abs)")
+
+
+def _law_settings(s: dict, rig=None) -> dict:
     """The energetic hoppers' changes to the paper's law (hop_energetic._our_changes)."""
+    if rig is not None:  # chamber a's pressure at the bottom of the stance (ch. IV §3, P_a0)
+        _chamber_pressure(rig, "p_a0", s.get("p_a0"), low_pa=rig.air.p_atm_pa * (1 + 1e-9))
     return dict(law=s.get("law") or "pneumactl", acceleration=s.get("acceleration") or "pressures",
                 keep_foot_down=s.get("keep_foot_down", True), p_a0_pa=s.get("p_a0"), e_d_j=s.get("e_d"))
 
@@ -68,7 +87,7 @@ def _build_hop_solenoid(rig, s: dict, ref: dict, scenario=None):
 
     return HopSolenoid(rig, t_hop_s=s["t_hop"], t_air_s=s["t_air"], lambda2=s["lambda2"], tau_b_s=s["tau_b"],
                        contact_height_m=s["contact_height"],
-                       **_law_settings(s))
+                       **_law_settings(s, rig))
 
 
 def _build_hop_raibert(rig, s: dict, ref: dict, scenario=None):
@@ -82,6 +101,13 @@ def _build_hop_raibert(rig, s: dict, ref: dict, scenario=None):
 def _build_passive_force(rig, s: dict, ref: dict, scenario=None):
     from .passive_force import PassiveForce
 
+    # the most the cylinder can push: supply on a, atmosphere on b (Eq. 23's F_a), and the rig's force limit
+    c = rig.cylinder
+    reach = min(rig.air.p_supply_pa * c.a_a_m2 - rig.air.p_atm_pa * (c.a_b_m2 + c.a_r_m2),
+                rig.limits.f_max_n if rig.limits.f_max_n is not None else math.inf)
+    if abs(s["f_d"]) > reach:
+        _refuse(f"controller.f_d = {s['f_d']:g} N: beyond what rig {rig.name} can press with "
+                f"({reach:.0f} N: the supply on chamber a, or the force limit)")
     return PassiveForce(rig, k0=s["k0"], k_d=s["k_d"], f_d_n=s["f_d"], coulomb_compensation_n=s["coulomb_compensation"])
 
 
@@ -95,6 +121,12 @@ def _build_pressure_smc(rig, s: dict, ref: dict, scenario=None):
 def _build_impedance(rig, s: dict, ref: dict, scenario=None):
     from .impedance import Impedance
 
+    if s["k"] <= 0 and ref.get("quantity") == "position":
+        _refuse("controller.k = 0: nothing pulls the rod back to x_d (Eq. 52: k (x - x_d)); give a positive "
+                "target stiffness")
+    # Eq. 55: P_ad + P_bd = P_sum, each set-point a chamber pressure the valves can make
+    _chamber_pressure(rig, "p_sum", s["p_sum"], 2 * rig.air.p_atm_pa, 2 * rig.air.p_supply_pa,
+                      " (the sum of both chambers' set-points)")
     return Impedance(rig, m_kg=s["m"], b_n_s_m=s["b"], k_n_m=s["k"], p_sum_pa=s["p_sum"], lambda_=s["lambda"],
                      k_robust=s["k_robust"], phi_pa=s["phi"], ref=ref, law=s.get("law") or "pneumactl")
 
@@ -209,7 +241,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             Q("f_d", "force"),  # the desired contact force
             Q("coulomb_compensation", "force"),  # ch. III §4: "a constant coulomb friction compensation"
         )),
-        _build_passive_force),
+        _build_passive_force, presses_on_a_wall=True),
     "pressure-smc": ControllerSpec(
         "pressure-smc", "sliding-mode pressure tracking of each chamber through its own 3-way valve: chamber a on "
         "the reference, b held (ch. III A1, Eq. 43-50)", "pressure",
@@ -226,7 +258,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         "F_d of Eq. 38 over the ch. II force loop; the wall gets b C4 (ch. II A2)", None,
         Section((positive("c1", "velocity"), positive("c2", "length"), positive("c3", "length"),
                  positive("c4", "velocity"), positive("b", "damping"), Q("x_contact", "length"), *_FORCE_LOOP)),
-        _build_sigmoid_contact),
+        _build_sigmoid_contact, presses_on_a_wall=True),
     "teach": ControllerSpec(
         "teach", "teach mode on the 2-DOF arm: X cancels its friction and follows the hand, Z's force is twice the "
         "load cell (ch. II A3); the run's log is the recording", None,

@@ -275,6 +275,13 @@ def check_fits_rig(sc: Scenario, rig) -> None:
     elif lim.f_max_n is not None and max(abs(low), abs(high)) > lim.f_max_n:
         raise UsageError(f"scenario {sc.name}: the force reference reaches {max(abs(low), abs(high)):g} N, beyond "
                          f"the force limit of {rig.name} ({lim.f_max_n:g} N)")
+    from ..control.registry import controller_spec
+
+    wall = sc.plant_options.get("wall")
+    if wall is not None and controller_spec(sc.controller).presses_on_a_wall and not lim.x_min_m <= wall[0] <= lim.x_max_m:
+        raise UsageError(f"scenario {sc.name}: environment.wall_position {wall[0] * 1e3:g} mm is beyond the travel "
+                         f"limits of {rig.name} ({lim.x_min_m * 1e3:g} ... {lim.x_max_m * 1e3:g} mm): "
+                         f"{sc.controller} would never meet it")
     x0 = sc.initial_position_m
     if x0 is not None and not lim.x_min_m <= x0 <= lim.x_max_m:
         raise UsageError(f"scenario {sc.name}: plant.initial_position {x0 * 1e3:g} mm is outside the travel limits of "
