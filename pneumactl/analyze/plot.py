@@ -34,6 +34,12 @@ PLOT_COLUMNS = {
     schemas.COMMAND_TOPIC: ("t_s", "u_a_v", "u_b_v", "s_a", "s_b", "u_main_v"),
 }
 VALVE_SIGNALS = {"u_a_v": "u_a [V]", "u_b_v": "u_b [V]", "s_a": "s_a", "s_b": "s_b", "u_main_v": "u [V]"}
+SWITCH_OFFSET = {"s_a": 2.5}  # drawn above s_b (states -1, 0, +1: exhaust, closed, supply)
+
+
+def _series(name: str, log_label: str) -> str:
+    """A legend entry: the series, and the log's name when several logs share a panel."""
+    return f"{name} ({log_label})" if log_label else name
 CONTACT_N = 2.0  # as the contact report: a load cell above 2 N is in contact
 
 
@@ -56,7 +62,7 @@ def _kind(log: RunLog) -> str | None:
 def _contact(log: RunLog, ax_of: dict, label: str) -> None:
     """Figs. 2-14, 3-8, 3-9, 3-15 ... 3-17: the contact force with the actuator's (and F_d), the
     position (and x_d), the velocity (and x_d'), the pressures (and their set-points), the valves."""
-    st, ref, cmd = schemas.STATE_TOPIC, schemas.REFERENCE_TOPIC, schemas.COMMAND_TOPIC
+    st, ref = schemas.STATE_TOPIC, schemas.REFERENCE_TOPIC
     t = _col(log, st, "t_s")
 
     def draw(panel, series):
@@ -64,7 +70,7 @@ def _contact(log: RunLog, ax_of: dict, label: str) -> None:
             if v is not None:
                 k = min(len(t), len(v))
                 ax_of["contact", panel].plot(t[:k], v[:k] * scale, style, lw=0.9 if style == "-" else 0.7,
-                                             label=f"{name} ({label})")
+                                             label=_series(name, label))
 
     draw("f", (("F_ext load cell", _col(log, st, "f_ext_n"), "-", 1.0), ("F_a", _col(log, st, "f_a_n"), "-", 1.0),
                ("F_d", _col(log, ref, "f_d_n"), "k--", 1.0)))
@@ -72,11 +78,7 @@ def _contact(log: RunLog, ax_of: dict, label: str) -> None:
     draw("v", (("x'", _col(log, st, "xdot_m_s"), "-", 1.0), ("x'_d", _col(log, ref, "xdot_d_m_s"), "k--", 1.0)))
     draw("p", (("P_a", _col(log, st, "p_a_pa"), "-", 1e-5), ("P_b", _col(log, st, "p_b_pa"), "-", 1e-5),
                ("P_ad", _col(log, ref, "p_ad_pa"), "k--", 1e-5), ("P_bd", _col(log, ref, "p_bd_pa"), "k:", 1e-5)))
-    ct = _col(log, cmd, "t_s")
-    for name, text in VALVE_SIGNALS.items():
-        v = _col(log, cmd, name)
-        if v is not None and ct is not None:
-            ax_of["contact", "u"].step(ct, v, where="post", lw=0.8, label=f"{text} ({label})")
+    _valve_signals(log, ax_of["contact", "u"], label)
 
 
 def _arm(log: RunLog, ax_of: dict, label: str) -> None:
@@ -94,37 +96,46 @@ def _arm(log: RunLog, ax_of: dict, label: str) -> None:
             if v is not None:
                 k = min(len(t), len(v))
                 ax_of["arm", panel].plot(t[:k], v[:k] * scale, style, lw=0.9 if style == "-" else 0.7,
-                                         label=f"{name} ({label})")
+                                         label=_series(name, label))
 
 
 def _energetic(log: RunLog, ax_of: dict, label: str) -> None:
     """Figs. 4-6 ... 4-11 (4-14 ... 4-18, 4-21 ... 4-24): x and y, P_a with P_ad and P_b,
     x' with x'_d, the valve signals."""
-    st, ref, cmd = schemas.STATE_TOPIC, schemas.REFERENCE_TOPIC, schemas.COMMAND_TOPIC
+    st, ref = schemas.STATE_TOPIC, schemas.REFERENCE_TOPIC
     t = _col(log, st, "t_s")
     x, y = _col(log, st, "x_m"), _col(log, st, "y_m")
     ax = ax_of["energetic", "x"]
-    ax.plot(t, x * 1e3, lw=1.0, label=f"x housing ({label})")
+    ax.plot(t, x * 1e3, lw=1.0, label=_series("x housing", label))
     if y is not None:
-        ax.plot(t, y * 1e3, lw=1.0, label=f"y foot ({label})")
+        ax.plot(t, y * 1e3, lw=1.0, label=_series("y foot", label))
     pa, pb, p_ad = _col(log, st, "p_a_pa"), _col(log, st, "p_b_pa"), _col(log, ref, "p_ad_pa")
     ax = ax_of["energetic", "p"]
     for name, v, style in (("P_a", pa, "-"), ("P_ad", p_ad, "k--"), ("P_b", pb, "-")):
         if v is not None:
             k = min(len(t), len(v))
-            ax.plot(t[:k], v[:k] / 1e5, style, lw=0.9 if style == "-" else 0.7, label=f"{name} ({label})")
+            ax.plot(t[:k], v[:k] / 1e5, style, lw=0.9 if style == "-" else 0.7, label=_series(name, label))
     xd, xd_d = _col(log, st, "xdot_m_s"), _col(log, ref, "xdot_d_m_s")
     ax = ax_of["energetic", "v"]
     for name, v, style in (("x'", xd, "-"), ("x'_d", xd_d, "k--")):
         if v is not None:
             k = min(len(t), len(v))
-            ax.plot(t[:k], v[:k], style, lw=0.9 if style == "-" else 0.7, label=f"{name} ({label})")
+            ax.plot(t[:k], v[:k], style, lw=0.9 if style == "-" else 0.7, label=_series(name, label))
+    _valve_signals(log, ax_of["energetic", "u"], label)
+
+
+def _valve_signals(log: RunLog, ax, label: str) -> None:
+    """Each valve's command; on/off valves' states stacked (s_a raised by 2.5) so that neither hides
+    the other where they switch together."""
+    cmd = schemas.COMMAND_TOPIC
     ct = _col(log, cmd, "t_s")
-    ax = ax_of["energetic", "u"]
+    if ct is None:
+        return
     for name, text in VALVE_SIGNALS.items():
         v = _col(log, cmd, name)
-        if v is not None and ct is not None:
-            ax.step(ct, v, where="post", lw=0.8, label=f"{text} ({label})")
+        if v is not None:
+            lift = SWITCH_OFFSET.get(name, 0.0) if _col(log, cmd, "s_b") is not None else 0.0
+            ax.step(ct, v + lift, where="post", lw=0.8, label=_series(f"{text} + {lift:g}" if lift else text, label))
 
 
 def plot_logs(logs: list[RunLog], path: str | Path) -> Path:
@@ -163,7 +174,7 @@ def plot_logs(logs: list[RunLog], path: str | Path) -> Path:
         t = _col(log, schemas.STATE_TOPIC, "t_s")
         if kind is None or t is None:
             continue
-        label = Path(log.path).name
+        label = Path(log.path).name if len(logs) > 1 else ""  # one log: its name is in the title
         if kind == "energetic":
             _energetic(log, ax_of, label)
         elif kind == "contact":
@@ -173,26 +184,26 @@ def plot_logs(logs: list[RunLog], path: str | Path) -> Path:
         elif kind == "position":
             ref, x = _col(log, schemas.REFERENCE_TOPIC, "x_d_m"), _col(log, schemas.STATE_TOPIC, "x_m")
             k = min(len(ref), len(x), len(t))
-            ax_of["position", "x"].plot(t[:k], x[:k] * 1e3, lw=1.0, label=f"x ({label})")
+            ax_of["position", "x"].plot(t[:k], x[:k] * 1e3, lw=1.0, label=_series("x", label))
             ax_of["position", "x"].plot(t[:k], ref[:k] * 1e3, "k--", lw=0.8,
                                         label=None if "x" in drawn_reference else "x_d")
-            ax_of["position", "error"].plot(t[:k], (ref[:k] - x[:k]) * 1e3, lw=0.8, label=label)
+            ax_of["position", "error"].plot(t[:k], (ref[:k] - x[:k]) * 1e3, lw=0.8, label=label or None)
             drawn_reference.add("x")
             for name in estimates:
                 est_t, est = _col(log, schemas.ESTIMATE_TOPIC, "t_s"), _col(log, schemas.ESTIMATE_TOPIC, name)
                 if est is not None:
-                    ax_of["position", name].plot(est_t, est, lw=1.0, label=label)
+                    ax_of["position", name].plot(est_t, est, lw=1.0, label=label or None)
         else:
             f_d, f_a = _col(log, schemas.REFERENCE_TOPIC, "f_d_n"), _col(log, schemas.STATE_TOPIC, "f_a_n")
             k = min(len(f_d), len(f_a), len(t))
-            ax_of["force", "f"].plot(t[:k], f_a[:k], lw=1.0, label=f"F_a ({label})")
+            ax_of["force", "f"].plot(t[:k], f_a[:k], lw=1.0, label=_series("F_a", label))
             ax_of["force", "f"].plot(t[:k], f_d[:k], "k--", lw=0.8, label=None if "f" in drawn_reference else "F_d")
-            ax_of["force", "error"].plot(t[:k], f_a[:k] - f_d[:k], lw=0.8, label=label)
+            ax_of["force", "error"].plot(t[:k], f_a[:k] - f_d[:k], lw=0.8, label=label or None)
             drawn_reference.add("f")
     labels = {("position", "x"): "position [mm]", ("position", "error"): "error x_d - x [mm]",
               ("force", "f"): "actuator force [N]", ("force", "error"): "F_a - F_d [N]",
               ("energetic", "x"): "position [mm]", ("energetic", "p"): "pressure [bar abs]",
-              ("energetic", "v"): "velocity [m/s]", ("energetic", "u"): "valve signal",
+              ("energetic", "v"): "velocity [m/s]", ("energetic", "u"): "valve command [V] or state",
               ("contact", "f"): "force [N]", ("contact", "x"): "position [mm]", ("contact", "v"): "velocity [m/s]",
               ("contact", "p"): "pressure [bar abs]", ("contact", "u"): "valve command [V]",
               ("arm", "x"): "X position [mm]", ("arm", "f"): "Z force [N]", ("arm", "z"): "Z position [mm]"}

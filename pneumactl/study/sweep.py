@@ -133,6 +133,7 @@ def plot_sweep(result: SweepResult, varies: list[Vary], path) -> object:
             continue
         axes[r, 0].hist(frame.loc[ok, m].astype(float).dropna(), bins=30, color="tab:blue")
         axes[r, 0].set_xlabel(m, fontsize=8)
+        axes[r, 0].set_ylabel("samples [count]", fontsize=7)
         for c, v in enumerate(varies, start=1):
             axes[r, c].plot(frame.loc[ok, v.key], frame.loc[ok, m], ".", ms=2)
             axes[r, c].plot(frame.loc[~ok, v.key], [np.nan] * int((~ok).sum()), "rx")
