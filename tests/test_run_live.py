@@ -254,3 +254,29 @@ def test_run_takes_rig_values_and_the_sim_driver_tolerates_a_loaded_machine(runn
     bad = runner.invoke(app, ["run", "mrac", "--duration", "0.3", "-o", str(tmp_path / "b.mcap"),
                               "--set", "limits.bogus=4"])
     assert bad.exit_code == 2 and "limits.bogus" in bad.stderr and "max_consecutive_late_cycles" in bad.stderr
+
+
+def _slt20(tmp_path, old="", new=""):
+    text = (recipes_dir() / "rigs" / "festo-slt20.toml").read_text()
+    assert old in text
+    path = tmp_path / "slt20.toml"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+def test_an_impacts_spike_passes_the_contact_interlock_and_a_held_push_trips_it(runner, app, tmp_path):
+    """The shipped impact (ch. III §4) drives the MLP-25 to its span for a cycle or two: it runs live
+    to its end; a contact force held beyond the limit trips once limits.contact_overload has passed."""
+    def run(rig, name):
+        result = runner.invoke(app, ["run", "passive-force", "--scenario", "impact-40n", "--rig", str(rig),
+                                     "--duration", "0.4", "-o", str(tmp_path / name), "--json"])
+        return result, json.loads(result.stdout)
+
+    result, out = run(_slt20(tmp_path), "spike.mcap")
+    assert result.exit_code == 0 and out["exit_status"] == "success", result.output
+    f = read_log(tmp_path / "spike.mcap").channels[schemas.STATE_TOPIC]
+    assert f.rows[:, f.fields.index("f_ext_n")].max() > 100.0  # it did pass the limit, briefly
+    low = _slt20(tmp_path, "f_max_n = 100", "f_contact_max_n = 30\nf_max_n = 100")  # below the 40 N push
+    result, out = run(low, "held.mcap")
+    assert result.exit_code == 1 and out["exit_status"] == "fail"
+    assert "contact force" in out["reason"] and "for 11 cycles (limits.contact_overload allows 10)" in out["reason"]

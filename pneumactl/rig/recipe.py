@@ -182,6 +182,7 @@ RIG_SCHEMA: dict[str, Section] = {
         Q("x_min", "length"), Q("x_max", "length"), positive("p_max", "pressure"),
         positive("f_max", "force", required=False),
         positive("f_contact_max", "force", required=False),  # a load cell's contact force (default: f_max)
+        non_negative("contact_overload", "time", required=False),  # how long the contact force may stay beyond it
         Q("y_min", "length", required=False), Q("y_max", "length", required=False),  # the hopper's foot
         Q("z_min", "length", required=False), Q("z_max", "length", required=False),  # a 2-DOF rig's Z axis
         I("max_consecutive_late_cycles", check=lambda v: v >= 1, check_text="a positive"),
@@ -312,6 +313,7 @@ class Limits:
     z_min_m: float | None = None  # a 2-DOF rig's Z axis
     z_max_m: float | None = None
     f_contact_max_n: float | None = None  # the load cell's contact force; None: f_max_n
+    contact_overload_s: float = 0.0  # the contact force may stay beyond f_contact_max this long (an impact's spike)
 
 
 @dataclass(frozen=True)
@@ -612,7 +614,7 @@ def _load_rig(path: Path, doc) -> Rig:
         filters=Filters(_values(entries, "filters")["velocity_cutoff"], _values(entries, "filters")["acceleration_cutoff"]),
         limits=Limits(lim["x_min"], lim["x_max"], lim["p_max"], lim.get("f_max"), lim["max_consecutive_late_cycles"],
                       lim["max_stuck_cycles"], lim.get("y_min"), lim.get("y_max"), lim.get("z_min"), lim.get("z_max"),
-                      lim.get("f_contact_max")),
+                      lim.get("f_contact_max"), lim.get("contact_overload") or 0.0),
         entries=tuple(entries), simulated_plant=_simulated_plant(path, entries, air, r),
         plant=_plant_name(path, r), axis_z=_axis_z(path, entries, valves))
 

@@ -23,10 +23,11 @@ OK, LATE, NOT_A_NUMBER, OUT_OF_RANGE, STUCK, LIMIT, POSITION_NAN = range(7)
 
 
 @njit(cache=True)
-def _check_cycle(volts, v_lo, v_hi, previous, same, max_stuck, meas, slots, lo, hi, x):
+def _check_cycle(volts, v_lo, v_hi, previous, same, max_stuck, meas, slots, lo, hi, x, over, grace):
     """One cycle's sensor and limit checks, in the order a trip is reported: compiled, since
     the same checks as numpy array operations took 20-75 us of a 1 ms cycle. Limit k holds
-    meas[slots[k]] within lo[k] ... hi[k]."""
+    meas[slots[k]] within lo[k] ... hi[k], or is outside for at most grace[k] cycles in a row
+    (over[k] counts them)."""
     n = volts.shape[0]
     for i in range(n):
         if not np.isfinite(volts[i]):
@@ -44,8 +45,12 @@ def _check_cycle(volts, v_lo, v_hi, previous, same, max_stuck, meas, slots, lo, 
         return STUCK, stuck
     for k in range(slots.shape[0]):
         v = meas[slots[k]]
-        if not (lo[k] <= v <= hi[k]):
-            return LIMIT, k
+        if lo[k] <= v <= hi[k]:
+            over[k] = 0
+        else:
+            over[k] += 1
+            if over[k] > grace[k]:
+                return LIMIT, k
     if not np.isfinite(x):
         return POSITION_NAN, 0
     return OK, 0
@@ -93,6 +98,12 @@ class Interlocks:
         self.slots = np.array([k[0] for k in self.limits], dtype=np.int64)
         self.lo = np.array([k[1] for k in self.limits], dtype=float)
         self.hi = np.array([k[2] for k in self.limits], dtype=float)
+        # a load cell's contact force may pass its limit for an impact's spike (limits.contact_overload);
+        # every other limit trips on the first cycle beyond it
+        spike = int(round(lim.contact_overload_s * rig.control_rate_hz))
+        self.grace = np.array([spike if kind.endswith("contact force") else 0 for *_, kind in self.limits],
+                              dtype=np.int64)
+        self.over = np.zeros(len(self.limits), dtype=np.int64)
         self.previous = np.full(len(sensor_names), np.nan)
         self.same = np.zeros(len(sensor_names), dtype=np.int64)
         self.late_run = 0
@@ -105,7 +116,7 @@ class Interlocks:
         if self.late_run > self.max_late:
             return f"{self.late_run} consecutive late control cycles (limit {self.max_late})"
         code, i = _check_cycle(volts, self.v_lo, self.v_hi, self.previous, self.same, self.max_stuck, meas,
-                               self.slots, self.lo, self.hi, meas[X_M])
+                               self.slots, self.lo, self.hi, meas[X_M], self.over, self.grace)
         if code == OK:
             return None
         return self._reason(code, i, volts, meas)
@@ -125,5 +136,6 @@ class Interlocks:
                 return f"{kind} {v * 1e3:.2f} mm outside the limits {lo * 1e3:g}..{hi * 1e3:g} mm"
             if kind.startswith("pressure"):
                 return f"{kind} {v / 1e5:.3f} bar(abs) above the limit {hi / 1e5:g} bar"
-            return f"{kind} {v:.1f} N beyond the limit +-{hi:g} N"
+            held = f" for {self.over[i]} cycles (limits.contact_overload allows {self.grace[i]})" if self.grace[i] else ""
+            return f"{kind} {v:.1f} N beyond the limit +-{hi:g} N{held}"
         return "position is not a number"
