@@ -208,3 +208,81 @@ def test_random_byte_flips(runner, app, region, flips):
         data[lo + int(where * (hi - lo))] ^= mask
     assume(bytes(data) != SAMPLE_BYTES)  # two flips of one byte can undo each other
     check_damaged(runner, app, bytes(data), "flipped")
+
+
+# --- the study, claim and playback commands (issue 25) -------------------------------------
+# fewer examples: a value that is valid runs a (tiny) study or simulation
+FEW = settings(FUZZ, max_examples=max(4, EXAMPLES // 5))
+STUDY_BASE = {"--set": "scenario.duration_s=0.05", "--generations": "1", "--population": "2", "--workers": "1",
+              "--samples": "2", "--seed": "1", "--batch": "4", "--max-saturation": "0.25"}
+STUDY_OPTIONS = ["--generations", "--population", "--workers", "--samples", "--seed", "--batch", "--max-saturation",
+                 "--param", "--vary", "--objective", "--require", "--set", "--export", "--plot", "--write",
+                 "--scenario", "--rig"]
+
+
+def _study(command: str, option: str, value: str) -> list[str]:
+    args = {"--param": "controller.kp=100:600", "--objective": "peak_force_n"} if command == "tune" else \
+        {"--vary": "controller.kp=uniform:100:600"}
+    base = {**STUDY_BASE, **args}
+    base = {k: v for k, v in base.items() if not (command == "tune" and k == "--samples")
+            and not (command == "sweep" and k in ("--generations", "--population"))}
+    extra = []
+    if option in ("--param", "--vary", "--set", "--require"):
+        extra = [option, value if "=" in value or option == "--require" else f"controller.kp={value}"]
+    elif option in ("--export", "--plot", "--write"):
+        extra = [option, value, "--force"]
+    else:
+        base[option] = value
+    return [command, "mrac", *[a for kv in base.items() for a in kv], *extra]
+
+
+@FEW
+@given(command=st.sampled_from(["tune", "sweep"]), option=st.sampled_from(STUDY_OPTIONS),
+       value=st.one_of(VALUES, PATHS, st.sampled_from(["bogus_metric<=1", "peak_force_n<=nan", "-peak_force_n",
+                                                       "controller.bogus=1:2", "friction.bogus_n=1:2",
+                                                       "controller.kp=2:1", "controller.kp=-5:5:log",
+                                                       "controller.kp=normal:1:-1", "controller.kp=grid:1:2:0"])))
+def test_tune_and_sweep_options(runner, app, command, option, value):
+    if option == "--write" and command == "sweep":
+        option = "--export"
+    check(runner, app, _study(command, option, value), allowed=(0, 1, 2, 3, 65, 69))
+
+
+@FEW
+@given(option=st.sampled_from(["--thop", "--tair", "--tolerance", "--max-iterations", "--controller", "--rig"]),
+       value=st.one_of(VALUES, st.sampled_from(["hop-solenoid", "mrac", "festo-slt16", "bimba-oscillator"])))
+def test_design_hop_refine(runner, app, option, value):
+    base = {"--thop": "0.4", "--tair": "0.2", "--max-iterations": "1", "--tolerance": "0.01"}
+    base[option] = value
+    check(runner, app, ["design", "hop", "--refine", *[a for kv in base.items() for a in kv], "--json"])
+
+
+@FEW
+@given(claim=st.one_of(TEXT, st.sampled_from(["table2-1", "fig2-3", "fig4-7", "nope", ""])),
+       duration=st.one_of(VALUES, st.just("0.2")), plot=st.one_of(st.none(), PATHS))
+def test_paper_check(runner, app, claim, duration, plot):
+    try:
+        if float(duration) > 0.5:  # a valid long run only runs
+            duration = "0.2"
+    except ValueError:
+        pass
+    check(runner, app, ["paper", "check", claim, "--duration", duration, *(["--plot", plot] if plot else []),
+                        "--json"])
+
+
+TEACH = REPO / "sample_logs" / "teach-teach-peg.mcap"
+
+
+@FEW
+@given(cut=st.floats(0.0, 1.0), flips=st.lists(st.integers(0, 10**9), max_size=4), path=st.one_of(st.none(), PATHS))
+def test_playback_from_a_damaged_or_hostile_teach_log(runner, app, cut, flips, path):
+    if path is None:
+        data = bytearray(TEACH.read_bytes()[:int(TEACH.stat().st_size * cut)])
+        for f in flips:
+            if data:
+                data[f % len(data)] ^= 0xFF
+        source = WORK / "teach-fuzz.mcap"
+        source.write_bytes(bytes(data))
+        path = str(source)
+    check(runner, app, ["sim", "playback", "--from", path, "--set", "scenario.duration_s=0.1",
+                        "-o", str(WORK / "playback-fuzz.mcap"), "--force", "--json"])

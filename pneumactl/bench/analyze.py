@@ -101,6 +101,16 @@ def time_per_message(path: Path, seconds_of_log: float) -> tuple[float, int]:
     return wall, count
 
 
+def _stop_on_sigterm() -> None:
+    """SIGTERM unwinds like Ctrl-C, so the gigabyte log in the temporary folder is removed."""
+    import signal
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--minutes", type=float, default=60.0, help="length of the synthetic log")
@@ -109,7 +119,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--reuse", type=Path, help="use this log (written by an earlier --keep) instead of writing one")
     ap.add_argument("--rounds", type=int, default=3, help="alternations of analyze and per-message decoding")
     a = ap.parse_args(argv)
-    with tempfile.TemporaryDirectory() as d:
+    _stop_on_sigterm()
+    with tempfile.TemporaryDirectory() as d:  # removed however the benchmark ends but SIGKILL
         if a.reuse:
             path, gen_s, n = a.reuse, float("nan"), int(a.minutes * 60_000)
         else:

@@ -154,10 +154,52 @@ def new_app(**kwargs) -> typer.Typer:
     return typer.Typer(rich_markup_mode=None, **kwargs)
 
 
+def _cell_widths(cell) -> tuple[int, int]:
+    """(longest word, longest line) of a cell as printed."""
+    from rich.cells import cell_len
+
+    text = cell.plain if hasattr(cell, "plain") else str(cell)
+    words = [cell_len(w) for w in text.split()]
+    return max(words, default=0), max((cell_len(line) for line in text.splitlines()), default=0)
+
+
+def _word_widths(columns: list, rows: list[tuple], budget: int) -> list[int] | None:
+    """Column widths within `budget` that never cut a word: each column gets its longest word, and
+    what is left goes to the columns that would wrap, in proportion to what they lack. None when
+    everything fits as it is, or when even the words alone do not fit (rich folds then)."""
+    need = [_cell_widths(c.header) for c in columns]
+    for row in rows:
+        for i, cell in enumerate(row):
+            word, line = _cell_widths(cell)
+            need[i] = (max(need[i][0], word), max(need[i][1], line))
+    low, high = [n[0] for n in need], [max(n) for n in need]
+    if sum(high) <= budget or sum(low) > budget:
+        return None
+    spare, lack = budget - sum(low), [h - lo for h, lo in zip(high, low)]
+    widths = [lo + int(spare * d / sum(lack)) for lo, d in zip(low, lack)]
+    return widths
+
+
 def table(title: str, columns: list[str]):
+    """A table for a terminal: at its natural width when that fits, else wrapped at spaces so that
+    no name (a scenario, a rig, a key, a header word) is cut in two."""
     from rich.table import Table
 
-    t = Table(title=title, title_justify="left", show_lines=False)
+    class _Table(Table):
+        def add_row(self, *cells, **kwargs):
+            super().add_row(*cells, **kwargs)
+            self._cells = getattr(self, "_cells", [])
+            self._cells.append(cells)
+
+        def __rich_console__(self, console, options):
+            borders = len(self.columns) + 1 if self.box else 0
+            budget = options.max_width - borders - sum(2 for _ in self.columns)  # a space each side
+            widths = _word_widths(self.columns, getattr(self, "_cells", []), budget)
+            for column, width in zip(self.columns, widths or ()):
+                column.width, column.max_width = width, None
+            yield from super().__rich_console__(console, options)
+
+    t = _Table(title=title, title_justify="left", show_lines=False)
     for c in columns:
         if c == "value":
             t.add_column(c, justify="right", overflow="fold", max_width=30)

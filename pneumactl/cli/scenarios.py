@@ -32,7 +32,8 @@ RECORDINGS = {"playback-peg": "teach-teach-peg.mcap"}  # a playback's sample rep
 
 @app.command("list")
 @handle_errors
-def list_scenarios(as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False):
+def list_scenarios(as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False,
+                   wide: Annotated[bool, typer.Option("--wide", help="One column per field, however narrow the terminal.")] = False):
     """The scenarios shipped with pneumactl."""
     from ..sim.scenario import list_scenarios as names, load_scenario
 
@@ -41,10 +42,17 @@ def list_scenarios(as_json: Annotated[bool, typer.Option("--json", help="One JSO
         print_json({"scenarios": [{"name": s.name, "controller": s.controller, "rig": s.rig, "title": s.title,
                                    "duration_s": s.duration_s} for s in items]})
         return
-    t = table("Scenarios (pneumactl sim CONTROLLER --scenario NAME)", ["name", "controller", "rig", "duration [s]", "title"])
-    for s in items:
-        t.add_row(s.name, s.controller, s.rig, f"{s.duration_s:g}", s.title)
-    console().print(t)
+    con = console()
+    title = "Scenarios (pneumactl sim CONTROLLER --scenario NAME)"
+    if wide or con.width >= 110:
+        t = table(title, ["name", "controller", "rig", "duration [s]", "title"])
+        for s in items:
+            t.add_row(s.name, s.controller, s.rig, f"{s.duration_s:g}", s.title)
+    else:  # a narrow terminal: the names one under another, so that none is cut in two
+        t = table(title, ["name / controller / rig, duration", "title"])
+        for s in items:
+            t.add_row(f"{s.name}\n  {s.controller}\n  {s.rig}, {s.duration_s:g} s", s.title)
+    con.print(t)
 
 
 @app.command("samples")
