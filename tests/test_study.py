@@ -11,6 +11,7 @@ import pytest
 
 from pneumactl.study.evaluate import Job, evaluate
 from pneumactl.study.execute import LocalExecutor
+from pneumactl.errors import UsageError
 from pneumactl.study.spec import Objective, Param, Requirement, Vary
 from pneumactl.study.sweep import run_sweep, sample_points
 
@@ -47,6 +48,33 @@ def test_spec_values():
     o = Objective.parse("rms_tracking_error_m+0.5*max_steady_state_error_m")
     assert o.value({"rms_tracking_error_m": 1.0, "max_steady_state_error_m": 4.0}) == 3.0
     assert [v.key for v in [Vary.parse("load.payload_mass_kg=grid:0:1:3")]] == ["load.payload_mass_kg"]
+
+
+@pytest.mark.parametrize("text, terms", [
+    ("-mean_rise_time_s", ((-1.0, "mean_rise_time_s"),)),  # maximise
+    ("1e-3*peak_force_n", ((1e-3, "peak_force_n"),)),  # a weight in scientific notation
+    ("a - 2*b + .5*c", ((1.0, "a"), (-2.0, "b"), (0.5, "c"))),
+])
+def test_objective_signs_and_weights(text, terms):
+    assert Objective.parse(text).terms == terms
+
+
+@pytest.mark.parametrize("text, bound", [("mean_rise_time_s<=300ms", 0.3), ("max_steady_state_error_m<=0.1mm", 1e-4),
+                                         ("mean_rise_time_s<=0.3", 0.3)])
+def test_a_requirement_takes_the_units_set_does(text, bound):
+    assert Requirement.parse(text).value == pytest.approx(bound)
+
+
+@pytest.mark.parametrize("text, words", [("a b", "expected METRIC or a sum"), ("a+", "expected METRIC"),
+                                         ("2*", "expected METRIC")])
+def test_a_malformed_objective_is_refused(text, words):
+    with pytest.raises(UsageError, match=words):
+        Objective.parse(text)
+
+
+def test_a_requirement_in_the_wrong_unit_is_refused():
+    with pytest.raises(UsageError, match="mean_rise_time_s is not a length"):
+        Requirement.parse("mean_rise_time_s<=3mm")
 
 
 def test_samples_are_drawn_per_index():

@@ -126,6 +126,22 @@ class Vary:
 _REQUIRE = re.compile(r"^\s*([a-z_][a-z0-9_]*)\s*(<=|>=|<|>)\s*(\S+)\s*$")
 
 
+def _bound(metric: str, text: str, item: str) -> float:
+    """A requirement's bound in the metric's SI unit: a plain number is in it already; one with a
+    unit (`300ms`, `0.1mm`, `5kpa`) is converted, if the unit measures what the metric does."""
+    from ..units import SI_SUFFIX, UNITS, to_si
+
+    m = re.fullmatch(r"([-+]?(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?)\s*([a-z][a-z0-9_]*)", text.strip(), re.I)
+    if m is None or m.group(2).lower() not in UNITS:
+        return _number(text, "--require", item)
+    unit = UNITS[m.group(2).lower()]
+    metric_unit = max((sfx for sfx in SI_SUFFIX.values() if metric.endswith("_" + sfx)), key=len, default=None)
+    if metric_unit is None or UNITS[metric_unit].dimension != unit.dimension:
+        raise UsageError(f"--require {item!r}: {metric} is not a {unit.dimension} (its unit is "
+                         f"{metric_unit or 'none'}); give the bound as a plain number in it")
+    return _number(repr(to_si(float(m.group(1)), unit.suffix)), "--require", item)
+
+
 @dataclass(frozen=True)
 class Requirement:
     """METRIC<=VALUE (or >=, <, >), in the metric's SI unit."""
@@ -139,7 +155,7 @@ class Requirement:
         m = _REQUIRE.match(item)
         if not m:
             raise UsageError(f"--require {item!r}: expected METRIC<=VALUE, e.g. 'mean_rise_time_s<=0.25'")
-        return cls(m.group(1), m.group(2), _number(m.group(3), "--require", item))
+        return cls(m.group(1), m.group(2), _bound(m.group(1), m.group(3), item))
 
     def violation(self, metrics: dict) -> float:
         """0 when met; otherwise how far off, relative to the bound (NaN or missing: 1)."""
@@ -159,6 +175,10 @@ class Requirement:
         return f"{self.metric}{self.op}{self.value:g}"
 
 
+# one term of an objective: a sign, a weight (1e-3, .5, 2) and its '*', a metric name
+_TERM = re.compile(r"\s*([+-]?)\s*(?:((?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*\*\s*)?([a-z_][a-z0-9_]*)\s*")
+
+
 @dataclass(frozen=True)
 class Objective:
     """A metric, or a weighted sum such as `rms_tracking_error_m+0.5*max_steady_state_error_m`."""
@@ -167,15 +187,15 @@ class Objective:
 
     @classmethod
     def parse(cls, text: str) -> "Objective":
-        terms = []
-        for part in text.replace(" ", "").replace("-", "+-").split("+"):
-            if not part:
-                continue
-            weight, _, name = part.rpartition("*")
-            if not re.fullmatch(r"[a-z_][a-z0-9_]*", name):
-                raise UsageError(f"--objective {text!r}: {part!r} is not METRIC or WEIGHT*METRIC")
-            w = 1.0 if weight in ("", "+") else -1.0 if weight == "-" else _number(weight, "--objective", text)
-            terms.append((w, name))
+        terms, pos, body = [], 0, text.strip()
+        while pos < len(body):  # [+|-][WEIGHT*]METRIC, the sign needed from the second term on
+            m = _TERM.match(body, pos)
+            if m is None or (terms and not m.group(1)):
+                raise UsageError(f"--objective {text!r}: expected METRIC or a sum of [WEIGHT*]METRIC terms, "
+                                 "e.g. 'rms_tracking_error_m+0.5*max_overshoot_pct' or '-1e-3*peak_force_n'")
+            weight = _number(m.group(2), "--objective", text) if m.group(2) else 1.0
+            terms.append((-weight if m.group(1) == "-" else weight, m.group(3)))
+            pos = m.end()
         if not terms:
             raise UsageError(f"--objective {text!r}: expected a metric name")
         return cls(tuple(terms))
