@@ -214,6 +214,7 @@ def test_sweep_command_reports_spread_failures_and_sensitivity(runner, app, tmp_
     import pandas as pd
 
     assert len(pd.read_csv(csv)) == 6 and pd.read_csv(csv)["sample"].dtype.kind == "i"
+    assert pd.read_csv(csv)["samples"].dtype.kind == "i"  # a count, not a float
     assert spec["command"] == "sweep" and spec["seed"] == 1 and "pneumactl_version" in spec
     assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
 

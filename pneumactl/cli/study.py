@@ -135,6 +135,10 @@ def _check_baseline(job, metric_names: list[tuple[str, str]] = ()) -> None:
                              f"(its metrics: {', '.join(known)})")
 
 
+COUNT_COLUMNS = ("sample", "evaluation", "samples", "bounces")
+COUNT_ENDINGS = ("_count", "_hops", "_cycles", "_switchings")
+
+
 def spec_sidecar(path: Path) -> Path:
     """Where a CSV export's spec goes: beside it, `<name>.csv.spec.json`."""
     return path.with_name(path.name + ".spec.json")
@@ -147,6 +151,11 @@ def _export(frame, path: Path, spec: dict) -> Path:
 
     frame = frame.copy()
     frame.attrs["pneumactl_spec"] = spec
+    for name in frame.columns:  # counts are integers (nullable: a failed run has none)
+        if name in COUNT_COLUMNS or name.endswith(COUNT_ENDINGS):
+            values = frame[name]
+            if values.dtype.kind == "f" and (values.dropna() == values.dropna().round()).all():
+                frame[name] = values.astype("Int64")
     if path.suffix == ".parquet":
         try:
             frame.to_parquet(path)
@@ -156,8 +165,6 @@ def _export(frame, path: Path, spec: dict) -> Path:
             raise PneumactlError("--export .parquet needs pyarrow: pip install 'pneumactl[parquet]' (or export .csv)",
                                  69) from None
     elif path.suffix == ".csv":
-        if "sample" in frame.columns and frame["sample"].notna().all():
-            frame["sample"] = frame["sample"].astype(int)  # an index, not a measurement
         frame.to_csv(path, index=False)  # a plain table: pandas.read_csv(path) reads it as it is
         spec_sidecar(path).write_text(json.dumps(spec, default=str, indent=2) + "\n")
     else:
