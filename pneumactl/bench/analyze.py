@@ -101,6 +101,31 @@ def time_per_message(path: Path, seconds_of_log: float) -> tuple[float, int]:
     return wall, count
 
 
+def measure(tiny: bool = False) -> list:
+    """The table rows of this benchmark (`python -m pneumactl.bench`); tiny: a 15 s log, for the test."""
+    from .table import Row
+
+    minutes, decode_s, rounds = (0.25, 2.0, 1) if tiny else (60.0, 60.0, 3)
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "log.mcap"
+        _, n = write_log(path, minutes)
+        walls, rates, rss = [], [], 0.0
+        for _ in range(rounds):  # alternate, so that both see the same machine
+            wall, peak = time_analyze(path)
+            walls.append(wall)
+            rss = max(rss, peak)
+            dec_wall, dec_count = time_per_message(path, decode_s)
+            rates.append(dec_count / dec_wall)
+    wall, rate = statistics.median(walls), statistics.median(rates)
+    per_message_s = n * len(CHANNELS) / rate
+    size = f"{minutes:g}-minute synthetic log"
+    return [Row("analyze", f"pneumactl analyze --json of a {size} (new process)", wall, "s",
+                "<= 2.5" if minutes == 60 else ""),
+            Row("analyze", f"analyze against the mcap library's per-message decoding, {size}", per_message_s / wall,
+                "x", ">= 40", "per-message decoding, s", per_message_s),
+            Row("analyze", f"analyze's peak RSS, {size}", rss / 1e6, "MB")]
+
+
 def _stop_on_sigterm() -> None:
     """SIGTERM unwinds like Ctrl-C, so the gigabyte log in the temporary folder is removed."""
     import signal

@@ -176,6 +176,37 @@ def tune_on_overlay() -> None:
                 print(f"{label:17s} {m:20s} {predicted[m]:10.4g}    {got[m]:10.4g}   {op} {v:<8g}  {'meets' if ok else 'MISSES'}")
 
 
+def measure(tiny: bool = False) -> list:
+    """The table rows of this benchmark (`python -m pneumactl.bench`); tiny: a 2 s log, friction only."""
+    from ..identify.fit import identify
+    from ..identify.replay import load_recording, simulate
+    from ..rig.recipe import load_rig
+    from .table import Row
+
+    rig = load_rig("festo-slt16")
+    fit_log_s, replay_log_s, groups, repeats = (2.0, 5.0, ["friction"], 1) if tiny else \
+        (20.0, 600.0, ["friction", "valve", "volume"], 3)
+    with tempfile.TemporaryDirectory() as d:
+        short, long = _log(Path(d), "step-60mm", fit_log_s), _log(Path(d), "sine-0.5hz", replay_log_s)
+        rec_short, rec_long = load_recording(short, rig), load_recording(long, rig)
+        simulate(rec_short, rig, 0.5)  # compile and warm
+        fit_s, replay_s = [], []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            result = identify("festo-slt16", [rec_short], groups)
+            fit_s.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            simulate(rec_long, rig, None)
+            replay_s.append(time.perf_counter() - t0)
+    inside = sum(abs(v - TRUTH[n]) <= h for n, v, h in zip(result.names, result.value, result.half_width_95))
+    fit, replay = statistics.median(fit_s), statistics.median(replay_s)
+    return [Row("identify", f"identify {'+'.join(groups)} of a {fit_log_s:g} s log", fit, "s",
+                "<= 60" if not tiny else "", f"{result.evaluations} simulations"),
+            Row("identify", f"replay --mode open of a {replay_log_s:g} s log", replay_log_s / replay, "x real time",
+                ">= 60" if not tiny else ""),
+            Row("identify", "truth inside its 95 % interval", 100.0 * inside / len(result.names), "%")]
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3)

@@ -113,26 +113,47 @@ def _spinner() -> subprocess.Popen:
                             preexec_fn=lambda: os.sched_setaffinity(0, others))
 
 
+def run(seconds: float, rounds: int, trips: int):
+    """(idle floor, idle loop, busy floor, busy loop, trip latencies [s], fault-to-safe delays [s])."""
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        one_run(0.5, d, name="warm.mcap")  # load the compiled kernels
+        idle_floor, idle = alternate(seconds, rounds, d, "idle")
+        busy_proc = _spinner()
+        try:
+            busy_floor, busy = alternate(seconds, rounds, d, "busy")
+        finally:
+            busy_proc.kill()
+        latencies, delays = [], []
+        for i in range(trips):
+            out, drv = one_run(1.0, d, [SimFault("nan", 0.3, "position")], name=f"trip{i}.mcap")
+            latencies.append(out.trip_latency_s)
+            delays.append(drv.last_written[-1][0] - 0.3)
+    return idle_floor, idle, busy_floor, busy, latencies, delays
+
+
+def measure(tiny: bool = False) -> list:
+    """The table rows of this benchmark (`python -m pneumactl.bench`); tiny: fractions of a second."""
+    from .table import Row
+
+    idle_floor, idle, busy_floor, busy, latencies, delays = run(*((0.4, 1, 1) if tiny else (20.0, 4, 7)))
+    rows = []
+    for cond, floor, loop in (("idle", idle_floor, idle), ("busy", busy_floor, busy)):
+        rows.append(Row("loop", f"1 kHz mrac loop on the sim driver, other core {cond}: period error p99", loop["p99"],
+                        "us", "", "bare pacer p99, us", floor["p99"]))
+        rows.append(Row("loop", f"late cycles, other core {cond}", loop["late"] / loop["n"] * 100, "%"))
+    rows.append(Row("loop", "interlock trip: fault onset to safe command, max", max(delays) * 1e3, "ms", "<= 2"))
+    rows.append(Row("loop", "interlock trip: detection to safe write, median", statistics.median(latencies) * 1e6, "us"))
+    return rows
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--trips", type=int, default=7)
     ap.add_argument("--rounds", type=int, default=4, help="alternations of bare pacer and loop per condition")
     a = ap.parse_args(argv)
-    with tempfile.TemporaryDirectory() as tmp:
-        d = Path(tmp)
-        one_run(0.5, d, name="warm.mcap")  # load the compiled kernels
-        idle_floor, idle = alternate(a.seconds, a.rounds, d, "idle")
-        busy_proc = _spinner()
-        try:
-            busy_floor, busy = alternate(a.seconds, a.rounds, d, "busy")
-        finally:
-            busy_proc.kill()
-        latencies, delays = [], []
-        for i in range(a.trips):
-            out, drv = one_run(1.0, d, [SimFault("nan", 0.3, "position")], name=f"trip{i}.mcap")
-            latencies.append(out.trip_latency_s)
-            delays.append(drv.last_written[-1][0] - 0.3)
+    idle_floor, idle, busy_floor, busy, latencies, delays = run(a.seconds, a.rounds, a.trips)
     print(f"1 kHz on the sim driver, {a.seconds:g} s per row in {a.rounds} alternating rounds "
           f"(period error = |period - 1 ms|; late = > 20 % of a period after the deadline, or missed):")
     for cond, floor, loop in (("idle", idle_floor, idle), ("busy", busy_floor, busy)):

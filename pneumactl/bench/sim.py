@@ -224,6 +224,27 @@ def bench_help(repeats: int) -> float:
     return _median_time(lambda: subprocess.run(cmd, check=True, capture_output=True), repeats)
 
 
+def measure(tiny: bool = False) -> list:
+    """The table rows of this benchmark (`python -m pneumactl.bench`); tiny: a second's worth, for the test."""
+    from .table import Row
+
+    repeats, seconds, ivp_s = (1, 0.3, 0.02) if tiny else (7, 10.0, 1.0)
+    plants = bench_plants(repeats, seconds)
+    base = plants["cylinder"][1] / plants["cylinder"][0]
+    rows = [Row("sim", f"{name} plant ({PLANT_RUNS[name][0]}, {rate / 1e3:g} kHz sub-steps)", s_sim / w, "x real time",
+                ">= 400", "cylinder", s_sim / w / base) for name, (w, s_sim, rate) in plants.items()]
+    wall, sim_s = bench_engine(repeats)
+    ivp = bench_solve_ivp(ivp_s, compiled_rhs=True)
+    rows.append(Row("sim", "engine against solve_ivp on the same compiled derivative", ivp / (wall / sim_s), "x",
+                    ">= 40", "solve_ivp RK45 rtol 1e-6, x real time", 1.0 / ivp))
+    rows.append(Row("sim", "pneumactl sim mrac step-60mm, end to end", bench_end_to_end(max(1, repeats // 2)), "s",
+                    "<= 3"))
+    log_wall, n = bench_log_writing(repeats)
+    rows.append(Row("sim", "log writing per control sample", log_wall / n / 1e-3 * 100, "% of 1 ms", "<= 2"))
+    rows.append(Row("sim", "pneumactl --help start-up", bench_help(repeats) * 1e3, "ms", "<= 300"))
+    return rows
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=7)

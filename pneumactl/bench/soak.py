@@ -78,18 +78,15 @@ def per_minute(log: Path, dt: float = 1e-3) -> list[dict]:
     return out
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--minutes", type=float, default=60.0)
-    ap.add_argument("--keep", action="store_true", help="keep the run's log (printed path)")
-    args = ap.parse_args(argv)
-    seconds = args.minutes * 60.0
+def soak(minutes: float, keep: bool = False, say=print, every_s: float = SAMPLE_EVERY_S) -> dict:
+    """Run the live soak; its RSS samples (s, run MB, writer MB), per-minute timing and outcome."""
+    seconds = minutes * 60.0
     with tempfile.TemporaryDirectory(prefix="pneumactl-soak-") as tmp:
         d = Path(tmp)
         log = d / "soak.mcap"
         cmd = [sys.executable, "-m", "pneumactl", "run", "mrac", "--scenario", "sine-0.5hz", "--rig", str(tolerant_rig(d)),
                "--duration", f"{seconds:g}", "-o", str(log), "--json"]
-        print(f"soak: {' '.join(cmd[2:])}", flush=True)
+        say(f"soak: {' '.join(cmd[2:])}")
         # the run's output to files, read at its end: a pipe nobody reads until then fills and blocks it
         out_file, err_file = (d / "run.out").open("w+"), (d / "run.err").open("w+")
         proc = subprocess.Popen(cmd, stdout=out_file, stderr=err_file, text=True)
@@ -97,12 +94,12 @@ def main(argv=None) -> int:
         samples = []  # (s since start, run MB, writer MB)
         writer = None
         while proc.poll() is None:
-            time.sleep(SAMPLE_EVERY_S)
+            time.sleep(every_s)
             writer = writer or writer_child(proc.pid)
             samples.append((time.monotonic() - t0, rss_mb(proc.pid), rss_mb(writer) if writer else float("nan")))
             if len(samples) % 12 == 0:
                 s = samples[-1]
-                print(f"  {s[0] / 60:5.1f} min  run {s[1]:6.1f} MB  writer {s[2]:6.1f} MB", flush=True)
+                say(f"  {s[0] / 60:5.1f} min  run {s[1]:6.1f} MB  writer {s[2]:6.1f} MB")
         proc.wait()
         out_file.seek(0)
         err_file.seek(0)
@@ -110,24 +107,51 @@ def main(argv=None) -> int:
         out_file.close()
         err_file.close()
         summary = json.loads(out) if out.strip().startswith("{") else {}
-        print(f"run: exit {proc.returncode}, {summary.get('exit_status')} ({summary.get('reason')}), "
-              f"{summary.get('samples')} cycles")
+        say(f"run: exit {proc.returncode}, {summary.get('exit_status')} ({summary.get('reason')}), "
+            f"{summary.get('samples')} cycles")
         if err.strip():
-            print("stderr: " + err.strip().splitlines()[-1])
+            say("stderr: " + err.strip().splitlines()[-1])
         minutes = per_minute(log)
-        if args.keep:
+        if keep:
             kept = Path.cwd() / log.name
             log.replace(kept)
-            print(f"log kept: {kept}")
+            say(f"log kept: {kept}")
     # the loop's own first and last minute: the run's read-back of its log afterwards (the report)
     # is not the loop's memory
-    live = [s for s in samples if not np.isnan(s[1]) and s[0] <= seconds]
+    live = [s for s in samples if not np.isnan(s[1]) and s[0] <= seconds] or samples[:1] or [(0.0, np.nan, np.nan)]
     first = [s for s in live if 60.0 <= s[0] < 120.0] or live[:1]
     last = [s for s in live if s[0] >= seconds - 60.0] or live[-1:]
-    rss_first = float(np.median([s[1] for s in first]))
-    rss_last = float(np.median([s[1] for s in last]))
-    wr_first = float(np.nanmedian([s[2] for s in first]))
-    wr_last = float(np.nanmedian([s[2] for s in last]))
+    return {"returncode": proc.returncode, "minutes": minutes,
+            "rss_first": float(np.median([s[1] for s in first])), "rss_last": float(np.median([s[1] for s in last])),
+            "wr_first": float(np.nanmedian([s[2] for s in first])) if first else np.nan,
+            "wr_last": float(np.nanmedian([s[2] for s in last])) if last else np.nan}
+
+
+def measure(tiny: bool = False) -> list:
+    """The table rows of this benchmark (`python -m pneumactl.bench`): a live run's memory and timing,
+    its first minute beside its last (tiny: a few seconds, one sample)."""
+    from .table import Row
+
+    minutes = 0.1 if tiny else 3.0
+    out = soak(minutes, say=lambda text: None, every_s=0.5 if tiny else SAMPLE_EVERY_S)
+    rows = [Row("soak", f"live run RSS, first to last minute of {minutes:g} min",
+                (out["rss_last"] / out["rss_first"] - 1) * 100, "% growth", "<= 5", "first minute, MB",
+                out["rss_first"])]
+    m = out["minutes"]
+    if len(m) >= 2:
+        rows.append(Row("soak", "loop period error p99, last minute against the first", m[-1]["p99_us"] / m[0]["p99_us"],
+                        "x", "<= 1.5", "first minute p99, us", m[0]["p99_us"]))
+    return rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--minutes", type=float, default=60.0)
+    ap.add_argument("--keep", action="store_true", help="keep the run's log (printed path)")
+    args = ap.parse_args(argv)
+    out = soak(args.minutes, args.keep, say=lambda text: print(text, flush=True))
+    minutes, rss_first, rss_last = out["minutes"], out["rss_first"], out["rss_last"]
+    wr_first, wr_last = out["wr_first"], out["wr_last"]
     print("\nminute  p50 [us]  p99 [us]  late [%]")
     for m in minutes:
         print(f"{m['minute']:6d}  {m['p50_us']:8.1f}  {m['p99_us']:8.1f}  {m['late_share'] * 100:8.3f}")
@@ -139,7 +163,7 @@ def main(argv=None) -> int:
         print(f"  p99         {a['p99_us']:7.1f} us -> {b['p99_us']:7.1f} us  (x{b['p99_us'] / a['p99_us']:.2f})")
         ratio = (b["late_share"] / a["late_share"]) if a["late_share"] > 0 else float("nan")
         print(f"  late share  {a['late_share'] * 100:7.3f} %  -> {b['late_share'] * 100:7.3f} %   (x{ratio:.2f})")
-    return 0 if proc.returncode == 0 else 1
+    return 0 if out["returncode"] == 0 else 1
 
 
 if __name__ == "__main__":

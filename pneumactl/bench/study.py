@@ -61,6 +61,45 @@ def _start_dask(folder: Path):
     return address, client, procs
 
 
+def _one_simulation_s(repeats: int = 3) -> float:
+    """One 5 s MRAC run of the sweep, simulated in this process: the work a sample is."""
+    from ..sim.engine import build, simulate
+    from ..sim.scenario import load_scenario
+
+    sc = load_scenario("step-60mm", ["scenario.duration_s=5"])
+    simulate(build(sc))
+    times = []
+    for _ in range(repeats):
+        setup = build(sc)
+        t0 = time.perf_counter()
+        simulate(setup)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def measure(tiny: bool = False) -> list:
+    """The table rows of this benchmark (`python -m pneumactl.bench`); tiny: 8 samples, no Dask."""
+    from ..study.execute import LocalExecutor
+    from .table import Row
+
+    samples, repeats = (8, 1) if tiny else (1000, 3)
+    walls = []
+    for _ in range(repeats):
+        pool = LocalExecutor()
+        try:
+            wall, _ = _sweep(samples, pool)
+        finally:
+            pool.close()
+        walls.append(wall)
+    wall, sim_s = statistics.median(walls), _one_simulation_s(1 if tiny else 3)
+    # what is not simulation: the pool's wall time on its cores against the samples' own simulation time
+    overhead = wall * pool.workers / (samples * sim_s) - 1.0
+    return [Row("study", f"sweep of {samples} x 5 s MRAC runs, local pool of {pool.workers}", wall, "s",
+                "<= 30" if samples == 1000 else ""),
+            Row("study", "overhead per evaluation (all but the simulation)", overhead * 100, "% of the simulation",
+                "<= 20", "one simulation in-process, s", sim_s)]
+
+
 def main() -> None:
     a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     a.add_argument("--samples", type=int, default=1000)
