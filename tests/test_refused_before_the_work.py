@@ -73,13 +73,12 @@ def test_the_command_list_shows_whole_help_lines(runner, app):
 
 
 def test_every_controller_has_a_default_scenario_for_itself():
-    from pneumactl.cli.sim import DEFAULT_SCENARIO
     from pneumactl.control.registry import CONTROLLERS
     from pneumactl.sim.scenario import load_scenario
 
-    assert set(DEFAULT_SCENARIO) == set(CONTROLLERS)
-    for controller, name in DEFAULT_SCENARIO.items():
-        assert load_scenario(name).controller == controller
+    assert len(CONTROLLERS) == 13
+    for controller, spec in CONTROLLERS.items():
+        assert spec.default_scenario and load_scenario(spec.default_scenario).controller == controller
 
 
 def test_a_controller_without_a_named_scenario_simulates_its_default(runner, app, tmp_path):

@@ -4,7 +4,7 @@
 Runs sim, analyze, loop, study, identify and soak one after another (each measures its own figures
 side by side with their anchors in the same run), then prints one Markdown table — measure, value,
 target, whether it meets it, the ratio to its anchor — and writes it and a JSON copy where asked.
-The full run takes about half an hour on a 2-core machine; leave the machine alone meanwhile (the
+The full run takes about 10 minutes on a 2-core machine; leave the machine alone meanwhile (the
 loop rows time a live 1 kHz loop). `--tiny` runs each on a second's worth of work: the test suite
 does, so that no benchmark can rot.
 """

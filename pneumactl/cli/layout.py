@@ -34,19 +34,21 @@ def _channels(target: str, controller: str | None, scenario: str | None, kind: s
     from ..control.measurement import MeasurementPipeline
     from ..rig.recipe import load_rig
     from ..sim.scenario import load_scenario
-    from .sim import DEFAULT_SCENARIO, recording_overrides
+    from ..control.registry import CONTROLLERS
+    from .sim import recording_overrides
 
     rig = load_rig(target)
+    defaults = {name: spec.default_scenario for name, spec in CONTROLLERS.items() if spec.default_scenario}
     if controller is None and scenario is None:
-        runs_here = [c for c, s in DEFAULT_SCENARIO.items() if load_scenario(s, []).rig == rig.name]
+        runs_here = [c for c, s in defaults.items() if load_scenario(s, []).rig == rig.name]
         if not runs_here:
             raise UsageError(f"{target}: no controller's default scenario runs on this rig; name one with "
-                             f"--controller ({', '.join(DEFAULT_SCENARIO)})")
+                             f"--controller ({', '.join(defaults)})")
         controller = runs_here[0]
     if scenario is None:
-        if controller not in DEFAULT_SCENARIO:
-            raise UsageError(f"--controller {controller}: no such controller ({', '.join(DEFAULT_SCENARIO)})")
-        scenario = DEFAULT_SCENARIO[controller]
+        if controller not in defaults:
+            raise UsageError(f"--controller {controller}: no such controller ({', '.join(defaults)})")
+        scenario = defaults[controller]
     sc = load_scenario(scenario, recording_overrides(controller or load_scenario(scenario, []).controller, recording, []))
     if controller is not None and sc.controller != controller:
         raise UsageError(f"scenario {sc.name} is for controller {sc.controller}, not {controller}")

@@ -11,7 +11,7 @@ import typer
 from ..errors import PneumactlError, UsageError
 from .common import OVERLAY_HELP, console, overlay_sets, print_json, styled
 from .report_view import print_chapter2, print_sections
-from .sim import DEFAULT_SCENARIO, FROM_HELP, exit_if_recording_partial, recording_overrides
+from .sim import FROM_HELP, exit_if_recording_partial, recording_overrides
 
 
 MAX_RUN_S = 86400.0
@@ -29,7 +29,7 @@ def split_sets(sets: list[str]) -> tuple[list[str], list[str]]:
     return rig, [s for s in sets if s not in rig]
 
 
-def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, teach, playback, sigmoid-contact, passive-force, pressure-smc, impedance, hop-energetic, hop-solenoid, hop-raibert, oscillator.")],
+def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, teach, playback, sigmoid-contact, passive-force, pressure-smc, impedance, hop-energetic, hop-solenoid, hop-raibert, oscillator, or an installed plug-in's (docs/architecture.md).")],
         rig: Annotated[Optional[str], typer.Option(help="Rig name or recipe path (default: the scenario's rig).")] = None,
         driver: Annotated[str, typer.Option(help="sim (the embedded simulated rig), recipe (the recipe's [daq] drivers), nidaqmx, uldaq or labjack.")] = "sim",
         scenario: Annotated[Optional[str], typer.Option(help="Scenario: reference and gains (pneumactl scenarios list).")] = None,
@@ -46,7 +46,7 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     Exit codes: 0 done, 1 interlock or driver fault, 69 driver unavailable, 129/130/131/143
     SIGHUP/SIGINT/SIGQUIT/SIGTERM (the outputs are put safe first in every case)."""
     from ..analyze.log_report import NEEDED_COLUMNS, analyze
-    from ..control.registry import controller_spec
+    from ..control.registry import controller_spec, default_scenario
     from ..hw.factory import make_driver
     from ..log.reader import read_log
     from ..rig.recipe import load_rig
@@ -57,7 +57,7 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
 
     spec = controller_spec(controller)
     rig_sets, scenario_sets = split_sets(set_ or [])
-    sc = load_scenario(scenario or DEFAULT_SCENARIO.get(controller, ""),
+    sc = load_scenario(scenario or default_scenario(controller),
                        recording_overrides(controller, recording, scenario_sets, None if duration else "scenario.duration_s"))
     if sc.controller != controller:
         raise UsageError(f"scenario {sc.name} is for controller {sc.controller}, not {controller}")

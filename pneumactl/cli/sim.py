@@ -12,12 +12,6 @@ from ..errors import UsageError
 from .common import OVERLAY_HELP, console, overlay_sets, print_json, styled
 from .report_view import print_chapter2, print_sections
 
-# every controller's scenario when none is named: the paper's headline experiment for it, on its rig
-DEFAULT_SCENARIO = {"mrac": "step-60mm", "force-smc": "force-20hz", "teach": "teach-peg", "playback": "playback-peg",
-                    "open-loop": "valve-steps", "hop-energetic": "hop-case-2", "hop-solenoid": "hop-solenoid-case-2",
-                    "hop-raibert": "hop-raibert-case-2", "oscillator": "oscillator-450kpa",
-                    "sigmoid-contact": "contact-sigmoid-90n", "passive-force": "impact-40n-damped",
-                    "pressure-smc": "pressure-10hz", "impedance": "impedance-sine-1.5hz"}
 FROM_HELP = "playback: the teach run's log (MCAP) to replay; the run lasts as long as it."
 
 
@@ -38,7 +32,7 @@ def recording_overrides(controller: str, recording: Path | None, overrides: list
     return [*overrides, *extra]
 
 
-def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, teach, playback, sigmoid-contact, passive-force, pressure-smc, impedance, hop-energetic, hop-solenoid, hop-raibert, oscillator.")],
+def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-smc, open-loop, teach, playback, sigmoid-contact, passive-force, pressure-smc, impedance, hop-energetic, hop-solenoid, hop-raibert, oscillator, or an installed plug-in's (docs/architecture.md).")],
         rig: Annotated[Optional[str], typer.Option(help="Rig name or recipe path (default: the scenario's rig).")] = None,
         scenario: Annotated[Optional[str], typer.Option(help="Scenario name or path (pneumactl scenarios list).")] = None,
         output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Log file, or a folder for the default name (default runs/<time>-<controller>-<scenario>.mcap).")] = None,
@@ -52,13 +46,13 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     Exit code 1 when the simulated plant leaves its physical range (the log keeps the run up to there)."""
     from ..analyze.log_report import analyze, report_columns
     from ..log.reader import read_log
-    from ..control.registry import controller_spec
+    from ..control.registry import controller_spec, default_scenario
     from ..log.paths import claim_log_path, release_if_empty
     from ..sim.run import run_simulation
     from ..sim.scenario import load_scenario
 
     spec = controller_spec(controller)
-    sc = load_scenario(scenario or DEFAULT_SCENARIO.get(controller, ""),
+    sc = load_scenario(scenario or default_scenario(controller),
                        recording_overrides(controller, recording, set_ or []))
     if sc.controller != controller:
         raise UsageError(f"scenario {sc.name} is for controller {sc.controller}, not {controller}")

@@ -28,14 +28,13 @@ MAX_SAT = Annotated[float, typer.Option("--max-saturation", help="Share of sampl
 
 
 def _job(controller: str, scenario: Optional[str], rig: Optional[str], sets: list[str], keys, max_saturation: float):
-    from ..control.registry import controller_spec
+    from ..control.registry import controller_spec, default_scenario
     from ..sim.scenario import load_scenario
     from ..study.evaluate import Job
     from ..study.spec import is_scenario_key
-    from .sim import DEFAULT_SCENARIO
 
     controller_spec(controller)
-    name = scenario or DEFAULT_SCENARIO.get(controller, "")
+    name = scenario or default_scenario(controller)
     sc_sets = [s for s in sets if is_scenario_key(s.split("=", 1)[0])]
     rig_sets = [s for s in sets if not is_scenario_key(s.split("=", 1)[0])]
     sc = load_scenario(name, sc_sets)  # fails here, once, on a bad --set

@@ -278,3 +278,41 @@ class OscillatorLaw(HopEnergetic):
                              lambda2=lambda2, k2=k2, contact_height_m=math.inf, charge_a_only=charge_a_only)
         self._setup(rig, p, dict(p_a0_pa=p_a0_pa, x_max_m=x_max_m, lambda1=lambda1, lambda2=lambda2, k2=k2,
                                  charge_a_only=charge_a_only, p_b0_pa=design.pb0_pa, e_d_j=design.e_d_j))
+
+
+# --- the laws' declarations (control/spec.py) ---------------------------------------------------
+from ..rig.schema import B, C, N, Section, non_negative, positive  # noqa: E402
+from .spec import LAW_SETTING, ControllerSpec, chamber_pressure_in_reach  # noqa: E402
+
+
+def gain(name: str, equation: str):
+    """A positive gain [1/s] of the energetic laws; ``equation``: where it enters (for the reader)."""
+    return N(name, check=lambda v: v > 0, check_text="a positive")
+
+
+HOP_DESIGN = (positive("t_hop", "time"), positive("t_air", "time"),  # the design of ch. IV §3 (P_a0, E_d) ...
+              positive("p_a0", "pressure", required=False),  # ... or refined values in its place
+              positive("e_d", "energy", required=False))  # (`pneumactl design hop --refine`)
+CONTACT = non_negative("contact_height", "length")  # the foot below this height is on the ground
+HOP_LAW = (LAW_SETTING, C("acceleration", ["pressures", "filtered"], required=False),  # x'' from Eq. (60) or the filter
+           B("keep_foot_down", required=False))  # no charging of chamber b that lifts the foot in stance
+
+
+def law_settings(s, rig) -> dict:
+    """The energetic hoppers' changes to the paper's law (`law_changes`), and the design's P_a0 checked:
+    chamber a's pressure at the bottom of the stance (ch. IV §3) must be one the valves can make."""
+    chamber_pressure_in_reach(rig, "p_a0", s.p_a0, low_pa=rig.air.p_atm_pa * (1 + 1e-9))
+    return dict(law=s.law or "pneumactl", acceleration=s.acceleration or "pressures",
+                keep_foot_down=True if s.keep_foot_down is None else s.keep_foot_down, p_a0_pa=s.p_a0, e_d_j=s.e_d)
+
+
+def _build(rig, s, ref: dict, scenario=None):
+    return HopEnergetic(rig, t_hop_s=s.t_hop, t_air_s=s.t_air, lambda1=s.lambda1, lambda2=s.lambda2, k2=s.k2,
+                        contact_height_m=s.contact_height, **law_settings(s, rig))
+
+
+SPEC = ControllerSpec(
+    "hop-energetic", "energetic hopping with proportional valves: P_a tracks Eq. 44, x' tracks Eq. 50 (ch. IV, "
+    "Eq. 44-59)", None,
+    Section((*HOP_DESIGN, gain("lambda1", "Eq. 46"), gain("lambda2", "Eq. 54"), gain("k2", "Eq. 55"), CONTACT,
+             *HOP_LAW)), _build, default_scenario="hop-case-2")

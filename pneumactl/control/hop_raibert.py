@@ -114,3 +114,28 @@ class HopRaibert(KernelController):
         # at rest on the ground: the first "bottom" is now, so the first thrust starts the first hop
         self._state[:] = 0.0
         self._state[S_PHASE], self._state[S_T_THRUST] = COMPRESSION, self._prm[T_THRUST0]
+
+
+# --- the law's declaration (control/spec.py) ----------------------------------------------------
+from ..rig.schema import N, Q, Section, non_negative, positive  # noqa: E402
+from .hop_energetic import CONTACT  # noqa: E402
+from .spec import ControllerSpec  # noqa: E402
+
+
+def _build(rig, s, ref: dict, scenario=None):
+    return HopRaibert(rig, apex_m=s.apex, k_height_s_m=s.k_height, t_thrust0_s=s.t_thrust0,
+                      t_thrust_max_s=s.t_thrust_max, p_vent_pa=s.p_vent, contact_height_m=s.contact_height,
+                      thrust_opening=1.0 if s.thrust_opening is None else s.thrust_opening)
+
+
+SPEC = ControllerSpec(
+    "hop-raibert", "Raibert-style baseline: chamber a charged for a servoed thrust time from the bottom of the "
+    "stance, exhausted in flight (no energy model)", None,
+    Section((
+        Q("apex", "length"),  # the desired housing apex (the hop height the servo holds)
+        positive("k_height", "time_per_length"),  # thrust time per metre of apex error
+        non_negative("t_thrust0", "time"), positive("t_thrust_max", "time"),
+        positive("p_vent", "pressure"),  # chamber a is exhausted down to this in flight
+        N("thrust_opening", required=False, check=lambda v: 0 < v <= 1, check_text="a fraction 0 < f <= 1 of"),
+        CONTACT,
+    )), _build, default_scenario="hop-raibert-case-2")

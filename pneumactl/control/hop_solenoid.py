@@ -104,3 +104,22 @@ class HopSolenoid(KernelController):
                              contact_height_m=contact_height_m, law=law, acceleration=acceleration,
                              keep_foot_down=keep_foot_down, p_a0_pa=p_a0, p_b0_pa=p_b0, e_d_j=e_d)
         self.t_s = 0.0
+
+
+# --- the law's declaration (control/spec.py) ----------------------------------------------------
+from ..rig.schema import Section, positive  # noqa: E402
+from .hop_energetic import CONTACT, HOP_DESIGN, HOP_LAW, gain, law_settings  # noqa: E402
+from .spec import ControllerSpec  # noqa: E402
+
+
+def _build(rig, s, ref: dict, scenario=None):
+    return HopSolenoid(rig, t_hop_s=s.t_hop, t_air_s=s.t_air, lambda2=s.lambda2, tau_b_s=s.tau_b,
+                       contact_height_m=s.contact_height, **law_settings(s, rig))
+
+
+SPEC = ControllerSpec(
+    "hop-solenoid", "energetic hopping with 3-position solenoid valves: Eq. 66 on chamber a, the switching law of "
+    "ch. IV §6 on chamber b (Eq. 63-72)", None,
+    Section((*HOP_DESIGN, gain("lambda2", "Eq. 54"),
+             positive("tau_b", "time"),  # Eq. (70): the linearised pressure response of chamber b
+             CONTACT, *HOP_LAW)), _build, default_scenario="hop-solenoid-case-2")

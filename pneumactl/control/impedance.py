@@ -85,3 +85,28 @@ class Impedance(KernelController):
     def reset(self) -> None:
         super().reset()
         self._state[:] = 0.0
+
+
+# --- the law's declaration (control/spec.py) ----------------------------------------------------
+from ..rig.schema import Section, non_negative, positive  # noqa: E402
+from .pressure_smc import PRESSURE_LOOP_SETTINGS  # noqa: E402
+from .spec import LAW_SETTING, ControllerSpec, chamber_pressure_in_reach, refuse  # noqa: E402
+
+
+def _build(rig, s, ref: dict, scenario=None):
+    if s.k <= 0 and ref.get("quantity") == "position":
+        refuse("controller.k = 0: nothing pulls the rod back to x_d (Eq. 52: k (x - x_d)); give a positive "
+               "target stiffness")
+    # Eq. 55: P_ad + P_bd = P_sum, each set-point a chamber pressure the valves can make
+    chamber_pressure_in_reach(rig, "p_sum", s.p_sum, 2 * rig.air.p_atm_pa, 2 * rig.air.p_supply_pa,
+                              " (the sum of both chambers' set-points)")
+    return Impedance(rig, m_kg=s.m, b_n_s_m=s.b, k_n_m=s.k, p_sum_pa=s.p_sum, lambda_=s.lambda_,
+                     k_robust=s.k_robust, phi_pa=s.phi, ref=ref, law=s.law or "pneumactl")
+
+
+SPEC = ControllerSpec(
+    "impedance", "impedance control without a load cell over the pressure loops: F_d of Eq. 53, set-points of "
+    "Eq. 57 at a constant P_sum (ch. III A2, Eq. 51-57)", "position",
+    Section((positive("m", "mass"), non_negative("b", "damping"), non_negative("k", "stiffness"),
+             positive("p_sum", "pressure"), *PRESSURE_LOOP_SETTINGS, LAW_SETTING)), _build,
+    default_scenario="impedance-sine-1.5hz")

@@ -201,3 +201,43 @@ class MRAC:
 
     def __repr__(self) -> str:
         return f"MRAC({', '.join(f'{k}={v!r}' for k, v in self.settings.items())})"
+
+
+# --- the law's declaration (control/spec.py) ----------------------------------------------------
+from ..rig.schema import N, Q, Section, non_negative, positive  # noqa: E402
+from .smc_force import FORCE_LOOP_SETTINGS  # noqa: E402
+from .spec import LAW_SETTING, ControllerSpec  # noqa: E402
+
+MRAC_GAINS = (
+    N("kp", check=lambda v: v > 0, check_text="a positive"),  # [1/s^2], Eq. (18)
+    N("kv", check=lambda v: v > 0, check_text="a positive"),  # [1/s]
+    N("eta", check=lambda v: v > 0, check_text="a positive"),  # [1/s], Eq. (25)
+    N("gamma_viscous", check=lambda v: v >= 0, check_text="a non-negative"),  # Eq. (34)
+    N("gamma_coulomb_pos", check=lambda v: v >= 0, check_text="a non-negative"),
+    N("gamma_coulomb_neg", check=lambda v: v >= 0, check_text="a non-negative"),
+    positive("model_mass", "mass"),
+)
+MRAC_LOOP = (
+    Q("f_v_hat0", "damping"), Q("f_cpos_hat0", "force"), Q("f_cneg_hat0", "force"),
+    *FORCE_LOOP_SETTINGS, positive("fdot_filter", "frequency"), non_negative("velocity_threshold", "velocity"),
+    non_negative("rest_band", "length", required=False),  # absent: no breakaway rule at rest
+)
+
+
+def _build(rig, s, ref: dict, scenario=None):
+    paper = s.law == "paper"  # the literal Eq. (18)/(34): sgn(xdot) without a dead-band and no rest band
+    return MRAC(rig, kp=s.kp, kv=s.kv, eta=s.eta, gamma_viscous=s.gamma_viscous,
+                gamma_coulomb_pos=s.gamma_coulomb_pos, gamma_coulomb_neg=s.gamma_coulomb_neg,
+                model_mass_kg=s.model_mass, gravity_comp_mass_kg=s.gravity_comp_mass,
+                f_v_hat0_n_s_m=s.f_v_hat0, f_cpos_hat0_n=s.f_cpos_hat0, f_cneg_hat0_n=s.f_cneg_hat0,
+                kappa_m2=s.kappa, phi_n=s.phi, fdot_filter_hz=s.fdot_filter,
+                velocity_threshold_m_s=0.0 if paper else s.velocity_threshold,
+                rest_band_m=math.inf if s.rest_band is None or paper else s.rest_band,
+                reference_kind=ref["kind"], reference_offset_m=ref["offset"], reference_amplitude_m=ref["amplitude"],
+                reference_frequency_hz=ref["frequency"])
+
+
+SPEC = ControllerSpec(
+    "mrac", "MRAC position loop with friction adaptation over the SMC force loop (ch. II, Eq. 11-34)", "position",
+    Section((*MRAC_GAINS, non_negative("gravity_comp_mass", "mass"), *MRAC_LOOP, LAW_SETTING)), _build,
+    default_scenario="step-60mm")

@@ -92,3 +92,17 @@ class OpenLoop(KernelController):
 
     def describe(self) -> dict:
         return {"controller": self.name, "schedule": {k: [list(p) for p in v] for k, v in self.schedule.items()}}
+
+
+# --- the law's declaration (control/spec.py) ----------------------------------------------------
+from ..rig.schema import Section  # noqa: E402
+from .spec import ControllerSpec  # noqa: E402
+
+
+def _build(rig, s, ref: dict, scenario=None):
+    return OpenLoop(rig, scenario.commands if scenario is not None else ())
+
+
+SPEC = ControllerSpec("open-loop", "per-valve steps and ramps from the scenario's [[command]] tables (rig "
+                      "characterisation)", None, Section((), required=False), _build, default_scenario="valve-steps",
+                      plays_commands=True)

@@ -15,6 +15,8 @@ so the command is u = u_null + x_v. F_d carries a constant Coulomb friction comp
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .._jit import njit
@@ -88,3 +90,30 @@ class PassiveForce(KernelController):
     def reset(self) -> None:
         super().reset()
         self._state[:] = 0.0  # the spool at its null
+
+
+# --- the law's declaration (control/spec.py) ----------------------------------------------------
+from ..rig.schema import N, Q, Section  # noqa: E402
+from .spec import ControllerSpec, refuse  # noqa: E402
+
+
+def _build(rig, s, ref: dict, scenario=None):
+    # the most the cylinder can push: supply on a, atmosphere on b (Eq. 23's F_a), and the rig's force limit
+    c = rig.cylinder
+    reach = min(rig.air.p_supply_pa * c.a_a_m2 - rig.air.p_atm_pa * (c.a_b_m2 + c.a_r_m2),
+                rig.limits.f_max_n if rig.limits.f_max_n is not None else math.inf)
+    if abs(s.f_d) > reach:
+        refuse(f"controller.f_d = {s.f_d:g} N: beyond what rig {rig.name} can press with "
+               f"({reach:.0f} N: the supply on chamber a, or the force limit)")
+    return PassiveForce(rig, k0=s.k0, k_d=s.k_d, f_d_n=s.f_d, coulomb_compensation_n=s.coulomb_compensation)
+
+
+SPEC = ControllerSpec(
+    "passive-force", "passivity-based impact and force control: x_v' = -k0 (F_a - F_d) - k_d x_v, F_a from the "
+    "pressures (ch. III, Eq. 23, 39, 42)", None,
+    Section((
+        N("k0", check=lambda v: v > 0, check_text="a positive"),  # [V/(N s)], Eq. (39)
+        N("k_d", check=lambda v: v >= 0, check_text="a non-negative"),  # [1/s], Eq. (42); 0: the Fig. 3-8 law
+        Q("f_d", "force"),  # the desired contact force
+        Q("coulomb_compensation", "force"),  # ch. III §4: "a constant coulomb friction compensation"
+    )), _build, default_scenario="impact-40n-damped", presses_on_a_wall=True)

@@ -185,3 +185,30 @@ class Playback(KernelController):
         out = np.zeros(3)
         evaluate(self._x_ref, t_s, out)
         return float(out[0])
+
+
+# --- the law's declaration (control/spec.py) ----------------------------------------------------
+from ..rig.schema import S, Section, positive  # noqa: E402
+from .mrac import MRAC_GAINS, MRAC_LOOP  # noqa: E402
+from .spec import LAW_SETTING, ControllerSpec  # noqa: E402
+
+
+def _build(rig, s, ref: dict, scenario=None):
+    return Playback(rig, recording=s.recording, recording_cutoff_hz=s.recording_cutoff, law=s.law or "pneumactl",
+                    kp=s.kp, kv=s.kv, eta=s.eta, gamma_viscous=s.gamma_viscous,
+                    gamma_coulomb_pos=s.gamma_coulomb_pos, gamma_coulomb_neg=s.gamma_coulomb_neg,
+                    model_mass_kg=s.model_mass, f_v_hat0_n_s_m=s.f_v_hat0, f_cpos_hat0_n=s.f_cpos_hat0,
+                    f_cneg_hat0_n=s.f_cneg_hat0, kappa_m2=s.kappa, phi_n=s.phi, fdot_filter_hz=s.fdot_filter,
+                    velocity_threshold_m_s=s.velocity_threshold,
+                    rest_band_m=math.inf if s.rest_band is None else s.rest_band)
+
+
+SPEC = ControllerSpec(
+    "playback", "playback on the 2-DOF arm of a teach run's log: X replays the taught position (MRAC), Z the "
+    "taught force (SMC) (ch. II A3); --from TEACH.mcap", None,
+    Section((
+        S("recording", required=False),  # the teach run's log (--from); required at build time
+        positive("recording_cutoff", "frequency"),  # the recording's zero-lag low-pass, for its derivatives
+        *MRAC_GAINS, *MRAC_LOOP,
+        LAW_SETTING,  # "paper": Z replays the taught set-point alone; ours adds the operator's push
+    )), _build, default_scenario="playback-peg")

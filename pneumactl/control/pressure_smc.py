@@ -147,3 +147,23 @@ class PressureSMC(KernelController):
         super().reset()
         self._state[:] = 0.0
 
+
+# --- the law's declaration (control/spec.py) ----------------------------------------------------
+from ..rig.schema import N, Section, non_negative, positive  # noqa: E402
+from .spec import LAW_SETTING, ControllerSpec  # noqa: E402
+
+# ch. III A1's pressure loops: lambda of Eq. (45) [1/s], K of Eq. (49) [kg/s], the boundary layer phi of sat(s/phi)
+PRESSURE_LOOP_SETTINGS = (N("lambda", check=lambda v: v > 0, check_text="a positive"),
+                          non_negative("k_robust", "mass_flow"), positive("phi", "pressure"))
+
+
+def _build(rig, s, ref: dict, scenario=None):
+    return PressureSMC(rig, lambda_=s.lambda_, k_robust=s.k_robust, phi_pa=s.phi, p_b_d_pa=s.p_b_d,
+                       ref=ref, law=s.law or "pneumactl")
+
+
+SPEC = ControllerSpec(
+    "pressure-smc", "sliding-mode pressure tracking of each chamber through its own 3-way valve: chamber a on the "
+    "reference, b held (ch. III A1, Eq. 43-50)", "pressure",
+    Section((*PRESSURE_LOOP_SETTINGS, positive("p_b_d", "pressure"), LAW_SETTING)), _build,
+    default_scenario="pressure-10hz")

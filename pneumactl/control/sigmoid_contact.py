@@ -77,3 +77,22 @@ class SigmoidContact(KernelController):
                              x_contact_m=x_contact_m, kappa_m2=kappa_m2, phi_n=phi_n,
                              expected_contact_force_n=b_n_s_m * c4_m_s)
         self.t_s = 0.0
+
+
+# --- the law's declaration (control/spec.py) ----------------------------------------------------
+from ..rig.schema import Q, Section, positive  # noqa: E402
+from .smc_force import FORCE_LOOP_SETTINGS  # noqa: E402
+from .spec import ControllerSpec  # noqa: E402
+
+
+def _build(rig, s, ref: dict, scenario=None):
+    return SigmoidContact(rig, c1_m_s=s.c1, c2_m=s.c2, c3_m=s.c3, c4_m_s=s.c4, b_n_s_m=s.b, x_contact_m=s.x_contact,
+                          kappa_m2=s.kappa, phi_n=s.phi)
+
+
+SPEC = ControllerSpec(
+    "sigmoid-contact", "contact without force feedback: a sigmoid velocity toward the estimated contact (Eq. 37), "
+    "F_d of Eq. 38 over the ch. II force loop; the wall gets b C4 (ch. II A2)", None,
+    Section((positive("c1", "velocity"), positive("c2", "length"), positive("c3", "length"),
+             positive("c4", "velocity"), positive("b", "damping"), Q("x_contact", "length"), *FORCE_LOOP_SETTINGS)),
+    _build, default_scenario="contact-sigmoid-90n", presses_on_a_wall=True)

@@ -166,3 +166,20 @@ class ForceSMC:
     def __repr__(self) -> str:
         return f"ForceSMC({', '.join(f'{k}={v!r}' for k, v in self.settings.items())})"
 
+
+# --- the law's declaration (control/spec.py) ----------------------------------------------------
+from ..rig.schema import Section, positive  # noqa: E402
+from .spec import ControllerSpec  # noqa: E402
+
+FORCE_LOOP_SETTINGS = (positive("kappa", "area"), positive("phi", "force"))  # Eq. (16): kappa, the layer phi
+
+
+def _build(rig, s, ref: dict, scenario=None):
+    if ref["kind"] != "sine":
+        raise ValueError("force-smc tracks a sinusoidal force: reference.kind must be 'sine'")
+    return ForceSMC(rig, kappa_m2=s.kappa, phi_n=s.phi, force_offset_n=ref["offset"],
+                    force_amplitude_n=ref["amplitude"], frequency_hz=ref["frequency"])
+
+
+SPEC = ControllerSpec("force-smc", "sliding-mode actuator-force tracking, rod held (ch. II §3, Eq. 11-16)", "force",
+                      Section(FORCE_LOOP_SETTINGS), _build, default_scenario="force-20hz")

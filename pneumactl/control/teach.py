@@ -93,3 +93,20 @@ class Teach(KernelController):
         self.settings = dict(kappa_m2=kappa_m2, phi_n=phi_n, z_gain=z_gain, coulomb_x_n=float(sp[FC_X]),
                              viscous_x_n_s_m=float(sp[B_X]), z_weight_n=float(sp[W_Z]))
         self.t_s = 0.0
+
+
+# --- the law's declaration (control/spec.py) ----------------------------------------------------
+from ..rig.schema import N, Section  # noqa: E402
+from .smc_force import FORCE_LOOP_SETTINGS  # noqa: E402
+from .spec import ControllerSpec  # noqa: E402
+
+
+def _build(rig, s, ref: dict, scenario=None):
+    return Teach(rig, kappa_m2=s.kappa, phi_n=s.phi, z_gain=2.0 if s.z_gain is None else s.z_gain)
+
+
+SPEC = ControllerSpec(
+    "teach", "teach mode on the 2-DOF arm: X cancels its friction and follows the hand, Z's force is twice the "
+    "load cell (ch. II A3); the run's log is the recording", None,
+    Section((*FORCE_LOOP_SETTINGS, N("z_gain", required=False, check=lambda v: v >= 0, check_text="a non-negative"))),
+    _build, default_scenario="teach-peg")

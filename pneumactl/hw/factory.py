@@ -22,7 +22,27 @@ def vendor_driver(name: str, rig, sensors: tuple[str, ...], valves: tuple[str, .
         from .labjack_driver import LabjackDriver
 
         return LabjackDriver(rig, sensors, valves)
+    plugin = plugin_driver(name)
+    if plugin is not None:
+        return plugin(rig, sensors, valves, paced=paced)
     raise UsageError(f"unknown driver {name!r} (choose from {', '.join(CHOICES)})")
+
+
+ENTRY_POINT_GROUP = "pneumactl.drivers"  # an installed package's driver: `name = "package.module:DriverClass"`
+
+
+def plugin_driver(name: str):
+    """A driver class an installed package offers under this name (its constructor takes the rig, the
+    sensor and valve names it serves and `paced`, like the vendors' drivers of hw/), or None."""
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name == name:
+            try:
+                return ep.load()
+            except Exception as exc:
+                raise UsageError(f"driver plug-in {name} ({ep.value}) cannot be loaded: {exc}") from None
+    return None
 
 
 def make_driver(choice: str, rig, *, x0_m: float = 0.0, seed: int = 0, at_rest: bool = False,
@@ -30,7 +50,10 @@ def make_driver(choice: str, rig, *, x0_m: float = 0.0, seed: int = 0, at_rest: 
     """``plant_options``: how the sim driver's plant starts (a scenario's [initial], [environment],
     [hand]); a hardware rig starts where it is."""
     if choice not in CHOICES:
-        raise UsageError(f"unknown driver {choice!r} (choose from {', '.join(CHOICES)})")
+        plugin = plugin_driver(choice)
+        if plugin is None:
+            raise UsageError(f"unknown driver {choice!r} (choose from {', '.join(CHOICES)})")
+        return plugin(rig, tuple(rig.sensors), tuple(vb.name for vb in rig.valves), paced=True)
     if choice == "sim":
         from .sim import SimDriver
 

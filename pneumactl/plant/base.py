@@ -15,6 +15,7 @@ coefficients.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import math
 from dataclasses import dataclass, field
 
@@ -238,13 +239,21 @@ class Plant:
 
 
 def plant_module(name: str):
-    """The module of a plant named by a rig recipe (`[rig] plant`)."""
-    from ..errors import UsageError
+    """The module of a plant named by a rig recipe (`[rig] plant`): pneumactl/plant/<name>.py, or
+    the module an installed package names in the entry-point group `pneumactl.plants`. A plant
+    module offers `build(rig, substeps, options) -> Plant` (see `Plant`)."""
+    from importlib.metadata import entry_points
 
-    try:
+    from ..errors import UsageError
+    from ..rig.recipe import PLANT_ENTRY_POINTS
+
+    if importlib.util.find_spec(f"{__package__}.{name}") is not None:
         return importlib.import_module(f"{__package__}.{name}")
-    except ModuleNotFoundError:
-        raise UsageError(f"no plant model {name!r} (pneumactl/plant/{name}.py)") from None
+    for ep in entry_points(group=PLANT_ENTRY_POINTS):
+        if ep.name == name:
+            return ep.load()
+    raise UsageError(f"no plant model {name!r} (pneumactl/plant/{name}.py, or an entry point of "
+                     f"'{PLANT_ENTRY_POINTS}')")
 
 
 def build_plant(rig, substeps: int, options: dict | None = None) -> Plant:

@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -47,13 +48,23 @@ _COLUMNS = {
 
 
 def load_flow_table(path: str | Path, density_kg_m3: float) -> FlowTable:
-    """Read a flow table CSV with unit-suffixed headers (``voltage_v``, ``measured_flow_l_min``...)."""
+    """Read a flow table CSV with unit-suffixed headers (``voltage_v``, ``measured_flow_l_min``...).
+
+    Read once per file version: a study builds a plant per sample, and parsing the CSV each time
+    was a tenth of a 5 s run's cost. The arrays are shared, so they are read-only."""
+    p = Path(path)
+    if not p.is_file():
+        raise BadInputFile(f"{p}: no such file")
+    st = p.stat()
+    return _read_flow_table(str(p), st.st_mtime_ns, st.st_size, float(density_kg_m3))
+
+
+@functools.lru_cache(maxsize=32)
+def _read_flow_table(path: str, mtime_ns: int, size: int, density_kg_m3: float) -> FlowTable:
     import numpy as np  # (lazily: the CLI imports this module to name the shipped table)
     import pandas as pd
 
     p = Path(path)
-    if not p.is_file():
-        raise BadInputFile(f"{p}: no such file")
     try:
         frame = pd.read_csv(p, comment="#", skipinitialspace=True)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
@@ -88,6 +99,8 @@ def load_flow_table(path: str | Path, density_kg_m3: float) -> FlowTable:
         raise BadInputFile(f"{p}: needs at least 4 different voltages to fit 3 parameters, has {distinct}")
     if not np.any(values["measured_flow_m3_s"] != 0.0):
         raise BadInputFile(f"{p}: the measured flow is zero on every row: nothing to fit")
+    for array in values.values():
+        array.setflags(write=False)
     return FlowTable(path=str(p), **values)
 
 

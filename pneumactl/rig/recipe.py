@@ -512,6 +512,15 @@ def load_lookup(path: Path, recipe_path: Path, key: str, model: str) -> Tabulate
     return TabulatedValve(model, tuple(u), tuple(area), cf, null, str(path))
 
 
+PLANT_ENTRY_POINTS = "pneumactl.plants"  # an installed package's plant: `name = "package.module"`
+
+
+def _plugin_plant(name: str) -> bool:
+    from importlib.metadata import entry_points
+
+    return any(ep.name == name for ep in entry_points(group=PLANT_ENTRY_POINTS))
+
+
 def load_rig(name_or_path: str | Path, overrides: list[str] | None = None) -> Rig:
     """A rig recipe, validated; ``overrides`` (``section.key=value``, as in the file) change
     values first, e.g. ``friction.coulomb_pos_n=6`` for a robustness sweep."""
@@ -639,8 +648,10 @@ _PLANT_FRICTION_KEYS = ("viscous", "coulomb_pos", "coulomb_neg", "coulomb", "str
 
 def _plant_name(path, r) -> str:
     name = r.get("plant", "cylinder")
-    if not name.isidentifier() or not (Path(__file__).resolve().parent.parent / "plant" / f"{name}.py").is_file():
-        raise RecipeError(path, "rig.plant", f"expected a plant model of pneumactl/plant/, got {name!r}")
+    if not name.isidentifier() or not ((Path(__file__).resolve().parent.parent / "plant" / f"{name}.py").is_file()
+                                       or _plugin_plant(name)):
+        raise RecipeError(path, "rig.plant", f"expected a plant model of pneumactl/plant/ or of an installed "
+                          f"package's entry points '{PLANT_ENTRY_POINTS}', got {name!r}")
     return name
 
 
