@@ -61,20 +61,29 @@ def _start_dask(folder: Path):
     return address, client, procs
 
 
-def _one_simulation_s(repeats: int = 3) -> float:
-    """One 5 s MRAC run of the sweep, simulated in this process: the work a sample is."""
+def _evaluation_and_simulation_s(samples: int) -> tuple[float, float]:
+    """Median seconds of one sweep evaluation (recipes loaded with the sample's values, plant built,
+    simulated, metrics) and of its simulation alone, in this process, alternating."""
+    from ..rig.recipe import load_rig
     from ..sim.engine import build, simulate
     from ..sim.scenario import load_scenario
+    from ..study.evaluate import Job, evaluate
 
+    job = Job("mrac", "step-60mm", None, ("scenario.duration_s=5",))
+    values = {"friction.coulomb_pos_n": 5.0, "load.payload_mass_kg": 0.5}
+    evaluate(job, values)
     sc = load_scenario("step-60mm", ["scenario.duration_s=5"])
-    simulate(build(sc))
-    times = []
-    for _ in range(repeats):
-        setup = build(sc)
+    rig = load_rig("festo-slt16", ["friction.coulomb_pos_n=5.0", "load.payload_mass_kg=0.5"])
+    evals, sims = [], []
+    for _ in range(samples):
+        t0 = time.perf_counter()
+        evaluate(job, values)
+        evals.append(time.perf_counter() - t0)
+        setup = build(sc, rig)
         t0 = time.perf_counter()
         simulate(setup)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        sims.append(time.perf_counter() - t0)
+    return statistics.median(evals), statistics.median(sims)
 
 
 def measure(tiny: bool = False) -> list:
@@ -91,13 +100,14 @@ def measure(tiny: bool = False) -> list:
         finally:
             pool.close()
         walls.append(wall)
-    wall, sim_s = statistics.median(walls), _one_simulation_s(1 if tiny else 3)
-    # what is not simulation: the pool's wall time on its cores against the samples' own simulation time
-    overhead = wall * pool.workers / (samples * sim_s) - 1.0
+    wall = statistics.median(walls)
+    t_eval, t_sim = _evaluation_and_simulation_s(3 if tiny else 30)
     return [Row("study", f"sweep of {samples} x 5 s MRAC runs, local pool of {pool.workers}", wall, "s",
                 "<= 30" if samples == 1000 else ""),
-            Row("study", "overhead per evaluation (all but the simulation)", overhead * 100, "% of the simulation",
-                "<= 20", "one simulation in-process, s", sim_s)]
+            Row("study", "overhead per evaluation: all but the simulation (recipes, plant, metrics), in-process",
+                (t_eval / t_sim - 1.0) * 100, "% of the simulation", "<= 20", "the simulation alone, ms", t_sim * 1e3),
+            Row("study", "the pool's use of its cores: in-process evaluations over its core-seconds",
+                samples * t_eval / (wall * pool.workers) * 100, "%")]
 
 
 def main() -> None:

@@ -7,6 +7,8 @@ both go through the same validation.
 
 from __future__ import annotations
 
+import functools
+
 import math
 import re
 from dataclasses import dataclass, field
@@ -22,6 +24,7 @@ from .schema import (C, Entry, I, N, S, Section, non_negative, positive, Q, read
 # --- where recipes live -------------------------------------------------------
 
 
+@functools.lru_cache(maxsize=1)
 def recipes_dir() -> Path:
     """The shipped recipes: inside the installed package, or the checkout's top level."""
     here = Path(__file__).resolve().parent.parent

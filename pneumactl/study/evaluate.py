@@ -8,6 +8,7 @@ beside a 20 ms simulation.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -34,17 +35,23 @@ def _text(value: float) -> str:
     return repr(float(value))
 
 
+@functools.lru_cache(maxsize=8)
+def _scenario(name: str, overrides: tuple[str, ...]):
+    """A study's scenario, read once per worker while its samples vary only rig values (a Scenario is frozen)."""
+    from ..sim.scenario import load_scenario
+
+    return load_scenario(name, list(overrides))
+
+
 def evaluate(job: Job, values: dict[str, float]) -> dict:
     """Simulate with ``values`` applied and return its metrics (SI), `ok` and `failure`."""
     from ..errors import PneumactlError
     from ..rig.recipe import load_rig
     from ..sim.engine import build, simulate
-    from ..sim.scenario import load_scenario
-
     sc_over = list(job.scenario_overrides) + [f"{k}={_text(v)}" for k, v in values.items() if is_scenario_key(k)]
     rig_over = list(job.rig_overrides) + [f"{k}={_text(v)}" for k, v in values.items() if not is_scenario_key(k)]
     try:
-        sc = load_scenario(job.scenario, sc_over)
+        sc = _scenario(job.scenario, tuple(sc_over))
         rig = load_rig(job.rig or sc.rig, rig_over)
         setup = build(sc, rig)
         result = simulate(setup)
