@@ -123,13 +123,14 @@ def test_the_first_compile_says_so_once(tmp_path):
 
 
 def test_sim_progress_without_a_terminal_is_a_plain_line(monkeypatch, capsys):
-    from pneumactl.cli import sim
+    from pneumactl.cli import common
 
     clock = iter([0.0, 0.5, 1.2, 2.0, 7.0, 7.5])
-    monkeypatch.setattr(sim.time, "perf_counter", lambda: next(clock))
-    progress = sim._LazyProgress("mrac step-60mm")  # t0 = 0.0; stderr is captured, not a TTY
+    monkeypatch.setattr(common.time, "perf_counter", lambda: next(clock))
+    # sim's progress: after a second, in percent (t0 = 0.0; stderr is captured, not a TTY)
+    progress = common.ProgressBar("mrac step-60mm", 0, after_s=1.0, percent=True)
     for done in (10, 20, 30, 70, 80):
-        progress.update(done, 100)
+        progress.update(done, total=100)
     progress.stop()
     lines = capsys.readouterr().err.splitlines()
     assert lines == ["pneumactl: mrac step-60mm: 20 % after 1 s", "pneumactl: mrac step-60mm: 70 % after 7 s"]

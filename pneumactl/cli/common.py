@@ -226,29 +226,39 @@ def warn_lines(warnings: list[str]) -> None:
 
 
 class ProgressBar:
-    """A progress bar with an M/N count and a note (e.g. the best score so far) on a terminal;
-    a plain line every few seconds otherwise (a pipe, a CI log)."""
+    """The one progress display of every long command: a bar with an M/N count (or a percentage)
+    and a note (e.g. the best score so far) on a terminal; a plain line every few seconds otherwise
+    (a pipe, a CI log). ``after_s``: nothing until the work has taken that long (a short
+    simulation shows none); ``percent``: the share done instead of the count."""
 
-    def __init__(self, label: str, total: int):
+    PLAIN_EVERY_S = 5.0
+
+    def __init__(self, label: str, total: int, *, after_s: float = 0.0, percent: bool = False):
         self.label, self.total, self.t0, self.tty = label, total, time.perf_counter(), sys.stderr.isatty()
+        self.after_s, self.percent = after_s, percent
         self.bar = self.task = None
-        self.next_line = 0.0  # the first update prints: the work has started
+        self.next_line = after_s  # the first update past it prints: the work has started
 
-    def update(self, done: int, extra: str = "") -> None:
+    def update(self, done: int, extra: str = "", total: int | None = None) -> None:
+        self.total = total if total is not None else self.total
         elapsed = time.perf_counter() - self.t0
+        if elapsed < self.after_s or not self.total:
+            return
         if not self.tty:
             if elapsed >= self.next_line or done >= self.total:
-                self.next_line = elapsed + 5.0
-                typer.echo(f"pneumactl: {self.label}: {done}/{self.total} after {elapsed:.0f} s {extra}", err=True)
+                self.next_line = elapsed + self.PLAIN_EVERY_S
+                count = f"{100.0 * done / self.total:.0f} %" if self.percent else f"{done}/{self.total}"
+                typer.echo(f"pneumactl: {self.label}: {count} after {elapsed:.0f} s {extra}".rstrip(), err=True)
             return
         if self.bar is None:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-            self.bar = Progress(TextColumn(self.label), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+            count = TextColumn("{task.percentage:>3.0f}%") if self.percent else MofNCompleteColumn()
+            self.bar = Progress(TextColumn(self.label), BarColumn(), count, TimeRemainingColumn(),
                                 TextColumn("{task.fields[extra]}"), console=console(stderr=True), transient=True)
             self.bar.start()
             self.task = self.bar.add_task(self.label, total=self.total, extra="")
-        self.bar.update(self.task, completed=done, extra=extra)
+        self.bar.update(self.task, completed=done, total=self.total, extra=extra)
 
     def stop(self) -> None:
         if self.bar is not None:

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
 from ..errors import UsageError
-from .common import OVERLAY_HELP, console, overlay_sets, print_json, styled
+from .common import OVERLAY_HELP, ProgressBar, console, overlay_sets, print_json, styled
 from .report_view import print_chapter2, print_sections
 
 FROM_HELP = "playback: the teach run's log (MCAP) to replay; the run lasts as long as it."
@@ -61,9 +60,10 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
 
         rig = load_rig(rig or sc.rig, overlay_sets(overlay))
     path = claim_log_path(output, controller, sc.name, force)
-    progress = _LazyProgress(f"{controller} {sc.name}")
+    progress = ProgressBar(f"{controller} {sc.name}", 0, after_s=1.0, percent=True)
     try:
-        outcome = run_simulation(sc, rig, path, progress.update, keep=False)  # streamed: flat memory
+        outcome = run_simulation(sc, rig, path, lambda done, total: progress.update(done, total=total),
+                                 keep=False)  # streamed: flat memory
     except BaseException:
         release_if_empty(path)
         raise
@@ -101,42 +101,6 @@ def exit_if_recording_partial(report: dict) -> None:
         typer.echo("pneumactl: warning: the teach log was damaged or unfinished; it was played back as far as "
                    "it reads (exit 3)", err=True)
         raise typer.Exit(EXIT_DATA_LOSS)
-
-
-class _LazyProgress:
-    """Progress on stderr once a run has taken over a second: a bar on a terminal, otherwise
-    (a pipe, a CI log, a batch job) a plain line every few seconds."""
-
-    PLAIN_EVERY_S = 5.0
-
-    def __init__(self, label: str):
-        import sys
-
-        self.label, self.t0, self.bar, self.task = label, time.perf_counter(), None, None
-        self.tty = sys.stderr.isatty()
-        self.next_line_s = 1.0
-
-    def update(self, done: int, total: int) -> None:
-        elapsed = time.perf_counter() - self.t0
-        if not self.tty:
-            if elapsed >= self.next_line_s and total:
-                self.next_line_s = elapsed + self.PLAIN_EVERY_S
-                typer.echo(f"pneumactl: {self.label}: {100.0 * done / total:.0f} % after {elapsed:.0f} s", err=True)
-            return
-        if self.bar is None:
-            if elapsed < 1.0:
-                return
-            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
-            self.bar = Progress(TextColumn(self.label), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-                                TimeRemainingColumn(), console=console(stderr=True), transient=True)
-            self.bar.start()
-            self.task = self.bar.add_task(self.label, total=total)
-        self.bar.update(self.task, completed=done)
-
-    def stop(self) -> None:
-        if self.bar is not None:
-            self.bar.stop()
 
 
 def _print_summary(s: dict) -> None:
