@@ -59,5 +59,28 @@ def test_solenoid_states_are_stacked_so_each_shows(figures):
     plot_module.plot_logs([read_log(SAMPLES / "hop-solenoid-hop-solenoid-case-2.mcap")], "x.png")
     (ax,) = [a for a in figures[0].axes if a.get_ylabel().startswith("valve command")]
     lines = {line.get_label(): line.get_ydata() for line in ax.get_lines()}
-    s_a, s_b = lines["s_a + 2.5"], lines["s_b"]
+    s_a, s_b = lines["s_a + 2.5"], lines["s_b"]  # found by role from the run metadata
     assert min(s_a) > max(s_b)  # s_a's lowest state sits above s_b's highest: neither hides the other
+
+
+def test_valves_are_found_by_role_not_by_name(runner, app, tmp_path, figures):
+    """festo-slt20 with its 4-way valve named v1 instead of main: the open-loop run still gets its
+    passivity section (Lemma 2: the valve is not passive) and its valve panel."""
+    from conftest import REPO
+
+    text = (REPO / "recipes" / "rigs" / "festo-slt20.toml").read_text()
+    assert 'name = "main"' in text
+    rig = tmp_path / "slt20-v1.toml"
+    rig.write_text(text.replace('name = "main"', 'name = "v1"', 1))
+    log = tmp_path / "open.mcap"
+    sim = runner.invoke(app, ["sim", "open-loop", "--rig", str(rig), "--scenario", "valve-steps",
+                              "--set", "scenario.duration_s=1", "-o", str(log), "--json"])
+    assert sim.exit_code == 0, sim.output
+    import json
+
+    assert "passivity" in json.loads(sim.stdout) and "note" in json.loads(sim.stdout)["passivity"]
+    from pneumactl.analyze.log_report import NEEDED_COLUMNS
+
+    read = read_log(log, columns=plot_module.PLOT_COLUMNS)
+    assert "u_v1_v" in read.channels["/controller/command"].fields
+    assert "u_v1_v" in read_log(log, columns=NEEDED_COLUMNS).channels["/controller/command"].fields

@@ -17,6 +17,7 @@ import numpy as np
 from ..log import schemas
 from ..log.reader import RunLog
 from .report import Channels, chapter2_report, friction_truth
+from .valves import COMMAND_PATTERNS, valve_roles
 
 
 def payload_change_times(log: RunLog) -> list[float]:
@@ -43,14 +44,12 @@ def payload_change_times(log: RunLog) -> list[float]:
     return sorted(times)
 
 
-# the solenoid states whose switchings the hop report counts (the ch. IV rigs' valves a and b)
-SWITCH_FIELDS = ("s_a", "s_b")
 # the fields the sections read: `analyze` decodes only these (plus t_s)
 NEEDED_COLUMNS = {
     schemas.STATE_TOPIC: ("t_s", "x_m", "f_a_n", "y_m", "p_a_pa", "p_b_pa"),
     schemas.REFERENCE_TOPIC: ("t_s", "x_d_m", "f_d_n", "p_ad_pa", "p_bd_pa"),
     schemas.ESTIMATE_TOPIC: ("t_s", "f_v_hat_n_s_m", "f_cpos_hat_n", "f_cneg_hat_n"),
-    schemas.COMMAND_TOPIC: ("t_s", *SWITCH_FIELDS, "x_v_v", "u_main_v"),
+    schemas.COMMAND_TOPIC: ("t_s", "x_v_v", *COMMAND_PATTERNS),
     schemas.TRUTH_TOPIC: ("t_s", "m_supply_kg"),
 }
 NEEDED_COLUMNS[schemas.STATE_TOPIC] += ("f_ext_n",)  # the contact report
@@ -76,7 +75,7 @@ def report_columns(reference_quantity: str | None, load_cell: bool = False) -> d
         return {schemas.STATE_TOPIC: ("t_s", "x_m", "y_m", "f_ext_n", "f_a_n"),
                 schemas.REFERENCE_TOPIC: ("t_s", "x_d_m", "f_dz_n", "f_push_taught_n"),  # playback
                 schemas.ESTIMATE_TOPIC: ("f_az_n",),
-                schemas.COMMAND_TOPIC: ("t_s", *SWITCH_FIELDS, "x_v_v", "u_main_v"),
+                schemas.COMMAND_TOPIC: ("t_s", "x_v_v", *COMMAND_PATTERNS),
                 schemas.TRUTH_TOPIC: ("t_s", "m_supply_kg")}
     return NEEDED_COLUMNS
 
@@ -122,7 +121,7 @@ def _hopping(ch: Channels, log: RunLog) -> dict | None:
     if len(y) < 3 or not np.any(y != 0.0):
         return None
     cmd = schemas.COMMAND_TOPIC
-    switches = {f: ch.col(cmd, f) for f in SWITCH_FIELDS if ch.has(cmd, f)}
+    switches = {v.field: ch.col(cmd, v.field) for v in valve_roles(log) if v.solenoid and ch.has(cmd, v.field)}
     if switches and len(next(iter(switches.values()))) != len(y):
         switches = {}  # (a command channel that lost messages is not on the state's grid)
     out = hopping_report(ch.col(st, "t_s"), ch.col(st, "x_m"), y, **_supply(ch), switch_signals=switches or None,
@@ -178,9 +177,10 @@ def _spool_offset(ch: Channels, log: RunLog) -> np.ndarray | None:
     cmd = schemas.COMMAND_TOPIC
     if ch.has(cmd, "x_v_v"):
         return ch.col(cmd, "x_v_v")
-    rig = _run_parameters(log).get("rig", {})
-    if ch.has(cmd, "u_main_v") and rig.get("valve[0].connection") == "4-way" and "valve[1].name" not in rig:
-        return ch.col(cmd, "u_main_v") - float(rig.get("valve[0].safe_voltage", 5.0))
+    valves = valve_roles(log)
+    if len(valves) == 1 and valves[0].connection == "4-way" and not valves[0].solenoid and ch.has(cmd, valves[0].field):
+        closed = valves[0].safe_voltage_v if valves[0].safe_voltage_v is not None else 5.0
+        return ch.col(cmd, valves[0].field) - closed
     return None
 
 

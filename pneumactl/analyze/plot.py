@@ -14,6 +14,7 @@ from pathlib import Path
 
 from ..log import schemas
 from ..log.reader import RunLog
+from .valves import COMMAND_PATTERNS, valve_roles
 
 ESTIMATE_LABELS = {"f_v_hat_n_s_m": "F_v estimate [N s/m]", "f_cpos_hat_n": "F_cpos estimate [N]",
                    "f_cneg_hat_n": "F_cneg estimate [N]"}
@@ -31,10 +32,9 @@ PLOT_COLUMNS = {
     schemas.STATE_TOPIC: ("t_s", "x_m", "y_m", "xdot_m_s", "p_a_pa", "p_b_pa", "f_ext_n", "f_a_n", "z_m", "f_z_n"),
     schemas.REFERENCE_TOPIC: ("t_s", "p_ad_pa", "p_bd_pa", "xdot_d_m_s", "x_d_m", "f_d_n", "f_dz_n"),
     schemas.ESTIMATE_TOPIC: ("t_s", "f_az_n"),
-    schemas.COMMAND_TOPIC: ("t_s", "u_a_v", "u_b_v", "s_a", "s_b", "u_main_v"),
+    schemas.COMMAND_TOPIC: ("t_s", *COMMAND_PATTERNS),
 }
-VALVE_SIGNALS = {"u_a_v": "u_a [V]", "u_b_v": "u_b [V]", "s_a": "s_a", "s_b": "s_b", "u_main_v": "u [V]"}
-SWITCH_OFFSET = {"s_a": 2.5}  # drawn above s_b (states -1, 0, +1: exhaust, closed, supply)
+SWITCH_STEP = 2.5  # on/off states (-1, 0, +1: exhaust, closed, supply) drawn this far apart, one above another
 
 
 def _series(name: str, log_label: str) -> str:
@@ -125,17 +125,20 @@ def _energetic(log: RunLog, ax_of: dict, label: str) -> None:
 
 
 def _valve_signals(log: RunLog, ax, label: str) -> None:
-    """Each valve's command; on/off valves' states stacked (s_a raised by 2.5) so that neither hides
-    the other where they switch together."""
+    """Each valve's command, found by role in the run's metadata: volts of a proportional valve;
+    on/off valves' states stacked (the first raised by 2.5 above the next) so that none hides
+    another where they switch together."""
     cmd = schemas.COMMAND_TOPIC
     ct = _col(log, cmd, "t_s")
     if ct is None:
         return
-    for name, text in VALVE_SIGNALS.items():
-        v = _col(log, cmd, name)
-        if v is not None:
-            lift = SWITCH_OFFSET.get(name, 0.0) if _col(log, cmd, "s_b") is not None else 0.0
-            ax.step(ct, v + lift, where="post", lw=0.8, label=_series(f"{text} + {lift:g}" if lift else text, label))
+    valves = [v for v in valve_roles(log) if _col(log, cmd, v.field) is not None]
+    solenoids = [v for v in valves if v.solenoid]
+    for v in valves:
+        lift = SWITCH_STEP * (len(solenoids) - 1 - solenoids.index(v)) if v.solenoid else 0.0
+        text = f"s_{v.name}" if v.solenoid else f"u_{v.name} [V]"
+        ax.step(ct, _col(log, cmd, v.field) + lift, where="post", lw=0.8,
+                label=_series(f"{text} + {lift:g}" if lift else text, label))
 
 
 def plot_logs(logs: list[RunLog], path: str | Path) -> Path:

@@ -12,6 +12,8 @@ or ROS 2 CDR through mcap-ros2-support), so logs written by other programs read 
 
 from __future__ import annotations
 
+from fnmatch import fnmatchcase
+
 import json
 import struct
 import zlib
@@ -336,7 +338,7 @@ class _Reader:
             select = None
             if fields is not None and self.columns is not None:
                 wanted = self.columns.get(topic, ())
-                select = tuple(i for i, f in enumerate(fields) if f in wanted)
+                select = tuple(i for i, f in enumerate(fields) if any(fnmatchcase(f, w) for w in wanted))
             self.channels.setdefault(cid, _Channel(cid, topic, encoding, name, s_enc, s_data, fields,
                                                    expected=self.expected_counts.get(cid), select=select,
                                                    keep_times=self.log_times))
@@ -595,7 +597,7 @@ def read_log(path: str | Path, fast: bool = True, columns: dict[str, tuple[str, 
              log_times: bool = True) -> RunLog:
     """Read a run log; raises BadInputFile for a missing, empty or foreign file.
 
-    ``columns`` (topic -> field names) decodes only those fields of fixed-size channels
+    ``columns`` (topic -> field names, or shell patterns such as ``u_*_v``) decodes only those fields of fixed-size channels
     (others are counted, not decoded); None decodes everything. ``log_times=False`` keeps no
     log times of fixed-size channels (their `log_time_ns` is empty; rows stay in file order,
     which a pneumactl writer makes time order): 8 bytes a message less for a report."""
