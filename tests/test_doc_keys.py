@@ -8,9 +8,8 @@ import re
 from pathlib import Path
 
 import pytest
-from mcap.reader import make_reader
-
 from conftest import REPO
+from mcap.reader import make_reader
 
 DOCS = REPO / "docs"
 SAMPLES = sorted((REPO / "sample_logs").glob("*.mcap"))

@@ -6,8 +6,14 @@ sequence; the shipped identify-excitation scenario runs on the slide and is data
 import numpy as np
 import pytest
 
-from pneumactl.control.references import (EXCITE_CHIRP_END_S, EXCITE_PERIOD_S, EXCITE_SWEEP_END_S, evaluate,
-                                          prbs_bit, reference_params)
+from pneumactl.control.references import (
+    EXCITE_CHIRP_END_S,
+    EXCITE_PERIOD_S,
+    EXCITE_SWEEP_END_S,
+    evaluate,
+    prbs_bit,
+    reference_params,
+)
 
 OFFSET, A, F1 = 0.01, 0.035, 2.0
 

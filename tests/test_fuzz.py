@@ -13,10 +13,9 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from conftest import FUZZ_CASES, REPO
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-
-from conftest import FUZZ_CASES, REPO
 
 EXAMPLES = int(os.environ.get("PNEUMACTL_FUZZ_EXAMPLES", "40"))
 FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize=not os.environ.get("PNEUMACTL_FUZZ_RANDOM"),

@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import REPO
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
-from conftest import REPO
 from pneumactl.log import schemas
 
 SAMPLES = REPO / "sample_logs"

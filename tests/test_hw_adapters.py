@@ -6,13 +6,13 @@ import sys
 
 import numpy as np
 import pytest
+from vendor_devices import LjmLibrary, NiBoard, UlLibrary, import_uldaq_with, restore_uldaq, uldaq_modules
 
 from pneumactl.errors import UsageError
 from pneumactl.hw.base import HardwareUnavailable
 from pneumactl.hw.factory import make_driver
 from pneumactl.physics.valves import SolenoidState
 from pneumactl.rig.recipe import load_rig, recipes_dir
-from vendor_devices import LjmLibrary, NiBoard, UlLibrary, import_uldaq_with, restore_uldaq, uldaq_modules
 
 
 @pytest.fixture(autouse=True)

@@ -214,10 +214,9 @@ def test_analyze_plots_the_contact_panels(tmp_path):
     """`analyze --plot` on a contact run draws the paper's panels (force, position, velocity,
     pressures, valve command: Figs. 3-8, 3-9) and says where."""
     import matplotlib.image
-
+    from conftest import REPO
     from typer.testing import CliRunner
 
-    from conftest import REPO
     from pneumactl.cli.main import app
 
     log = REPO / "sample_logs" / "passive-force-impact-40n-damped.mcap"

@@ -6,11 +6,10 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
+from test_run_live import VirtualClock, tolerant_rig
 
 from pneumactl.log import layouts, schemas
 from pneumactl.log.schemas import fields_from_ros2msg
-
-from test_run_live import VirtualClock, tolerant_rig
 
 SAMPLES = sorted((Path(__file__).parent.parent / "sample_logs").glob("*.mcap"))
 VIEWERS = {"foxglove": layouts.foxglove_series, "plotjuggler": layouts.plotjuggler_series}

@@ -4,7 +4,6 @@ word) is cut in two — cells wrap at spaces (issue 25)."""
 import re
 
 import pytest
-
 from conftest import REPO
 
 SAMPLES = REPO / "sample_logs"

@@ -5,8 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from pneumactl.physics.iso6358 import (LAMINAR_RATIO, cf_area_from_sonic_conductance, iso6358_mass_flow,
-                                       sonic_conductance_from_cf_area)
+from pneumactl.physics.iso6358 import (
+    LAMINAR_RATIO,
+    cf_area_from_sonic_conductance,
+    iso6358_mass_flow,
+    sonic_conductance_from_cf_area,
+)
 from pneumactl.physics.orifice import chamber_mass_flow, flow_constants, psi
 
 CF, T, PS, PATM = 0.2939, 293.0, 701325.0, 101325.0

@@ -7,8 +7,15 @@ from scipy.integrate import solve_ivp
 from pneumactl.design.oscillator import OscillatorInputs, design_oscillator
 from pneumactl.physics.chamber import pressure_rate
 from pneumactl.physics.cylinder import actuator_force
-from pneumactl.physics.energy import (Oscillator, adiabatic_pressures, equilibrium_pb0, oscillator_energy,
-                                      pa0_for_stiffness, return_force, stiffness)
+from pneumactl.physics.energy import (
+    Oscillator,
+    adiabatic_pressures,
+    equilibrium_pb0,
+    oscillator_energy,
+    pa0_for_stiffness,
+    return_force,
+    stiffness,
+)
 from pneumactl.rig.recipe import load_rig
 
 

@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import REPO
+
 from pneumactl.analyze.metrics import estimate_convergence
 from pneumactl.paper.check import fidelity_markdown
 from pneumactl.paper.claims import CLAIMS

@@ -6,7 +6,6 @@ import re
 import shlex
 
 import pytest
-
 from conftest import REPO
 
 SHOWN_IN = ("README.md", "docs/viewers.md")

@@ -4,9 +4,9 @@ NI adapter over a stand-in board, and on a machine without the vendors' runtimes
 import json
 
 import pytest
+from vendor_devices import NiBoard
 
 from pneumactl.rig.recipe import list_names, load_rig
-from vendor_devices import NiBoard
 
 
 @pytest.mark.parametrize("rig", list_names("rigs"))

@@ -10,6 +10,7 @@ import time
 import pytest
 
 from pneumactl.analyze.log_report import analyze
+from pneumactl.analyze.metrics import step_metrics
 from pneumactl.hw.pacing import SleepSpinPacer
 from pneumactl.hw.sim import SimDriver, SimFault
 from pneumactl.log import schemas
@@ -18,8 +19,6 @@ from pneumactl.rig.recipe import load_rig, recipes_dir
 from pneumactl.run.loop import StopRequest, run_live
 from pneumactl.sim.engine import build, simulate
 from pneumactl.sim.scenario import load_scenario
-
-from pneumactl.analyze.metrics import step_metrics
 
 
 def tolerant_rig(tmp_path, text_changes=(), late_limit=1000):

@@ -7,6 +7,7 @@ import signal
 from pathlib import Path
 
 import pytest
+from test_run_live import VirtualClock, tolerant_rig
 
 from pneumactl.control.registry import controller_spec
 from pneumactl.hw.pacing import SleepSpinPacer
@@ -16,7 +17,6 @@ from pneumactl.log.reader import read_log
 from pneumactl.rig.recipe import load_rig
 from pneumactl.run.loop import StopRequest, install_signal_handlers, restore_signal_handlers, run_live
 from pneumactl.sim.scenario import load_scenario
-from test_run_live import VirtualClock, tolerant_rig
 
 SAFE_V = 5.0  # festo-slt16's MPYE closed (ch. II A1)
 

@@ -5,7 +5,8 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from pneumactl.cli.scenarios import CHAPTER_III, CHAPTER_IV, SAMPLES as DURATIONS
+from pneumactl.cli.scenarios import CHAPTER_III, CHAPTER_IV
+from pneumactl.cli.scenarios import SAMPLES as DURATIONS
 from pneumactl.log import schemas
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"

@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 import pytest
+from test_plants import _integrate, _sealed  # (tests/ is on the path: its conftest.py)
 
 from pneumactl.plant.base import build_plant
 from pneumactl.rig.recipe import list_names, load_rig
-from test_plants import _integrate, _sealed  # (tests/ is on the path: its conftest.py)
 
 RIGS = list_names("rigs")
 CH_IV = [r for r in RIGS if load_rig(r).air.polytropic_index > 1.0]

@@ -9,12 +9,11 @@ import signal
 import numpy as np
 import pytest
 
+from pneumactl.errors import UsageError
 from pneumactl.study.evaluate import Job, evaluate
 from pneumactl.study.execute import LocalExecutor
-from pneumactl.errors import UsageError
 from pneumactl.study.spec import Objective, Param, Requirement, Vary
 from pneumactl.study.sweep import run_sweep, sample_points
-
 
 STEP = ("scenario.duration_s=3.5",)  # one complete step (at 1.667 s) and its plateau
 

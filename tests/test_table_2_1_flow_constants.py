@@ -2,7 +2,7 @@
 
 import math
 
-from pneumactl.design.valve_fit import NominalPoint, FlowConditions, nominal_discharge_coefficient
+from pneumactl.design.valve_fit import FlowConditions, NominalPoint, nominal_discharge_coefficient
 from pneumactl.physics.orifice import flow_constants, unchoked_flow_factor
 from pneumactl.rig.recipe import load_valve
 

@@ -2,11 +2,10 @@
 
 import pandas as pd
 import pytest
+from conftest import agrees_to_sig_figs
 
 from pneumactl.physics.orifice import psi
 from pneumactl.rig.recipe import load_valve, recipes_dir
-
-from conftest import agrees_to_sig_figs
 
 TABLE = recipes_dir() / "valves" / "mpye-5-m5-010-b_table-2-2.csv"
 CF_PAPER = 0.2939  # Table 2-1

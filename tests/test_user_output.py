@@ -8,7 +8,6 @@ import sys
 import textwrap
 
 import pytest
-
 from conftest import REPO
 
 SAMPLES = REPO / "sample_logs"

@@ -29,9 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from ..control.registry import controller_spec
+from ..hw.pacing import SleepSpinPacer
 from ..hw.sim import SimDriver, SimFault
 from ..rig.recipe import load_rig
-from ..hw.pacing import SleepSpinPacer
 from ..run.loop import StopRequest, realtime_priority, run_live
 from ..run.loop_stats import LoopStats
 from ..sim.scenario import load_scenario

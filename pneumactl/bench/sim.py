@@ -87,7 +87,8 @@ def physics_core_rhs(setup):
     from ..physics.cylinder import actuator_force, end_stop_force
     from ..physics.friction import stribeck_asymmetric_friction
     from ..physics.orifice import chamber_mass_flow, psi
-    from ..plant import base, cylinder as c
+    from ..plant import base
+    from ..plant import cylinder as c
 
     p, rig = setup.plant.p, setup.rig
     geo = rig.cylinder
@@ -136,9 +137,9 @@ def bench_solve_ivp(sim_seconds: float, compiled_rhs: bool) -> float:
     The right-hand side is the plant written with the numpy physics functions (the
     model a user of the library would hand to solve_ivp), or the engine's own compiled
     derivative."""
-    from scipy.integrate import solve_ivp
-
     from types import SimpleNamespace
+
+    from scipy.integrate import solve_ivp
 
     from ..plant.base import OPENING
     from ..plant.cylinder import _derivatives

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import EXIT_DATA_LOSS, BadInputFile, UsageError
-from .common import new_app, styled, writable_file, console, fmt, handle_errors, print_json, table
+from .common import console, fmt, handle_errors, new_app, print_json, styled, table, writable_file
 from .report_view import print_chapter2, print_sections
 
 
@@ -18,7 +18,8 @@ def analyze(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap...", he
     """Error and convergence report of a run log; several logs side by side with their differences.
 
     Exit code 3 when a log is partial (truncated, a corrupt chunk, or no recorded end)."""
-    from ..analyze.log_report import NEEDED_COLUMNS, analyze as analyze_log, compare
+    from ..analyze.log_report import NEEDED_COLUMNS, compare
+    from ..analyze.log_report import analyze as analyze_log
     from ..log.reader import read_log
 
     if plot is not None:

@@ -9,8 +9,18 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import UsageError
-from .common import (ProgressBar, console, fmt, handle_errors, new_app, overlay_sets, print_json, styled, table,
-                     warn_lines)
+from .common import (
+    ProgressBar,
+    console,
+    fmt,
+    handle_errors,
+    new_app,
+    overlay_sets,
+    print_json,
+    styled,
+    table,
+    warn_lines,
+)
 
 app = new_app(help="Design calculators: hopper (ch. IV §3), oscillator (ch. IV A1), impedance (ch. III A2).",
                   no_args_is_help=True)
@@ -107,8 +117,8 @@ def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping
 
 def _refine(thop: float, tair: float, rig: str | None, controller: str, tolerance: float, max_iterations: int,
             as_json: bool, overlay: "Path | None" = None) -> None:
-    from ..study.refine import TEMPLATES, refine_hop, refined_json
     from ..rig.recipe import load_rig
+    from ..study.refine import TEMPLATES, refine_hop, refined_json
 
     if controller not in TEMPLATES:
         raise UsageError(f"--controller {controller}: refine flies {' or '.join(TEMPLATES)}")

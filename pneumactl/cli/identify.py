@@ -10,6 +10,7 @@ import typer
 
 from ..errors import UsageError
 from .common import OVERLAY_HELP, ProgressBar, console, fmt, print_json, table, writable_file
+
 FIELD_UNITS = {"x_m": ("x", 1e3, "mm"), "y_m": ("y", 1e3, "mm"), "p_a_pa": ("P_a", 1e-3, "kPa"),
                "p_b_pa": ("P_b", 1e-3, "kPa")}
 
@@ -40,7 +41,8 @@ def identify(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap ...", 
              force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --write file.")] = False,
              as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False):
     """Fit the rig's simulated plant to logged runs: grey-box, with 95 % intervals."""
-    from ..identify.fit import identify as run_identify, overlay_text
+    from ..identify.fit import identify as run_identify
+    from ..identify.fit import overlay_text
 
     if write is not None:
         writable_file(write, "--write")

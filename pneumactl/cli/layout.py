@@ -32,9 +32,9 @@ def _channels(target: str, controller: str | None, scenario: str | None, kind: s
     if kind not in ("run", "sim"):
         raise UsageError(f"--for {kind}: give run (a live run's log) or sim (a simulation's)")
     from ..control.measurement import MeasurementPipeline
+    from ..control.registry import CONTROLLERS
     from ..rig.recipe import load_rig
     from ..sim.scenario import load_scenario
-    from ..control.registry import CONTROLLERS
     from .sim import recording_overrides
 
     rig = load_rig(target)

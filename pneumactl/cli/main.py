@@ -9,8 +9,8 @@ from __future__ import annotations
 import typer
 
 from .. import __version__
-from .common import handle_errors, new_app, quiet_end_of_pipe
 from . import analyze, design, identify, layout, paper, rigs, run, scenarios, sim, study, valve
+from .common import handle_errors, new_app, quiet_end_of_pipe
 
 app = new_app(
     name="pneumactl",

@@ -7,7 +7,19 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import OVERLAY_HELP, ProgressBar, console, overlay_sets, fmt, handle_errors, new_app, print_json, styled, table, writable_file
+from .common import (
+    OVERLAY_HELP,
+    ProgressBar,
+    console,
+    fmt,
+    handle_errors,
+    new_app,
+    overlay_sets,
+    print_json,
+    styled,
+    table,
+    writable_file,
+)
 
 app = new_app(help="The dissertation's figures and tables as checked claims (paper value, ours, the paper's law).",
               no_args_is_help=True)
@@ -47,7 +59,8 @@ def check(claims: Annotated[Optional[list[str]], typer.Argument(
 
     from .. import __version__
     from ..errors import UsageError
-    from ..paper.check import check as run_check, plant_summary
+    from ..paper.check import check as run_check
+    from ..paper.check import plant_summary
     from ..paper.claims import find
 
     chosen = find(claims or [])

@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import new_app, styled, console, fmt, handle_errors, print_json, table
+from .common import console, fmt, handle_errors, new_app, print_json, styled, table
 
 app = new_app(help="List rig recipes and show their values in SI, with sources.", no_args_is_help=True)
 
@@ -37,10 +37,9 @@ def show(rig: Annotated[str, typer.Argument(help="Rig name or path to a rig reci
          as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False):
     """Every value of a rig recipe resolved to SI, with its source."""
     from ..rig.differences import plant_differences
+    from ..rig.overlay import overlay_overrides
     from ..rig.recipe import derived_values, load_rig
     from ..units import unit_symbol
-
-    from ..rig.overlay import overlay_overrides
 
     r = load_rig(rig, overlay_overrides(overlay) if overlay else None)
     rows = [(e.key, e.value, e.si_suffix, e.source, e.written) for e in r.entries]

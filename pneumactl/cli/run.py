@@ -13,7 +13,6 @@ from .common import OVERLAY_HELP, console, overlay_sets, print_json, styled
 from .report_view import print_chapter2, print_sections
 from .sim import FROM_HELP, exit_if_recording_partial, recording_overrides
 
-
 MAX_RUN_S = 86400.0
 LATE_KEY = "limits.max_consecutive_late_cycles"
 # on the sim driver: a late streak this long is tolerated (a loaded 2-core machine stalls the loop
@@ -48,10 +47,10 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     from ..analyze.log_report import NEEDED_COLUMNS, analyze
     from ..control.registry import controller_spec, default_scenario
     from ..hw.factory import make_driver
+    from ..log.paths import claim_log_path, release_if_empty
     from ..log.reader import read_log
     from ..rig.recipe import load_rig
     from ..run.loop import StopRequest, install_signal_handlers, restore_signal_handlers, run_live
-    from ..log.paths import claim_log_path, release_if_empty
     from ..sim.engine import plant_options
     from ..sim.scenario import check_fits_rig, load_scenario
 

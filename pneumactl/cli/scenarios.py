@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import new_app, console, handle_errors, print_json, table
+from .common import console, handle_errors, new_app, print_json, table
 
 app = new_app(help="List scenarios; regenerate the sample logs.", no_args_is_help=True)
 
@@ -35,7 +35,8 @@ RECORDINGS = {"playback-peg": "teach-teach-peg.mcap"}  # a playback's sample rep
 def list_scenarios(as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False,
                    wide: Annotated[bool, typer.Option("--wide", help="One column per field, however narrow the terminal.")] = False):
     """The scenarios shipped with pneumactl."""
-    from ..sim.scenario import list_scenarios as names, load_scenario
+    from ..sim.scenario import list_scenarios as names
+    from ..sim.scenario import load_scenario
 
     items = [load_scenario(n) for n in names()]
     if as_json:

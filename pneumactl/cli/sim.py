@@ -44,9 +44,9 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
 
     Exit code 1 when the simulated plant leaves its physical range (the log keeps the run up to there)."""
     from ..analyze.log_report import analyze, report_columns
-    from ..log.reader import read_log
     from ..control.registry import controller_spec, default_scenario
     from ..log.paths import claim_log_path, release_if_empty
+    from ..log.reader import read_log
     from ..sim.run import run_simulation
     from ..sim.scenario import load_scenario
 

@@ -9,7 +9,18 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import EXIT_UNAVAILABLE, PneumactlError, UsageError
-from .common import OVERLAY_HELP, ProgressBar, console, overlay_sets, fmt, print_json, styled, table, terminate_as_interrupt, writable_file
+from .common import (
+    OVERLAY_HELP,
+    ProgressBar,
+    console,
+    fmt,
+    overlay_sets,
+    print_json,
+    styled,
+    table,
+    terminate_as_interrupt,
+    writable_file,
+)
 
 SCHEDULER = Annotated[Optional[str], typer.Option(
     "--scheduler", metavar="tcp://HOST:PORT",

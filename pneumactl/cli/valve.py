@@ -27,9 +27,9 @@ def fit(table_csv: Annotated[Optional[Path], typer.Argument(
         plot: Annotated[Optional[Path], typer.Option("--plot", metavar="FILE.png", help="Calculated vs measured flow, like Fig. 2-12.")] = None,
         export: Annotated[Optional[Path], typer.Option("--export", metavar="FILE.csv", help="Write a voltage/area/mass-flow lookup a rig recipe can reference.")] = None):
     """Fit Cf, spool offset and spool gain to a measured flow table; compare with the paper."""
-    from ..design.valve_fit import NominalPoint, FlowConditions, export_lookup, fit_valve, plot_fit
-    from ..rig.flow_table import load_flow_table
+    from ..design.valve_fit import FlowConditions, NominalPoint, export_lookup, fit_valve, plot_fit
     from ..physics.valves import ProportionalValve
+    from ..rig.flow_table import load_flow_table
     from ..rig.recipe import load_valve
 
     recipe = load_valve(valve)

@@ -19,8 +19,24 @@ import numpy as np
 
 from .._jit import njit
 from .base import CONTROL_SIG, KernelController, check_drives, pack, part
-from .hop_energetic import (A_A, A_B, CONTACT_Y, FOOT_LOAD_MIN, GAMMA, LAMBDA2, M_HOUSING, P_ATM, P_S, V_MID_A,
-                            VALVE_A, law_changes, desired_motion, energetic_params, foot_load, housing_acceleration)
+from .hop_energetic import (
+    A_A,
+    A_B,
+    CONTACT_Y,
+    FOOT_LOAD_MIN,
+    GAMMA,
+    LAMBDA2,
+    M_HOUSING,
+    P_ATM,
+    P_S,
+    V_MID_A,
+    VALVE_A,
+    desired_motion,
+    energetic_params,
+    foot_load,
+    housing_acceleration,
+    law_changes,
+)
 from .measurement import P_A, P_B, X_M, XDOT, Y_M
 
 SOLENOID_TERMS = ("p_ad_pa", "xdot_d_m_s", "xddot_d_m_s2", "s_m_s3", "contact", "vdot_seal", "vdot_charge",

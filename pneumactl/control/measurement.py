@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from .._jit import njit
 
 # measurement vector fields (all SI); the names are the log's field names

@@ -19,8 +19,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from .._jit import njit
 
+from .._jit import njit
 from .base import CONTROL_SIG, check_drives, pack, part
 from .measurement import F_A, P_A, P_B, X_M, XDOT
 from .references import evaluate, reference_params

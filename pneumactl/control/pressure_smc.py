@@ -20,13 +20,13 @@ import numpy as np
 from .._jit import njit
 from ..physics.orifice import flow_constants
 from .base import CONTROL_SIG, KernelController, check_drives, pack, part
-from .hop_energetic import area_for_flow
+
+# the parameter block area_for_flow reads (hop_energetic's layout: only these slots are used)
+from .hop_energetic import C1, C2, CR, K_HEAT, P_ATM, P_S, TEMP, area_for_flow
+from .hop_energetic import N_PRM as N_FLOW
 from .measurement import P_A, P_B, X_M, XDOT
 from .references import evaluate, reference_params
 from .smc_force import area_lookup
-
-# the parameter block area_for_flow reads (hop_energetic's layout: only these slots are used)
-from .hop_energetic import C1, C2, CR, K_HEAT, N_PRM as N_FLOW, P_ATM, P_S, TEMP
 
 (LAMBDA, K_ROBUST, PHI, SIGN_LAW, POLY, R_GAS, A_A, A_B, V_MID_A, V_MID_B, CF_A, CF_B, VALVE_A, N_SMC) = range(
     N_FLOW, N_FLOW + 14)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from .._jit import njit
 
 KINDS = {"constant": 0, "square": 1, "sine": 2, "ramp": 3, "table": 4, "excitation": 5}

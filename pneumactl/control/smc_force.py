@@ -9,8 +9,8 @@ voltage through the valve's voltage <-> area lookup (ch. II A1).
 from __future__ import annotations
 
 import numpy as np
-from .._jit import njit
 
+from .._jit import njit
 from ..physics import kernels
 from ..physics.orifice import flow_constants
 from .base import CONTROL_SIG, check_drives, pack, part

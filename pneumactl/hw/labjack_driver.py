@@ -17,8 +17,17 @@ import numpy as np
 
 from ..physics.valves import SolenoidState
 from ..rig.channels import check_rig_channels_for
-from .base import (Cycle, DeviceLost, DriverFault, HardwareUnavailable, SafeOutcome, describe_rig_channels, one_line,
-                   safe_label, vendor_import)
+from .base import (
+    Cycle,
+    DeviceLost,
+    DriverFault,
+    HardwareUnavailable,
+    SafeOutcome,
+    describe_rig_channels,
+    one_line,
+    safe_label,
+    vendor_import,
+)
 
 INTERVAL_HANDLE = 1  # pneumactl's one LJM interval timer
 # LJM error codes that say the device is gone (labjack.ljm.errorcodes): DEVICE_NOT_OPEN, DEVICE_DISCONNECTED,

@@ -26,8 +26,17 @@ import numpy as np
 
 from ..physics.valves import SolenoidState
 from ..rig.channels import check_rig_channels_for
-from .base import (Cycle, DeviceLost, DriverFault, HardwareUnavailable, SafeOutcome, describe_rig_channels, one_line,
-                   safe_label, vendor_import)
+from .base import (
+    Cycle,
+    DeviceLost,
+    DriverFault,
+    HardwareUnavailable,
+    SafeOutcome,
+    describe_rig_channels,
+    one_line,
+    safe_label,
+    vendor_import,
+)
 
 WATCHDOG_TIMEOUT_S = 0.05  # outputs go safe 50 ms after the loop stops resetting the watchdog
 # DAQmx status codes (nidaqmx.error_codes): errors are negative, warnings positive.

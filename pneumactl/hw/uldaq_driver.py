@@ -22,8 +22,17 @@ import re
 import numpy as np
 
 from ..rig.channels import check_rig_channels_for
-from .base import (Cycle, DeviceLost, DriverFault, HardwareUnavailable, SafeOutcome, describe_rig_channels, one_line,
-                   safe_label, vendor_import)
+from .base import (
+    Cycle,
+    DeviceLost,
+    DriverFault,
+    HardwareUnavailable,
+    SafeOutcome,
+    describe_rig_channels,
+    one_line,
+    safe_label,
+    vendor_import,
+)
 from .pacing import SleepSpinPacer
 
 # ULError values that say the board is gone: DEV_NOT_FOUND, DEV_NOT_CONNECTED (connection lost), DEAD_DEV

@@ -17,8 +17,8 @@ import json
 from dataclasses import dataclass
 from xml.sax.saxutils import quoteattr
 
-from . import schemas
 from ..units import unit_symbol
+from . import schemas
 
 # the unit suffixes a panel plots, longest first so `_m_s2` is not read as `_m`
 _SUFFIXES = ("n_s_m", "m_s2", "m_s3", "kg_s", "m_s", "n_s", "m2", "pa", "kg", "n", "m", "v", "s", "j")

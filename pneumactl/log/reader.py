@@ -12,12 +12,11 @@ or ROS 2 CDR through mcap-ros2-support), so logs written by other programs read 
 
 from __future__ import annotations
 
-from fnmatch import fnmatchcase
-
 import json
 import struct
 import zlib
 from dataclasses import dataclass, field
+from fnmatch import fnmatchcase
 from pathlib import Path
 
 import numpy as np

@@ -62,7 +62,6 @@ def _playback(scenario: str, over: list[str], duration_s: float | None, rig_over
 def _why(claim: Claim, duration_s: float | None, overlay: list[str] = ()) -> dict[str, float]:
     """The claim measured with each plant difference undone (our law), over ``overlay``."""
     from ..errors import PneumactlError
-
     from ..rig.differences import ablations
     from ..rig.recipe import load_rig
     from ..sim.scenario import load_scenario

@@ -122,9 +122,8 @@ def table_2_2_cf(_res) -> float:
 
 def table_2_2_rms_l_min(_res) -> float:
     """RMS difference of the package's flow law (Eq. 35, nominal Cf) from Table 2-2's measured column."""
-    from ..rig.flow_table import shipped_table
     from ..design.valve_fit import FlowConditions, NominalPoint, fit_valve
-    from ..rig.flow_table import load_flow_table
+    from ..rig.flow_table import load_flow_table, shipped_table
     from ..rig.recipe import load_valve
 
     recipe = load_valve("mpye-5-m5-010-b")
@@ -137,8 +136,7 @@ def table_2_2_rms_l_min(_res) -> float:
 
 def table_2_2_paper_rms_l_min(_res) -> float:
     """The same RMS for the paper's own calculated column of Table 2-2."""
-    from ..rig.flow_table import shipped_table
-    from ..rig.flow_table import load_flow_table
+    from ..rig.flow_table import load_flow_table, shipped_table
 
     t = load_flow_table(shipped_table(), 1.204)
     return float(np.sqrt(np.mean((t.paper_calc_flow_m3_s - t.measured_flow_m3_s) ** 2))) * 60_000.0

@@ -24,11 +24,34 @@ import math
 import numpy as np
 
 from .._jit import njit
-from .base import (ADVANCE_SIG, N_AIR, P_ATM, POLY, R_GAS, TEMP, TRUTH_SIG, V_MIN, Plant, air_block, chamber_flow,
-                   LEAK_IN, hold_leaks,
-                   range_fault_from, rk4_stage, rk4_update, stop_force, supply_draw)
-from .cylinder import (END_STOP_PENETRATION_M, STICK_VELOCITY_M_S, TINY_VELOCITY_M_S, holding_pressures,
-                       plant_polytropic_index, slide_acceleration)
+from .base import (
+    ADVANCE_SIG,
+    LEAK_IN,
+    N_AIR,
+    P_ATM,
+    POLY,
+    R_GAS,
+    TEMP,
+    TRUTH_SIG,
+    V_MIN,
+    Plant,
+    air_block,
+    chamber_flow,
+    hold_leaks,
+    range_fault_from,
+    rk4_stage,
+    rk4_update,
+    stop_force,
+    supply_draw,
+)
+from .cylinder import (
+    END_STOP_PENETRATION_M,
+    STICK_VELOCITY_M_S,
+    TINY_VELOCITY_M_S,
+    holding_pressures,
+    plant_polytropic_index,
+    slide_acceleration,
+)
 
 X, XDOT, P_A, P_B, Z, ZDOT, P_C, P_D, M_SUPPLY = range(9)
 N_STATE = 9

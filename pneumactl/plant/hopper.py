@@ -21,8 +21,26 @@ import math
 import numpy as np
 
 from .._jit import njit
-from .base import (ADVANCE_SIG, N_AIR, P_ATM, R_GAS, POLY, TEMP, TRUTH_SIG, V_MIN, Plant, air_block, chamber_flow,
-                   LEAK_IN, hold_leaks, range_fault_from, rk4_stage, rk4_update, stop_force, supply_draw)
+from .base import (
+    ADVANCE_SIG,
+    LEAK_IN,
+    N_AIR,
+    P_ATM,
+    POLY,
+    R_GAS,
+    TEMP,
+    TRUTH_SIG,
+    V_MIN,
+    Plant,
+    air_block,
+    chamber_flow,
+    hold_leaks,
+    range_fault_from,
+    rk4_stage,
+    rk4_update,
+    stop_force,
+    supply_draw,
+)
 from .cylinder import END_STOP_PENETRATION_M, plant_polytropic_index
 
 X, XDOT, Y, YDOT, P_A, P_B, M_SUPPLY = range(7)

@@ -10,7 +10,8 @@ energy of Eq. (73).
 
 from __future__ import annotations
 
-from .cylinder import build as build_cylinder, plant_polytropic_index
+from .cylinder import build as build_cylinder
+from .cylinder import plant_polytropic_index
 
 
 def rest_pressures(rig, p_a0_pa: float | None, p_b0_pa: float | None) -> tuple[float, float]:

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 from .._jit import njit
 from .base import TRUTH_SIG
-from .cylinder import TRUTH_FIELDS as CYLINDER_TRUTH, build as build_cylinder, NO_WALL_M, wall_force
+from .cylinder import NO_WALL_M, WALL_B, WALL_K, WALL_X, XDOT, X, wall_force
+from .cylinder import TRUTH_FIELDS as CYLINDER_TRUTH
+from .cylinder import build as build_cylinder
 from .cylinder import truth as cylinder_truth
-from .cylinder import WALL_B, WALL_K, WALL_X, X, XDOT
 
 TRUTH_FIELDS = CYLINDER_TRUTH + ("f_ext_n",)
 

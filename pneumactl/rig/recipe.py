@@ -8,7 +8,6 @@ both go through the same validation.
 from __future__ import annotations
 
 import functools
-
 import math
 import re
 from dataclasses import dataclass, field
@@ -18,8 +17,7 @@ from ..errors import RecipeError
 from ..physics.constants import G_M_S2
 from ..physics.cylinder import CylinderGeometry
 from ..physics.valves import ProportionalValve, SolenoidState, SolenoidValve, TabulatedValve
-from .schema import (C, Entry, I, N, S, Section, non_negative, positive, Q, read_recipe, read_toml,
-                     within)
+from .schema import C, Entry, I, N, Q, S, Section, non_negative, positive, read_recipe, read_toml, within
 
 # --- where recipes live -------------------------------------------------------
 

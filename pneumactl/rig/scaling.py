@@ -10,6 +10,7 @@ conversion a hardware driver uses.
 from __future__ import annotations
 
 import numpy as np
+
 from .._jit import njit
 
 # per-sensor scaling columns

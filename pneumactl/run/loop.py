@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..control.measurement import MeasurementPipeline, X_M, P_A, P_B
+from ..control.measurement import P_A, P_B, X_M, MeasurementPipeline
 from ..errors import EXIT_UNAVAILABLE, PneumactlError
 from ..hw.base import SafeOutcome, close_quietly, put_safe
 from ..log import schemas

@@ -48,7 +48,6 @@ class LocalExecutor:
         if self._pool is None:
             import multiprocessing
             from concurrent.futures import ProcessPoolExecutor
-
             from multiprocessing import util
 
             ctx = multiprocessing.get_context("forkserver")

@@ -110,12 +110,12 @@ def run_tune(job, params: list[Param], objective: Objective, requires: list[Requ
 def write_tuned_scenario(scenario_path: str, overrides: list[str], best: dict, how: str, out) -> None:
     """The scenario as used (with --set), the tuned values written in, each with a comment
     saying how it was found."""
+    from pathlib import Path
+
     import tomlkit
 
-    from ..rig.schema import read_toml
     from ..rig.overrides import apply_overrides
-
-    from pathlib import Path
+    from ..rig.schema import read_toml
 
     doc = read_toml(Path(scenario_path))
     apply_overrides(doc, overrides, scenario_path)
