@@ -163,27 +163,43 @@ def test_impedance_contact_force_rises_with_the_target_inertia():
 
 
 def test_live_impedance_contact_trips_nothing_and_a_contact_force_interlock_guards_it(tmp_path):
-    """`pneumactl run impedance --rig festo-slt20-3way --scenario impedance-contact-m1` on the
-    simulated rig (shortened past the contact) trips no interlock and reports the contact; the
-    same run with the rig's contact-force limit set below the contact force is stopped by it."""
+    """`pneumactl run impedance --rig festo-slt20-3way --scenario impedance-contact-m1`'s live path on
+    the simulated rig (shortened past the contact) trips no interlock and reports the contact; the
+    same run with the rig's contact-force limit set below the contact force is stopped by it. On the
+    virtual clock: a VM stall of a few ms at the contact (measured once in a full suite: 4.3 ms, a
+    130 N actuator-force spike) is the machine's, not the law's."""
     from pathlib import Path
 
-    from typer.testing import CliRunner
+    from test_run_live import VirtualClock
 
-    from pneumactl.cli.main import app
-    from pneumactl.rig.recipe import recipes_dir
+    from pneumactl.analyze.log_report import analyze
+    from pneumactl.control.registry import controller_spec
+    from pneumactl.hw.pacing import SleepSpinPacer
+    from pneumactl.hw.sim import SimDriver
+    from pneumactl.log.reader import read_log
+    from pneumactl.rig.recipe import load_rig, recipes_dir
+    from pneumactl.run.loop import StopRequest, run_live
+    from pneumactl.sim.engine import plant_options
+    from pneumactl.sim.scenario import load_scenario
 
-    runner = CliRunner()
-    args = ["run", "impedance", "--scenario", "impedance-contact-m1", "--duration", "2.3"]
-    ok = runner.invoke(app, [*args, "--rig", "festo-slt20-3way", "-o", str(tmp_path / "ok.mcap")])
-    assert ok.exit_code == 0, ok.output
-    assert "Contacts (load cell)" in ok.output
+    def live(rig_path, name):
+        rig, sc = load_rig(rig_path), load_scenario("impedance-contact-m1")
+        law = controller_spec(sc.controller).build(rig, sc.controller_settings, sc.reference, sc)
+        x0 = sc.initial_position_m if sc.initial_position_m is not None else law.reference_at(0.0)
+        clock = VirtualClock()
+        driver = SimDriver(rig, x0_m=x0, seed=sc.seed, plant_options=plant_options(sc, x0), clock=clock,
+                           pacer=SleepSpinPacer(clock=clock, sleep=clock.sleep))
+        return run_live(rig, sc, law, driver, tmp_path / name, 2.3, StopRequest(), clock=clock)
+
+    ok = live("festo-slt20-3way", "ok.mcap")
+    assert ok.exit_status == "success", ok.reason
+    assert analyze(read_log(tmp_path / "ok.mcap"))["contact"]["count"] >= 1
     text = Path(recipes_dir() / "rigs" / "festo-slt20-3way.toml").read_text()
     assert "f_max_n = 100" in text and "f_contact_max_n" not in text
     low = tmp_path / "low-limit.toml"  # the contact limit below the contact's 20 N, the actuator's left at 100 N
     low.write_text(text.replace("f_max_n = 100", "f_max_n = 100\nf_contact_max_n = 10"))
-    tripped = runner.invoke(app, [*args, "--rig", str(low), "-o", str(tmp_path / "trip.mcap")])
-    assert tripped.exit_code == 1 and "interlock: contact force" in tripped.output
+    tripped = live(low, "trip.mcap")
+    assert tripped.exit_status == "fail" and tripped.reason.startswith("interlock: contact force")
 
 
 @pytest.mark.parametrize("stiffness", [1e4, 1e5, 1e6])
