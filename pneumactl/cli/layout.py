@@ -58,14 +58,12 @@ def _channels(target: str, controller: str | None, scenario: str | None, kind: s
         channels = dict(build(sc, rig).channels)
     else:
         from ..control.registry import controller_spec
-        from ..run.loop import TIMING_FIELDS
+        from ..run.loop import live_channels
         from ..sim.engine import check_fits_rig
 
         check_fits_rig(sc, rig)
         law = controller_spec(sc.controller).build(rig, sc.controller_settings, sc.reference, sc)
-        channels = {schemas.STATE_TOPIC: MeasurementPipeline(rig).fields,
-                    **{topic: ("t_s", *names) for topic, names in law.log_channels.items()},
-                    schemas.TIMING_TOPIC: TIMING_FIELDS}
+        channels = live_channels(MeasurementPipeline(rig).fields, law)
     return f"{rig.name}-{sc.controller}-{kind}", channels, True
 
 

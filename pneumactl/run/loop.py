@@ -170,6 +170,13 @@ class _Display(threading.Thread):
         sys.stderr.write("\n")
 
 
+def live_channels(state_fields: tuple[str, ...], controller) -> dict[str, tuple[str, ...]]:
+    """The channels of a live run's log: the measurements, the controller's own, the loop's timing."""
+    return {schemas.STATE_TOPIC: state_fields,
+            **{topic: ("t_s", *f) for topic, f in controller.log_channels.items()},
+            schemas.TIMING_TOPIC: TIMING_FIELDS}
+
+
 def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: float, stop: StopRequest,
              display: bool = False, clock=time.perf_counter, notes: list[str] | tuple[str, ...] = ()) -> LiveOutcome:
     """Run until the duration ends, an interlock trips, a signal arrives or anything fails.
@@ -206,9 +213,7 @@ def run_live(rig, scenario, controller, driver, log_path: Path, duration_s: floa
         put_safe(driver)
         close_quietly(driver)
         raise
-    channels = {schemas.STATE_TOPIC: pipe.fields,
-                **{topic: ("t_s", *f) for topic, f in controller.log_channels.items()},
-                schemas.TIMING_TOPIC: TIMING_FIELDS}
+    channels = live_channels(pipe.fields, controller)
     stats = LoopStats(dt)
     blocks = _Blocks(writer, channels, stats)
     status, reason, code, latency = "success", "completed", 0, None
