@@ -1,6 +1,7 @@
 """Every shipped recipe loads and cites a source for each value; bad recipes fail clearly (exit 65)."""
 
 
+import re
 import pytest
 
 from pneumactl.errors import RecipeError
@@ -115,3 +116,50 @@ def test_user_recipe_path_works_wherever_a_name_does(tmp_path, runner, app):
 def test_gauge_and_absolute_units_agree(tmp_path):
     path = _variant(tmp_path, "abs", "supply_pressure_barg = 6", "supply_pressure_kpa = 701.325")
     assert load_rig(path).air.p_supply_pa == pytest.approx(load_rig("festo-slt16").air.p_supply_pa)
+
+
+OVERRIDES = ["friction.coulomb_neg_n=4.5", "load.payload_mass_kg=0.25", "limits.max_consecutive_late_cycles=40",
+             "valve.0.safe_voltage_v=5.0"]
+
+
+@pytest.mark.parametrize("name", list_names("rigs"))
+def test_overrides_give_the_rig_of_a_file_with_those_values_written(tmp_path, name):
+    """A study's overrides go through plain dicts, not tomlkit: the rig they give must be the one
+    read from a recipe file with the same values written into it by tomlkit."""
+    import dataclasses
+
+    import tomlkit
+
+    base = recipes_dir() / "rigs" / f"{name}.toml"
+    doc = tomlkit.parse(base.read_text())
+    wanted = [o for o in OVERRIDES if not o.startswith("valve.") or "channel" in doc["valve"][0]]
+    for item in wanted:
+        dotted, value = item.split("=")
+        parts = dotted.split(".")
+        node = doc[parts[0]][int(parts[1])] if len(parts) == 3 else doc[parts[0]]
+        for key in [k for k in node if k.startswith(parts[-1].rsplit("_", 1)[0] + "_")]:
+            del node[key]  # the value as written in another unit goes, as an override replaces it
+        node[parts[-1]] = tomlkit.parse(f"v = {value}")["v"]
+    edited = tmp_path / f"{name}.toml"
+    edited.write_text(tomlkit.dumps(doc))
+    for v in doc["valve"]:  # valve models given as paths stay where they were
+        assert "/" not in str(v["model"])
+    overridden, written = load_rig(name, wanted), load_rig(edited)
+    assert overridden.friction.coulomb_neg_n == pytest.approx(4.5)
+    assert overridden.load.payload_mass_kg == pytest.approx(0.25)
+    same = {f.name for f in dataclasses.fields(overridden)} - {"path", "entries"}
+    for field in same:
+        assert getattr(overridden, field) == getattr(written, field), field
+    assert {e.key: e.value for e in overridden.entries} == {e.key: e.value for e in written.entries}
+
+
+@pytest.mark.parametrize("item, says", [
+    ("valve.0=1", "[valve] is a list of tables: give its number, as valve.0.key=value"),
+    ("rig.name.x=1", "rig.name is a value, not a table"),
+    ("nosuch.x=1", "the rig recipe has no [nosuch] section"),
+])
+def test_an_override_into_no_table_is_one_usage_line(item, says):
+    from pneumactl.errors import UsageError
+
+    with pytest.raises(UsageError, match=re.escape(says)):
+        load_rig("festo-slt16", [item])

@@ -17,7 +17,7 @@ from ..errors import RecipeError
 from ..physics.constants import G_M_S2
 from ..physics.cylinder import CylinderGeometry
 from ..physics.valves import ProportionalValve, SolenoidState, SolenoidValve, TabulatedValve
-from .schema import C, Entry, I, N, Q, S, Section, non_negative, positive, read_recipe, read_toml, within
+from .schema import C, Entry, I, N, Q, S, Section, non_negative, positive, read_plain, read_recipe, read_toml, within
 
 # --- where recipes live -------------------------------------------------------
 
@@ -450,9 +450,20 @@ def _values(entries, prefix: str) -> dict:
 
 
 def load_valve(name_or_path: str | Path) -> ValveRecipe:
+    path = _resolve(name_or_path, "valves")
+    try:
+        st = path.stat()
+    except OSError:
+        return _load_valve(path, None)  # read_toml says why
+    return _load_valve(path, (str(path.resolve()), st.st_size, st.st_mtime_ns))
+
+
+@functools.lru_cache(maxsize=64)
+def _load_valve(path: Path, file_version) -> ValveRecipe:
+    """One valve recipe per file version (a ValveRecipe is frozen): a rig loaded for every
+    sample of a study reads its valves once."""
     from ..physics.orifice import discharge_coefficient_from_nominal
 
-    path = _resolve(name_or_path, "valves")
     doc = read_toml(path)
     kind = doc.get("valve", {}).get("kind") if hasattr(doc.get("valve", {}), "get") else None
     schema = {"valve": _SOLENOID if kind == "solenoid" else _PROPORTIONAL}
@@ -527,11 +538,11 @@ def load_rig(name_or_path: str | Path, overrides: list[str] | None = None) -> Ri
     values first, e.g. ``friction.coulomb_pos_n=6`` for a robustness sweep."""
     path = _resolve(name_or_path, "rigs")
     if not overrides:
-        return _load_rig(path, None)
+        return _load_rig(path, read_plain(path))
     from ..errors import UsageError
     from .overrides import apply_overrides
 
-    doc = read_toml(path)
+    doc = read_plain(path)
     applied = apply_overrides(doc, overrides, path, what="rig recipe", option="rig override")
     try:
         return _load_rig(path, doc)

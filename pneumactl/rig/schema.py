@@ -160,6 +160,63 @@ def read_toml(path: Path):
     return doc
 
 
+class Leaf:
+    """A recipe value and its comment, without tomlkit: what `read_plain` holds."""
+
+    __slots__ = ("value", "trivia")
+
+    class _Trivia:
+        __slots__ = ("comment",)
+
+        def __init__(self, comment: str):
+            self.comment = comment
+
+    def __init__(self, value, comment: str):
+        self.value, self.trivia = value, Leaf._Trivia(comment)
+
+    def unwrap(self):
+        return self.value
+
+
+def _plain(node):
+    import tomlkit.items as ti
+    from tomlkit.container import Container
+
+    if isinstance(node, (Container, ti.Table, ti.InlineTable)):
+        return {k: _plain(v) for k, v in node.items()}
+    if isinstance(node, ti.AoT):
+        return [_plain(t) for t in node]
+    return Leaf(node.unwrap() if hasattr(node, "unwrap") else node, node.trivia.comment if hasattr(node, "trivia") else "")
+
+
+_PLAIN: dict[tuple, dict] = {}
+
+
+def read_plain(path: Path) -> dict:
+    """The recipe as plain dicts and lists of values with their comments: what `read_recipe`
+    reads ten times faster than a tomlkit document, for a study that loads one recipe with
+    new values thousands of times. Each call returns a fresh tree (the values shared) that
+    the caller may change, as `apply_overrides` does."""
+    try:
+        st = path.stat()
+        key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    except FileNotFoundError:
+        raise RecipeError(path, "", "no such file") from None
+    except OSError as exc:
+        raise RecipeError(path, "", f"cannot read: {exc}") from None
+    if key not in _PLAIN:
+        _PLAIN[key] = _plain(read_toml(path))
+    return _tree_copy(_PLAIN[key])
+
+
+def _tree_copy(node):
+    if isinstance(node, dict):
+        return {k: _tree_copy(v) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_tree_copy(v) for v in node]
+    return node
+
+
 def _read_section(path: Path, prefix: str, table, section: Section) -> list[Entry]:
     fields = {f.name: f for f in section.fields}
     quantity_bases = {f.name for f in section.fields if f.kind == "quantity"}
