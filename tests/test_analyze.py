@@ -261,3 +261,35 @@ def test_recover_round_trip(runner, app, chapter2_logs, tmp_path):
     assert any(i["kind"] == "recovered" for i in rep["general"]["issues"])
     bad = runner.invoke(app, ["log", "recover", str(tmp_path / "missing.mcap"), "-o", str(fixed)])
     assert bad.exit_code == 65
+
+
+SAMPLE_LOGS = sorted((Path(__file__).parent.parent / "sample_logs").glob("*.mcap"))
+
+
+@pytest.mark.parametrize("path", SAMPLE_LOGS, ids=lambda p: p.stem)
+def test_a_controllers_report_columns_give_the_report_of_every_column(path):
+    """`analyze` and `sim` decode only the columns the log's controller's report reads: on every
+    sample log that must give the report that decoding every column the reports know gives."""
+    from pneumactl.analyze.log_report import NEEDED_COLUMNS, analyze, columns_for_run
+    from pneumactl.log.reader import read_log, read_metadata
+
+    everything = read_log(path, columns=NEEDED_COLUMNS)
+    run = read_metadata(path, schemas.RUN_METADATA)
+    assert run == everything.metadata[schemas.RUN_METADATA]  # found through the summary's index
+    chosen = columns_for_run(run)
+    assert chosen is not NEEDED_COLUMNS  # every sample log names a shipped controller
+    few = read_log(path, columns=chosen)
+    assert json.dumps(analyze(few), sort_keys=True, default=str) == \
+        json.dumps(analyze(everything), sort_keys=True, default=str)
+
+
+def test_a_log_without_its_summary_is_read_with_every_column(tmp_path):
+    from pneumactl.analyze.log_report import NEEDED_COLUMNS, columns_for_run
+    from pneumactl.log.reader import read_metadata
+
+    cut = tmp_path / "cut.mcap"
+    data = SAMPLE_LOGS[0].read_bytes()
+    cut.write_bytes(data[:len(data) // 2])
+    assert read_metadata(cut, schemas.RUN_METADATA) is None
+    assert columns_for_run(None) is NEEDED_COLUMNS
+    assert columns_for_run({"controller": "no-such-law"}) is NEEDED_COLUMNS

@@ -2,6 +2,7 @@
 
 
 import re
+
 import pytest
 
 from pneumactl.errors import RecipeError

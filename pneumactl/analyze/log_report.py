@@ -57,27 +57,58 @@ NEEDED_COLUMNS[schemas.REFERENCE_TOPIC] += ("f_dz_n", "f_push_taught_n")  # the 
 NEEDED_COLUMNS[schemas.ESTIMATE_TOPIC] += ("f_az_n",)
 
 
-def report_columns(reference_quantity: str | None, load_cell: bool = False) -> dict[str, tuple[str, ...]]:
+def report_columns(reference_quantity: str | None, load_cell: bool = False,
+                   tracks_pressures: bool = False) -> dict[str, tuple[str, ...]]:
     """The columns the report of a run whose controller tracks this quantity reads: a position
     loop's report never looks at forces, a force loop's never at positions or estimates (what
     keeps reading back an hour-long run small); on a rig with a load cell (`load_cell`) the
-    contact report's too."""
+    contact report's too, and for inner pressure loops (`tracks_pressures`, impedance) the
+    pressure-tracking report's. tests/test_analyze.py checks, on every sample log, that these
+    give the report that `NEEDED_COLUMNS` gives."""
+    pressures = {schemas.STATE_TOPIC: ("t_s", "p_a_pa", "p_b_pa"), schemas.REFERENCE_TOPIC: ("t_s", "p_ad_pa", "p_bd_pa")}
     if reference_quantity == "position":  # one t_s for all: every channel shares the control grid
-        return {schemas.STATE_TOPIC: ("x_m", *(("t_s", "f_ext_n") if load_cell else ())),
+        cols = {schemas.STATE_TOPIC: ("x_m", *(("t_s", "f_ext_n") if load_cell else ())),
                 schemas.REFERENCE_TOPIC: ("t_s", "x_d_m"),
                 schemas.ESTIMATE_TOPIC: NEEDED_COLUMNS[schemas.ESTIMATE_TOPIC][1:],
                 **({schemas.COMMAND_TOPIC: ("t_s",)} if load_cell else {})}
+        if tracks_pressures:
+            cols = {t: tuple(dict.fromkeys(cols.get(t, ()) + pressures.get(t, ()))) for t in {*cols, *pressures}}
+        return cols
     if reference_quantity == "pressure":  # the pressure loops' report
-        return {schemas.STATE_TOPIC: ("t_s", "p_a_pa", "p_b_pa"), schemas.REFERENCE_TOPIC: ("t_s", "p_ad_pa", "p_bd_pa")}
+        return pressures
     if reference_quantity == "force":
         return {schemas.STATE_TOPIC: ("f_a_n",), schemas.REFERENCE_TOPIC: ("t_s", "f_d_n")}
     if reference_quantity is None:  # open loop, hopping: the hop report reads the housing and the foot
         return {schemas.STATE_TOPIC: ("t_s", "x_m", "y_m", "f_ext_n", "f_a_n"),
-                schemas.REFERENCE_TOPIC: ("t_s", "x_d_m", "f_dz_n", "f_push_taught_n"),  # playback
-                schemas.ESTIMATE_TOPIC: ("f_az_n",),
+                schemas.REFERENCE_TOPIC: ("t_s", "x_d_m", "f_d_n",  # a contact's force loop (sigmoid-contact)
+                                          "f_dz_n", "f_push_taught_n"),  # playback
+                schemas.ESTIMATE_TOPIC: NEEDED_COLUMNS[schemas.ESTIMATE_TOPIC][1:],  # playback's MRAC on X
                 schemas.COMMAND_TOPIC: ("t_s", "x_v_v", *COMMAND_PATTERNS),
                 schemas.TRUTH_TOPIC: ("t_s", "m_supply_kg")}
     return NEEDED_COLUMNS
+
+
+def columns_for_run(run_metadata: dict | None) -> dict[str, tuple[str, ...]]:
+    """The report's columns for a log whose run metadata (`pneumactl.run`) names its controller
+    and rig; `NEEDED_COLUMNS` when it does not (a foreign or damaged log, a plug-in controller
+    that is not installed)."""
+    from ..control.registry import CONTROLLERS, controller_spec
+
+    run = run_metadata or {}
+    if run.get("controller") not in CONTROLLERS:
+        return NEEDED_COLUMNS
+    try:
+        rig = json.loads(run.get("parameters", "{}")).get("rig", {})
+    except (TypeError, ValueError, AttributeError):
+        return NEEDED_COLUMNS
+    if not isinstance(rig, dict):
+        return NEEDED_COLUMNS
+    spec = controller_spec(run["controller"])
+    load_cell = any(k.startswith("sensors.") and k.endswith(".measures") and v == "f_ext" for k, v in rig.items())
+    cols = report_columns(spec.reference_quantity, load_cell, spec.tracks_pressures)
+    # each channel's own time base too (8 bytes a sample): in a log that lost a chunk, channels no
+    # longer share one grid, and a log cut before its first reference message still has its samples
+    return {topic: tuple(dict.fromkeys(("t_s", *fields))) for topic, fields in cols.items()}
 
 
 def _chapter2(ch: Channels, log: RunLog) -> dict | None:

@@ -104,12 +104,14 @@ def chapter2_report(ch: Channels, payload_changes_s: list[float] | None = None,
     if all(ch.has(est, e) for e in ESTIMATES):
         # every channel of a run shares the control grid: a reader that skipped the estimates'
         # t_s (an hour-long run's report) gives the reference's
-        t = ch.col(est, "t_s") if ch.has(est, "t_s") else ch.col(ref, "t_s")[:len(ch.col(est, ESTIMATES[0]))]
+        t = ch.col(est, "t_s") if ch.has(est, "t_s") else ch.col(ref, "t_s")
+        n = min(len(t), len(ch.col(est, ESTIMATES[0])))  # (a damaged log may hold more of one channel)
+        t = t[:n]
         if len(t) < MIN_SAMPLES:
             notes.append(f"estimates: {len(t)} sample(s) logged, too few for a convergence report")
         else:
             period = _period_s(ch.col(ref, "t_s"), ch.col(ref, "x_d_m")) if ch.has(ref, "x_d_m") else None
-            out["estimates"] = {e: metrics.estimate_convergence(t, ch.col(est, e), e, period_s=period).to_json()
+            out["estimates"] = {e: metrics.estimate_convergence(t, ch.col(est, e)[:n], e, period_s=period).to_json()
                                 for e in ESTIMATES}
             for e, truth in (plant_truth or {}).items():
                 if e in out["estimates"]:
@@ -121,7 +123,7 @@ def chapter2_report(ch: Channels, payload_changes_s: list[float] | None = None,
                 continue
             shifts = {}
             for e in ESTIMATES:
-                before, after = metrics.value_before_after(t, ch.col(est, e), tc, window)
+                before, after = metrics.value_before_after(t, ch.col(est, e)[:n], tc, window)
                 shifts[e] = {"before": before, "after": after, "shift": after - before}
             out.setdefault("payload_changes", []).append({"t_s": tc, "estimates": shifts})
     if notes:

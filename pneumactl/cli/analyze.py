@@ -18,19 +18,23 @@ def analyze(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap...", he
     """Error and convergence report of a run log; several logs side by side with their differences.
 
     Exit code 3 when a log is partial (truncated, a corrupt chunk, or no recorded end)."""
-    from ..analyze.log_report import NEEDED_COLUMNS, compare
+    from ..analyze.log_report import NEEDED_COLUMNS, columns_for_run, compare
     from ..analyze.log_report import analyze as analyze_log
-    from ..log.reader import read_log
+    from ..log import schemas
+    from ..log.reader import read_log, read_metadata
 
     if plot is not None:
         writable_file(plot, "--plot")
-    columns = NEEDED_COLUMNS
-    if plot is not None:  # the panels also draw pressures, velocities and valve signals
-        from ..analyze.plot import PLOT_COLUMNS
 
-        columns = {t: tuple(dict.fromkeys(NEEDED_COLUMNS.get(t, ()) + PLOT_COLUMNS.get(t, ())))
-                   for t in set(NEEDED_COLUMNS) | set(PLOT_COLUMNS)}
-    runs = [read_log(p, columns=columns) for p in logs]
+    def columns(path: Path) -> dict[str, tuple[str, ...]]:
+        if plot is None:  # what this run's controller's report reads (an hour of MRAC: 6 of 27 fields)
+            return columns_for_run(read_metadata(path, schemas.RUN_METADATA))
+        from ..analyze.plot import PLOT_COLUMNS  # the panels also draw pressures, velocities and valve signals
+
+        return {t: tuple(dict.fromkeys(NEEDED_COLUMNS.get(t, ()) + PLOT_COLUMNS.get(t, ())))
+                for t in set(NEEDED_COLUMNS) | set(PLOT_COLUMNS)}
+
+    runs = [read_log(p, columns=columns(p)) for p in logs]
     reports = [analyze_log(r) for r in runs]
     written = None
     if plot is not None:

@@ -72,7 +72,8 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     res = outcome.result
     # from the log just written: only what this controller's report reads, without log times
     load_cell = any(sn.measures == "f_ext" for sn in res.setup.rig.sensors.values())
-    log = read_log(path, columns=report_columns(spec.reference_quantity, load_cell), log_times=False)
+    log = read_log(path, columns=report_columns(spec.reference_quantity, load_cell, spec.tracks_pressures),
+                   log_times=False)
     full = analyze(log)
     report = full.get("chapter2", {})
     n = res.samples

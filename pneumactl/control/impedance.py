@@ -109,4 +109,4 @@ SPEC = ControllerSpec(
     "Eq. 57 at a constant P_sum (ch. III A2, Eq. 51-57)", "position",
     Section((positive("m", "mass"), non_negative("b", "damping"), non_negative("k", "stiffness"),
              positive("p_sum", "pressure"), *PRESSURE_LOOP_SETTINGS, LAW_SETTING)), _build,
-    default_scenario="impedance-sine-1.5hz")
+    default_scenario="impedance-sine-1.5hz", tracks_pressures=True)

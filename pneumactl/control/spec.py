@@ -31,6 +31,7 @@ class ControllerSpec:
     default_scenario: str = ""  # the paper's headline experiment for it (`pneumactl sim NAME`)
     plays_commands: bool = False  # it plays the scenario's [[command]] tables (open loop)
     presses_on_a_wall: bool = False  # its experiment is a contact: the scenario's wall must be in reach
+    tracks_pressures: bool = False  # inner loops track chamber-pressure set-points: the pressure-tracking report applies
 
     @functools.cached_property
     def settings_type(self) -> type:

@@ -202,6 +202,59 @@ class _Channel:
     decoder: object = None
 
 
+class _Inflater:
+    """Chunks decompressed on one worker thread into two buffers used in turn (zstd and zlib
+    release the GIL: on two cores the next chunk inflates while the reader copies the last
+    one's columns). Reused buffers, not a fresh bytes object per chunk: first-touching fresh
+    memory costs more than the decompression itself on a VM (measured: 2.2 s against 0.46 s
+    for 520 MB)."""
+
+    def __init__(self):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.pool = ThreadPoolExecutor(1, thread_name_prefix="pneumactl-inflate")
+        self.buffers = [bytearray(), bytearray()]
+        self.turn = 0
+        self.zstd = None  # the worker's decompression context, made once
+
+    def submit(self, compression: str, data: bytes, size: int, crc: int, pos: int):
+        self.turn ^= 1
+        return self.pool.submit(self._inflate, self.turn, compression, data, size, crc, pos)
+
+    def _inflate(self, turn: int, compression: str, data: bytes, size: int, crc: int, pos: int):
+        """A chunk's records, or None and why they cannot be used."""
+        try:
+            if compression == "zstd":
+                records = self._zstd_into(turn, data, size)
+            else:
+                records = _decompress(compression, data, size)
+        except Exception as exc:  # zstd/lz4 raise their own types
+            return None, f"chunk at byte {pos} does not decompress ({type(exc).__name__})"
+        if records is None or len(records) != size or (crc and zlib.crc32(records) != crc):
+            return None, f"chunk at byte {pos} fails its CRC: its messages are not used"
+        return records, ""
+
+    def _zstd_into(self, turn: int, data: bytes, size: int) -> memoryview | None:
+        if self.zstd is None:
+            import zstandard
+
+            self.zstd = zstandard.ZstdDecompressor()
+        if len(self.buffers[turn]) < size:
+            self.buffers[turn] = bytearray(size)
+        out = memoryview(self.buffers[turn])[:size]
+        reader = self.zstd.stream_reader(data)
+        got = 0
+        while got < size:
+            k = reader.readinto(out[got:])
+            if not k:
+                return None  # fewer bytes than the chunk header says
+            got += k
+        return out if not reader.read(1) else None  # more bytes than it says: not this chunk
+
+    def close(self) -> None:
+        self.pool.shutdown(cancel_futures=True)
+
+
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
     if compression == "":
         return data
@@ -227,13 +280,21 @@ class _Reader:
         self.issues: list[Issue] = []
         self.complete = False
         self.chunks_read = self.chunks_lost = self.messages_lost = 0
-        self.pending_chunk = None  # (offset, records bytes or None if lost)
+        self.pending_chunk = None  # (offset, future of (records or None if lost, why))
+        self.worker = None  # the thread that inflates chunks
         self.pending_index: dict[int, np.ndarray] = {}
         self.expected_counts: dict[int, int] = {}
 
     # --- top level -------------------------------------------------------------
 
     def read(self) -> RunLog:
+        try:
+            return self._read()
+        finally:
+            if self.worker is not None:
+                self.worker.close()
+
+    def _read(self) -> RunLog:
         size = self.path.stat().st_size
         if size == 0:
             raise BadInputFile(f"{self.path}: empty file")
@@ -267,6 +328,7 @@ class _Reader:
                     pos = f.tell()
                     continue
                 if opcode == OP_DATA_END:
+                    self._finish_last_chunk()  # its issues come before the data section's CRC is judged
                     content = f.read(length)
                     expected = struct.unpack_from("<I", content, 0)[0] if length >= 4 else 0
                     if expected and expected != crc and not self.issues:
@@ -290,7 +352,7 @@ class _Reader:
                     self.issues.append(Issue("corrupt", why))
                 pos += 9 + length
                 readable = pos
-        self._finish_chunk()
+        self._finish_last_chunk()
         if not self.channels and not self.metadata:
             if any(i.kind != "truncated" for i in self.issues):
                 raise BadInputFile(f"{self.path}: damaged beyond reading: {self.issues[0].message}")
@@ -342,8 +404,11 @@ class _Reader:
                                                    expected=self.expected_counts.get(cid), select=select,
                                                    keep_times=self.log_times))
         elif opcode == OP_CHUNK:
-            self._finish_chunk()
-            self._chunk(content, pos)
+            job = self._chunk(content, pos)  # decompressed on the worker thread while the previous chunk is copied
+            try:
+                self._finish_chunk()
+            finally:
+                self.pending_chunk = job
         elif opcode == OP_MESSAGE_INDEX:
             b = _Buf(content)
             cid = b.u16()
@@ -365,33 +430,35 @@ class _Reader:
 
     # --- chunks ------------------------------------------------------------------
 
-    def _chunk(self, content: bytes, pos: int) -> None:
+    def _chunk(self, content: bytes, pos: int):
+        """Start a chunk's decompression and CRC check on the worker thread (zstd and zlib
+        release the GIL: on two cores, the next chunk inflates while this thread copies the
+        last one's columns); the pending chunk (offset, future) `_finish_chunk` takes."""
         b = _Buf(content)
         b.u64(), b.u64()
         size, crc = b.u64(), b.u32()
         compression = b.string()
         n = b.u64()
         data = content[b.p:b.p + n]
-        try:
-            records = _decompress(compression, data, size)
-        except Exception as exc:  # zstd/lz4 raise their own types
-            self._lose_chunk(pos, f"chunk at byte {pos} does not decompress ({type(exc).__name__})")
-            return
-        if len(records) != size or (crc and zlib.crc32(records) != crc):
-            self._lose_chunk(pos, f"chunk at byte {pos} fails its CRC: its messages are not used")
-            return
-        self.pending_chunk = (pos, records)
+        if self.worker is None:
+            self.worker = _Inflater()
+        return pos, self.worker.submit(compression, data, size, crc, pos)
 
-    def _lose_chunk(self, pos: int, why: str) -> None:
-        self.issues.append(Issue("crc", why))
-        self.pending_chunk = (pos, None)
+    def _finish_last_chunk(self) -> None:
+        pos = self.pending_chunk[0] if self.pending_chunk else -1
+        try:
+            self._finish_chunk()
+        except (struct.error, UnicodeDecodeError, ValueError) as exc:
+            self.issues.append(Issue("corrupt", f"chunk at byte {pos} is damaged: {exc}"))
 
     def _finish_chunk(self) -> None:
         if self.pending_chunk is None:
             return
-        pos, records = self.pending_chunk
+        pos, job = self.pending_chunk
         index, self.pending_chunk, self.pending_index = self.pending_index, None, {}
+        records, why = job.result()
         if records is None:
+            self.issues.append(Issue("crc", why))
             self.chunks_lost += 1
             self.messages_lost += sum(len(v) for v in index.values())
             return
@@ -414,14 +481,17 @@ class _Reader:
         dtype = ch.dtype
         rec_len = dtype.itemsize
         offs = idx[:, 1].astype(np.int64)
-        if len(offs) > 1 and np.any(offs[1:] < offs[:-1]):
+        n = len(offs)
+        steps = np.diff(offs)
+        stride = rec_len if n == 1 else int(steps[0])
+        regular = stride >= rec_len and bool((steps == stride).all())
+        if not regular and bool((steps < 0).any()):
             offs = np.sort(offs)
         if offs[0] < 0 or offs[-1] + rec_len > len(buf):
             return False
-        n = len(offs)
-        if n == 1 or np.all(np.diff(offs) == rec_len):  # contiguous: a view
-            recs = np.frombuffer(buf, dtype=dtype, count=n, offset=int(offs[0]))
-        else:  # interleaved with other channels: gather
+        if regular:  # one block of records, or one record every cycle among the other channels': a view
+            recs = np.ndarray((n,), dtype=dtype, buffer=buf, offset=int(offs[0]), strides=(stride,))
+        else:  # interleaved irregularly: gather
             recs = buf[offs[:, None] + np.arange(rec_len)].view(dtype).ravel()
         # every record must be a message of this channel with the schema's size
         if not ((recs["op"] == OP_MESSAGE).all() and (recs["len"] == rec_len - 9).all()
@@ -590,6 +660,46 @@ def _numeric_table(items):
     times = np.array([t for t, _ in items], dtype="<u8")
     rows = np.array([[float(d.get(f, np.nan)) for f in fields] for _, d in items])
     return fields, times, rows
+
+
+def read_metadata(path: str | Path, name: str) -> dict[str, str] | None:
+    """One metadata record of a log, found through its summary's metadata index without reading
+    the data (what `analyze` looks at to choose the columns it decodes); None when the file has
+    no intact summary or no such record."""
+    from .mcap_file import OP_METADATA_INDEX
+
+    try:
+        with Path(path).open("rb") as f:
+            size = f.seek(0, 2)
+            footer_len = 1 + 8 + 20 + len(MAGIC)
+            if size < len(MAGIC) + footer_len:
+                return None
+            f.seek(size - footer_len)
+            tail = f.read(footer_len)
+            if tail[-len(MAGIC):] != MAGIC or tail[0] != OP_FOOTER:
+                return None
+            summary_start = struct.unpack_from("<Q", tail, 9)[0]
+            if not len(MAGIC) < summary_start < size - footer_len:
+                return None
+            f.seek(summary_start)
+            data = f.read(size - footer_len - summary_start)
+            p = 0
+            while p + 9 <= len(data):
+                op, length = data[p], struct.unpack_from("<Q", data, p + 1)[0]
+                if op == OP_METADATA_INDEX:
+                    b = _Buf(data, p + 9)
+                    offset, rec_len = b.u64(), b.u64()
+                    if b.string() == name and len(MAGIC) <= offset and offset + rec_len <= summary_start:
+                        f.seek(offset)
+                        rec = f.read(rec_len)
+                        if rec[0] != OP_METADATA:
+                            return None
+                        b = _Buf(rec, 9)
+                        return b.map() if b.string() == name else None
+                p += 9 + length
+    except (OSError, struct.error, UnicodeDecodeError, IndexError, ValueError):
+        return None
+    return None
 
 
 def read_log(path: str | Path, fast: bool = True, columns: dict[str, tuple[str, ...]] | None = None,
