@@ -397,3 +397,45 @@ def test_a_hopping_run_that_never_hopped_says_so(runner, app, tmp_path):
     assert hop["count"] == 0 and hop["hops"] == [] and "never left the ground" in hop["note"]
     table = runner.invoke(app, ["analyze", str(tmp_path / "h.mcap")])
     assert "hopping: no hop: the foot never left the ground" in table.stdout
+
+
+def test_a_chunk_whose_records_do_not_parse_under_an_intact_crc_costs_only_itself(runner, app, tmp_path):
+    """A chunk whose CRC holds but whose last record claims to run past its end (a writer's bug,
+    or a CRC of 0): the issue names that chunk, and every chunk after it is still read."""
+    import zlib
+
+    import zstandard
+
+    from pneumactl.log.reader import read_log
+
+    src = (SAMPLES / "mrac-step-20mm.mcap").read_bytes()
+    p, chunks = 8, []
+    while p + 9 < len(src) and src[p] != 15:  # up to the data end
+        length = struct.unpack_from("<Q", src, p + 1)[0]
+        if src[p] == 6:
+            chunks.append((p, length))
+        p += 9 + length
+    at, length = chunks[1]
+    start, end, size, _crc, comp_len = struct.unpack_from("<QQQII", src, at + 9)
+    comp = src[at + 9 + 32:at + 9 + 32 + comp_len]
+    n = struct.unpack_from("<Q", src, at + 9 + 32 + comp_len)[0]
+    data_at = at + 9 + 32 + comp_len + 8
+    assert comp == b"zstd"
+    records = bytearray(zstandard.ZstdDecompressor().decompress(src[data_at:data_at + n], max_output_size=size))
+    q = last = 0
+    while q + 9 <= len(records):
+        last, q = q, q + 9 + struct.unpack_from("<Q", records, q + 1)[0]
+    struct.pack_into("<Q", records, last + 1, 10 ** 6)
+    packed = zstandard.ZstdCompressor().compress(bytes(records))
+    body = (struct.pack("<QQQII", start, end, len(records), zlib.crc32(records), comp_len) + comp
+            + struct.pack("<Q", len(packed)) + packed)
+    damaged = tmp_path / "inner.mcap"
+    damaged.write_bytes(src[:at] + bytes([6]) + struct.pack("<Q", len(body)) + body + src[at + 9 + length:])
+
+    whole, log = read_log(SAMPLES / "mrac-step-20mm.mcap"), read_log(damaged)
+    assert log.chunks_read == whole.chunks_read == len(chunks)
+    assert any(i.message.startswith(f"chunk at byte {at} is damaged") for i in log.issues)
+    # the damaged chunk's messages came through its message index; only its last record is gone
+    assert len(whole.channels[schemas.STATE_TOPIC].rows) - len(log.channels[schemas.STATE_TOPIC].rows) <= 1
+    result = runner.invoke(app, ["analyze", str(damaged), "--json"])
+    assert result.exit_code == 3

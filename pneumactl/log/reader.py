@@ -328,7 +328,7 @@ class _Reader:
                     pos = f.tell()
                     continue
                 if opcode == OP_DATA_END:
-                    self._finish_last_chunk()  # its issues come before the data section's CRC is judged
+                    self._finish_pending()  # its issues come before the data section's CRC is judged
                     content = f.read(length)
                     expected = struct.unpack_from("<I", content, 0)[0] if length >= 4 else 0
                     if expected and expected != crc and not self.issues:
@@ -352,7 +352,7 @@ class _Reader:
                     self.issues.append(Issue("corrupt", why))
                 pos += 9 + length
                 readable = pos
-        self._finish_last_chunk()
+        self._finish_pending()
         if not self.channels and not self.metadata:
             if any(i.kind != "truncated" for i in self.issues):
                 raise BadInputFile(f"{self.path}: damaged beyond reading: {self.issues[0].message}")
@@ -363,7 +363,7 @@ class _Reader:
         """After a damaged record, go on at the next intact chunk (found by its header, whose
         lengths must agree with each other); False when there is none (with ``else_truncated``
         the caller then reports a file cut short rather than damage)."""
-        self._finish_chunk()
+        self._finish_pending()
         found = _next_chunk(f, pos + 1, size)
         if found is None:
             if not else_truncated:
@@ -382,7 +382,7 @@ class _Reader:
 
     def _record(self, opcode: int, content: bytes, pos: int) -> None:
         if opcode != OP_MESSAGE_INDEX and opcode != OP_CHUNK:
-            self._finish_chunk()
+            self._finish_pending()
         if opcode == OP_SCHEMA:
             b = _Buf(content)
             sid = b.u16()
@@ -405,10 +405,8 @@ class _Reader:
                                                    keep_times=self.log_times))
         elif opcode == OP_CHUNK:
             job = self._chunk(content, pos)  # decompressed on the worker thread while the previous chunk is copied
-            try:
-                self._finish_chunk()
-            finally:
-                self.pending_chunk = job
+            self._finish_pending()
+            self.pending_chunk = job
         elif opcode == OP_MESSAGE_INDEX:
             b = _Buf(content)
             cid = b.u16()
@@ -444,7 +442,9 @@ class _Reader:
             self.worker = _Inflater()
         return pos, self.worker.submit(compression, data, size, crc, pos)
 
-    def _finish_last_chunk(self) -> None:
+    def _finish_pending(self) -> None:
+        """Finish the pending chunk; damage inside it (records that do not parse, though its CRC
+        holds) is an issue naming that chunk, and the records after it are still read."""
         pos = self.pending_chunk[0] if self.pending_chunk else -1
         try:
             self._finish_chunk()
