@@ -293,3 +293,11 @@ def test_a_log_without_its_summary_is_read_with_every_column(tmp_path):
     assert read_metadata(cut, schemas.RUN_METADATA) is None
     assert columns_for_run(None) is NEEDED_COLUMNS
     assert columns_for_run({"controller": "no-such-law"}) is NEEDED_COLUMNS
+
+
+def test_the_report_kinds_analyze_keeps_are_the_registrys():
+    from pneumactl.analyze.log_report import SHIPPED_REPORT_KINDS
+    from pneumactl.control.registry import CONTROLLERS
+
+    shipped = {n: s for n, s in CONTROLLERS.items() if s.make.__module__.startswith("pneumactl.")}
+    assert SHIPPED_REPORT_KINDS == {n: (s.reference_quantity, s.tracks_pressures) for n, s in shipped.items()}

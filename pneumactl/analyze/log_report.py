@@ -88,14 +88,23 @@ def report_columns(reference_quantity: str | None, load_cell: bool = False,
     return NEEDED_COLUMNS
 
 
-def columns_for_run(run_metadata: dict | None) -> dict[str, tuple[str, ...]]:
-    """The report's columns for a log whose run metadata (`pneumactl.run`) names its controller
-    and rig; `NEEDED_COLUMNS` when it does not (a foreign or damaged log, a plug-in controller
-    that is not installed)."""
-    from ..control.registry import CONTROLLERS, controller_spec
+# (reference_quantity, tracks_pressures) of the shipped controllers' specs, so that `analyze`
+# need not import the control laws (and numba) to choose its columns; tests/test_analyze.py
+# checks it against the registry
+SHIPPED_REPORT_KINDS = {
+    "mrac": ("position", False), "impedance": ("position", True), "force-smc": ("force", False),
+    "pressure-smc": ("pressure", False), **{name: (None, False) for name in (
+        "teach", "playback", "open-loop", "hop-energetic", "hop-solenoid", "hop-raibert", "oscillator",
+        "sigmoid-contact", "passive-force")},
+}
 
+
+def columns_for_run(run_metadata: dict | None) -> dict[str, tuple[str, ...]]:
+    """The report's columns for a log whose run metadata (`pneumactl.run`) names a shipped
+    controller and its rig; `NEEDED_COLUMNS` when it does not (a foreign or damaged log, a
+    plug-in controller)."""
     run = run_metadata or {}
-    if run.get("controller") not in CONTROLLERS:
+    if run.get("controller") not in SHIPPED_REPORT_KINDS:
         return NEEDED_COLUMNS
     try:
         rig = json.loads(run.get("parameters", "{}")).get("rig", {})
@@ -103,9 +112,9 @@ def columns_for_run(run_metadata: dict | None) -> dict[str, tuple[str, ...]]:
         return NEEDED_COLUMNS
     if not isinstance(rig, dict):
         return NEEDED_COLUMNS
-    spec = controller_spec(run["controller"])
+    quantity, tracks_pressures = SHIPPED_REPORT_KINDS[run["controller"]]
     load_cell = any(k.startswith("sensors.") and k.endswith(".measures") and v == "f_ext" for k, v in rig.items())
-    cols = report_columns(spec.reference_quantity, load_cell, spec.tracks_pressures)
+    cols = report_columns(quantity, load_cell, tracks_pressures)
     # each channel's own time base too (8 bytes a sample): in a log that lost a chunk, channels no
     # longer share one grid, and a log cut before its first reference message still has its samples
     return {topic: tuple(dict.fromkeys(("t_s", *fields))) for topic, fields in cols.items()}

@@ -101,6 +101,16 @@ def time_per_message(path: Path, seconds_of_log: float) -> tuple[float, int]:
     return wall, count
 
 
+SIM_LOGS = (("mrac", "step-60mm"), ("hop-energetic", "hop-case-2"))  # the issue's real one-hour logs
+
+
+def write_sim_log(path: Path, controller: str, scenario: str, seconds: float) -> None:
+    """A real `pneumactl sim` log of ``seconds`` (its report read back as the CLI does)."""
+    subprocess.run([sys.executable, "-m", "pneumactl", "sim", controller, "--scenario", scenario,
+                    "--set", f"scenario.duration_s={seconds:g}", "-o", str(path), "--force"], check=True,
+                   stdout=subprocess.DEVNULL)
+
+
 def measure(tiny: bool = False) -> list:
     """The table rows of this benchmark (`python -m pneumactl.bench`); tiny: a 15 s log, for the test."""
     from .table import Row
@@ -116,14 +126,24 @@ def measure(tiny: bool = False) -> list:
             rss = max(rss, peak)
             dec_wall, dec_count = time_per_message(path, decode_s)
             rates.append(dec_count / dec_wall)
-    wall, rate = statistics.median(walls), statistics.median(rates)
-    per_message_s = n * len(CHANNELS) / rate
-    size = f"{minutes:g}-minute synthetic log"
-    return [Row("analyze", f"pneumactl analyze --json of a {size} (new process)", wall, "s",
-                "<= 2.5" if minutes == 60 else ""),
-            Row("analyze", f"analyze against the mcap library's per-message decoding, {size}", per_message_s / wall,
-                "x", ">= 40", "per-message decoding, s", per_message_s),
-            Row("analyze", f"analyze's peak RSS, {size}", rss / 1e6, "MB")]
+        wall, rate = statistics.median(walls), statistics.median(rates)
+        per_message_s = n * len(CHANNELS) / rate
+        size = f"{minutes:g}-minute synthetic log"
+        rows = [Row("analyze", f"pneumactl analyze --json of a {size} (new process)", wall, "s",
+                    "<= 2.5" if minutes == 60 else ""),
+                Row("analyze", f"analyze against the mcap library's per-message decoding, {size}",
+                    per_message_s / wall, "x", ">= 40", "per-message decoding, s", per_message_s),
+                Row("analyze", f"analyze's peak RSS, {size}", rss / 1e6, "MB")]
+        path.unlink()  # (a gigabyte of disk at a time)
+        for controller, scenario in SIM_LOGS:
+            sim_log = Path(d) / f"{controller}.mcap"
+            write_sim_log(sim_log, controller, scenario, minutes * 60.0)
+            timed = [time_analyze(sim_log) for _ in range(rounds)]
+            rows.append(Row("analyze", f"pneumactl analyze --json of a {minutes:g}-minute `sim {controller} "
+                            f"--scenario {scenario}` log", statistics.median(w for w, _ in timed), "s",
+                            "<= 2.5" if minutes == 60 else ""))
+            sim_log.unlink()
+    return rows
 
 
 def _stop_on_sigterm() -> None:
