@@ -137,3 +137,36 @@ def test_every_miss_of_our_law_is_measured_with_each_plant_difference_undone(che
         assert set(ours["without"]) == set(ablations(load_rig(load_scenario(r["scenario"]).rig))), r["id"]
         assert all(math.isfinite(v) for v in ours["without"].values()), r["id"]
         assert ours["why"].startswith("meets with ") or ours["why"].startswith("no single difference"), r["id"]
+
+
+def test_the_oscillators_chamber_a_law_only_charges_as_ch4_a1_says():
+    """Fig. 4-22 (line 1625): chamber a's law runs only for positive mass flow. The measure sees
+    exhausting when the setting is off, and none when it is on."""
+    from pneumactl.paper.check import _simulate
+    from pneumactl.paper.claims import oscillator_flow_share
+    from pneumactl.rig.recipe import load_rig
+    from pneumactl.sim.engine import build, simulate
+    from pneumactl.sim.scenario import load_scenario
+
+    exhaust = oscillator_flow_share("exhaust")
+    assert exhaust(_simulate("oscillator-450kpa", "pneumactl", 3.0)) == 0.0
+    sc = load_scenario("oscillator-450kpa", ["scenario.duration_s=3", "controller.charge_a_only=false"])
+    assert exhaust(simulate(build(sc, load_rig(sc.rig)))) > 1.0
+
+
+def test_stance_and_flight_of_steady_hops_split_the_steady_window():
+    """The phases the 'during contact only' claims compare never overlap, cover the steady hops
+    from the fourth lift-off, and in flight the foot is off the ground (above the foot sensor's
+    reading in stance)."""
+    import numpy as np
+
+    from pneumactl.paper.check import _simulate
+    from pneumactl.paper.claims import _hops, _steady_phases
+
+    res = _simulate("hop-case-2", "pneumactl", None)
+    t, stance, flight = _steady_phases(res)
+    assert not (stance & flight).any() and stance.sum() > 100 and flight.sum() > 100
+    hops = _hops(res)["hops"]
+    assert t[(stance | flight)].min() >= hops[3]["t_liftoff_s"]
+    y = res.column("/rig/state", "y_m")
+    assert np.median(y[flight]) > np.median(y[stance]) + 0.005

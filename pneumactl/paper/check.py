@@ -100,7 +100,9 @@ def check(claims: list[Claim], duration_s: float | None = None,
                 why = ""
             row["laws"][law] = {"value": value, "verdict": c.verdict(value), **({"why": why} if why else {})}
         ours = row["laws"].get("pneumactl")
-        if ours and ours["verdict"] == "misses" and c.scenario:
+        if ours and ours["verdict"] == "misses" and not c.scenario:
+            ours["why"] = "computed from the paper's equations and the rig recipe, no simulated plant: the value is theirs"
+        elif ours and ours["verdict"] == "misses":
             undone = _why(c, duration_s, overlay)
             fixes = [name for name, v in undone.items() if c.verdict(v) == "meets"]
             ours["without"] = undone
@@ -172,8 +174,8 @@ def fidelity_markdown(result: dict) -> str:
         for r in misses:
             ours = r["laws"]["pneumactl"]
             undone = ", ".join(f"{k} {_fmt(v)}" for k, v in ours.get("without", {}).items())
-            lines.append(f"- `{r['id']}` ({_fmt(ours['value'])} against {_fmt(r['paper_value'])}): {ours['why']}. "
-                         f"Undone one at a time: {undone}.")
+            lines.append(f"- `{r['id']}` ({_fmt(ours['value'])} against {_fmt(r['paper_value'])}): {ours['why']}."
+                         + (f" Undone one at a time: {undone}." if undone else ""))
     lines += ["", "Tolerances other than the paper's own 'within' are our reading, each stated in the JSON "
               "(`tolerance_reason`)."]
     return "\n".join(lines) + "\n"

@@ -275,6 +275,98 @@ def oscillation_amplitude_mm(res) -> float:
     return rep["steady_amplitude_m"] * 1e3
 
 
+def _steady_phases(res):
+    """(t, stance, flight) masks of the rig's samples from the fourth lift-off on (the paper's
+    "after the fourth hop"), the phases from the foot sensor's hops (analyze.hopping): stance from
+    a touchdown to the next lift-off, flight from a lift-off to its touchdown."""
+    hops = _hops(res)["hops"]
+    if len(hops) < 5:
+        raise ValueError(f"{len(hops)} hops: too few for a steady window")
+    t = res.column("/rig/state", "t_s")
+    stance, flight = np.zeros(len(t), dtype=bool), np.zeros(len(t), dtype=bool)
+    for h in hops[3:]:
+        flight |= (t >= h["t_liftoff_s"]) & (t < h["t_touchdown_s"])
+    for h, following in zip(hops[3:], hops[4:]):
+        stance |= (t >= h["t_touchdown_s"]) & (t < following["t_liftoff_s"])
+    return t, stance, flight
+
+
+def _rms(v: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(v ** 2))) if len(v) else math.nan
+
+
+def tracking_in_contact(measured: str, desired: str, what: str) -> Callable:
+    """A hopper law's tracking in steady hops: ``what`` = "contact", the rms error over stance as
+    a share of the desired signal's rms there [%]; "contact/flight", the rms error over stance
+    over that over flight (below 1: tracked on the ground and not in the air, ch. IV's "tracking is
+    achieved during contact only"). ``measured`` is a `/rig/state` field, ``desired`` a
+    `/controller/reference` field."""
+    def measure(res) -> float:
+        _, stance, flight = _steady_phases(res)
+        y, y_d = res.column("/rig/state", measured), res.column("/controller/reference", desired)
+        n = min(len(y), len(y_d))
+        err, stance, flight = (y[:n] - y_d[:n]), stance[:n], flight[:n]
+        if what == "contact":
+            return _rms(err[stance]) / _rms(y_d[:n][stance]) * 100.0
+        return _rms(err[stance]) / _rms(err[flight])
+    return measure
+
+
+def flow_duty_percent(res) -> float:
+    """Share of the steady hops' time in which either chamber's commanded mass flow exceeds 10 %
+    of its largest [%]: ch. IV §5's "the required mass flow comes only in short shots"."""
+    t, stance, flight = _steady_phases(res)
+    steady = stance | flight
+    flows = [np.abs(res.column("/controller/command", f))[steady] for f in ("mdot_a_kg_s", "mdot_b_kg_s")]
+    peak = max(float(f.max()) for f in flows)
+    if not peak > 0:
+        raise ValueError("no commanded flow")
+    return float(np.mean((flows[0] > 0.1 * peak) | (flows[1] > 0.1 * peak))) * 100.0
+
+
+def acceleration_profile_nonlinearity_percent(_res) -> float:
+    """Eq. (51)'s desired acceleration x_d''(x) for the hopper's Case II design, over the middle 80 %
+    of the stroke: its largest deviation from its least-squares line, as a share of its span there
+    [%] (ch. IV §4, Fig. 4-5). Computed from the law and the rig recipe: no plant enters it."""
+    from ..control.hop_energetic import desired_motion
+    from ..rig.recipe import load_rig
+    from ..sim.engine import build
+    from ..sim.scenario import load_scenario
+
+    sc = load_scenario("hop-case-2")  # the design of Case II, as the law flies it (no simulation)
+    setup = build(sc, load_rig(sc.rig))
+    half = setup.rig.cylinder.stroke_m / 2.0
+    x = np.linspace(-0.8 * half, 0.8 * half, 401)
+    prm = setup.controller.params
+    xdd = np.array([desired_motion(float(xi), 1.0, prm)[2] for xi in x])
+    line = np.polyval(np.polyfit(x, xdd, 1), x)
+    return float(np.max(np.abs(xdd - line)) / np.ptp(xdd) * 100.0)
+
+
+def oscillator_flow_share(sign: str) -> Callable:
+    """Share of the steady cycles' samples in which chamber a's commanded mass flow is negative
+    (``sign`` = "exhaust", what ch. IV A1 says its law never does) or positive ("charge") [%]."""
+    def measure(res) -> float:
+        t = res.column("/controller/command", "t_s")
+        mdot = res.column("/controller/command", "mdot_a_kg_s")[t >= 1.0]  # after the first second's start
+        if not len(mdot):
+            raise ValueError("no samples after 1 s")
+        return float(np.mean(mdot < 0.0 if sign == "exhaust" else mdot > 0.0)) * 100.0
+    return measure
+
+
+def free_space_error_mm(res) -> float:
+    """The largest |x_d - x| of an impedance run's ramp from 0.25 s to the first contact [mm]:
+    ch. III A3's "position tracking is good for all three cases" (before the wall)."""
+    c = _contact(res)["contacts"][0]
+    t = res.column("/rig/state", "t_s")
+    x, x_d = res.column("/rig/state", "x_m"), res.column("/controller/reference", "x_d_m")
+    free = (t >= 0.25) & (t < c["t_contact_s"])
+    if not free.any():
+        raise ValueError("contact before 0.25 s")
+    return float(np.max(np.abs(x_d[free] - x[free]))) * 1e3
+
+
 def _hop_claims(fig: str, case: str, line: int, scenario: str, t_hop: float, t_air: float, simulated: bool):
     """T_hop and T_air of one hopping case. The paper's simulations (§5) against our simulation: the
     issue's +-0.03 s on T_hop, +-0.04 s on T_air; its experiments (§6) against our simulation of
@@ -409,21 +501,27 @@ CLAIMS: list[Claim] = [
           None, "report", 0.0, "no number claimed; issue 9 asks under 30 deg", pressure_response("phase_lag_deg")),
     Claim("fig3-14.error", "Fig. 3-14", "max position error after the first period, 1.5 Hz, +-50 mm [mm]",
           "tracking a 1.5 Hz sinusoidal motion of +-50 mm (no number)", 981, "impedance-sine-1.5hz", None, "report",
-          0.0, "no number claimed; issue 9 asks under 5 mm", tracking_max_mm(1.5), ("pneumactl",)),
+          0.0, "no number claimed; issue 9 asks under 5 mm", tracking_max_mm(1.5)),
     Claim("fig3-15.peak", "Fig. 3-15", "peak contact force, m = 0.5 kg [N]", "17 N for m = 0.5 kg", 992,
-          "impedance-contact-m0.5", 17.0, "~", 0.35, "+-35 % (issue 9)", contact_value("peak_force_n"),
-          ("pneumactl",)),
+          "impedance-contact-m0.5", 17.0, "~", 0.35, "+-35 % (issue 9)", contact_value("peak_force_n")),
     Claim("fig3-16.peak", "Fig. 3-16", "peak contact force, m = 1 kg [N]", "23 N for m = 1 kg", 992,
-          "impedance-contact-m1", 23.0, "~", 0.35, "+-35 % (issue 9)", contact_value("peak_force_n"),
-          ("pneumactl",)),
+          "impedance-contact-m1", 23.0, "~", 0.35, "+-35 % (issue 9)", contact_value("peak_force_n")),
     Claim("fig3-17.peak", "Fig. 3-17", "peak contact force, m = 2 kg [N]", "44 N for m = 2 kg", 992,
-          "impedance-contact-m2", 44.0, "~", 0.35, "+-35 % (issue 9)", contact_value("peak_force_n"),
-          ("pneumactl",)),
+          "impedance-contact-m2", 44.0, "~", 0.35, "+-35 % (issue 9)", contact_value("peak_force_n")),
     *[Claim(f"{fig}.final", f"Fig. {fig[3:]}", f"final force / k (60 - 55.6 mm), m = {m:g} kg",
             "The final steady state contact force is not zero because there is error between the actual wall "
             "position and estimated one", 992, f"impedance-contact-m{m:g}", 1.0, "~", 0.20, "+-20 % (issue 9)",
-            contact_value("final/expected", 0.0044, k), ("pneumactl",))
+            contact_value("final/expected", 0.0044, k))
       for fig, m, k in (("fig3-15", 0.5, 800.0), ("fig3-16", 1.0, 1600.0), ("fig3-17", 2.0, 3200.0))],
+    *[Claim(f"{fig}.tracking", f"Fig. {fig[3:]}", f"max position error of the free-space ramp, m = {m:g} kg [mm]",
+            "Position tracking is good for all three cases (no number)", 992, f"impedance-contact-m{m:g}", None,
+            "report", 0.0, "no number claimed", free_space_error_mm)
+      for fig, m in (("fig3-15", 0.5), ("fig3-16", 1.0), ("fig3-17", 2.0))],
+    Claim("fig4-5.linearity", "Fig. 4-5", "Eq. 51's x_d''(x), middle 80 % of the stroke: largest deviation from "
+          "a line [% of its span]", "is very nearly linear for a large range of positions (80% of the total "
+          "stroke of the actuator)", 1358, "", None, "report", 0.0,
+          "no number claimed (a straight line would be 0 %)", acceleration_profile_nonlinearity_percent,
+          ("pneumactl",)),
     # ch. IV: the energetic hopper (law = "paper": Eq. 44-72 with the rig's filtered x'' and no keep-foot-down rule)
     *_hop_claims("fig4-6", "Case I, designed 0.5 / 0.3 s", 1410, "hop-case-1", 0.48, 0.26, True),
     *_hop_claims("fig4-7", "Case II, designed 0.4 / 0.2 s", 1415, "hop-case-2", 0.39, 0.18, True),
@@ -432,6 +530,31 @@ CLAIMS: list[Claim] = [
     *_hop_claims("fig4-14", "solenoid Case II, designed 0.4 / 0.2 s", 1534, "hop-solenoid-case-2", 0.46, 0.18, False),
     *_hop_claims("fig4-15", "solenoid Case III, designed 0.45 / 0.15 s", 1539, "hop-solenoid-case-3", 0.44, 0.17,
                  False),
+    Claim("fig4-9.velocity-contact", "Fig. 4-9", "Case II: rms velocity error in stance [% of the rms x_d']",
+          "Velocity tracking is achieved during contact only (no number)", 1425, "hop-case-2", None, "report", 0.0,
+          "no number claimed", tracking_in_contact("xdot_m_s", "xdot_d_m_s", "contact")),
+    Claim("fig4-9.contact-over-flight", "Fig. 4-9", "Case II: rms velocity error in stance / in flight",
+          "Velocity tracking is achieved during contact only", 1425, "hop-case-2", None, "report", 0.0,
+          "no number claimed (below 1: a smaller error on the ground than in the air)",
+          tracking_in_contact("xdot_m_s", "xdot_d_m_s", "contact/flight")),
+    Claim("fig4-11.flow-duty", "Fig. 4-11", "Case II: share of the time either commanded flow exceeds 10 % of "
+          "its peak [%]", "As seen in Figure 4-11, the required mass flow comes only in short shots (no number)",
+          1439, "hop-case-2", None, "report", 0.0, "no number claimed", flow_duty_percent),
+    Claim("fig4-16.velocity-contact", "Fig. 4-16", "solenoid Case II: rms velocity error in stance [% of the "
+          "rms x_d']", "the velocity tracking shown in Figure 4-16 is not very accurate (no number)", 1524,
+          "hop-solenoid-case-2", None, "report", 0.0, "no number claimed",
+          tracking_in_contact("xdot_m_s", "xdot_d_m_s", "contact")),
+    Claim("fig4-16.contact-over-flight", "Fig. 4-16", "solenoid Case II: rms velocity error in stance / in flight",
+          "Velocity tracking is achieved during contact only", 1544, "hop-solenoid-case-2", None, "report", 0.0,
+          "no number claimed (below 1: a smaller error on the ground than in the air)",
+          tracking_in_contact("xdot_m_s", "xdot_d_m_s", "contact/flight")),
+    Claim("fig4-17.pressure-contact", "Fig. 4-17", "solenoid Case II: rms P_a error in stance [% of the rms P_ad]",
+          "Pressure tracking is achieved during contact only (no number)", 1549, "hop-solenoid-case-2", None,
+          "report", 0.0, "no number claimed", tracking_in_contact("p_a_pa", "p_ad_pa", "contact")),
+    Claim("fig4-17.contact-over-flight", "Fig. 4-17", "solenoid Case II: rms P_a error in stance / in flight",
+          "Pressure tracking is achieved during contact only", 1549, "hop-solenoid-case-2", None, "report", 0.0,
+          "no number claimed (below 1: a smaller error on the ground than in the air)",
+          tracking_in_contact("p_a_pa", "p_ad_pa", "contact/flight")),
     Claim("fig4-21.amplitude", "Fig. 4-21", "oscillator amplitude [mm]",
           "the amplitude of oscillation was set as x_max = 40 mm ... very regular", 1618, "oscillator-450kpa", 40.0,
           "~", 0.10, "+-10 % (issue 10)", oscillation_amplitude_mm, ("pneumactl",)),
@@ -443,6 +566,14 @@ CLAIMS: list[Claim] = [
           "the amplitude of oscillation and period of oscillation were very regular (no number)", 1618,
           "oscillator-450kpa", None, "report", 0.0, "no number claimed",
           oscillation_value("steady_amplitude_spread", 100.0), ("pneumactl",)),
+    Claim("fig4-22.exhaust-share", "Fig. 4-22", "oscillator: share of samples chamber a's law exhausts [%]",
+          "the mass flow rate from the pressure control law was only executed for positive mass flow rates given "
+          "the leakage present in the system", 1625, "oscillator-450kpa", None, "report", 0.0,
+          "no number claimed ('only ... positive' would be 0 %)",
+          oscillator_flow_share("exhaust"), ("pneumactl",)),
+    Claim("fig4-22.charge-share", "Fig. 4-22", "oscillator: share of samples chamber a is charged [%]",
+          "Controlled mass flow rates for chamber a and b (the figure; no number)", 1630, "oscillator-450kpa", None,
+          "report", 0.0, "no number claimed", oscillator_flow_share("charge"), ("pneumactl",)),
     Claim("fig4-14.apex-spread", "Fig. 4-14", "solenoid Case II: hop-to-hop spread of the housing apex [%]",
           "the total conservative energy is still compensated during contact, this is verified by the consistent "
           "hopping height shown in the position trajectories (no number)", 1524, "hop-solenoid-case-2", None,
