@@ -170,3 +170,18 @@ def test_stance_and_flight_of_steady_hops_split_the_steady_window():
     assert t[(stance | flight)].min() >= hops[3]["t_liftoff_s"]
     y = res.column("/rig/state", "y_m")
     assert np.median(y[flight]) > np.median(y[stance]) + 0.005
+
+
+def test_a_claims_disturbance_reaches_the_plant_alone_and_runs_apart():
+    """Fig. 4-21's pinched rod is a run of its own with 5 N more Coulomb friction each way on the
+    plant; the law is told nothing of it."""
+    from pneumactl.paper.check import _simulate, check
+    from pneumactl.paper.claims import PINCHED_FINGERS, find
+
+    pinched = _simulate("oscillator-450kpa", "pneumactl", 2.0, list(PINCHED_FINGERS))
+    plain = _simulate("oscillator-450kpa", "pneumactl", 2.0)
+    assert pinched.setup.rig.plant_friction.coulomb_pos_n == plain.setup.rig.plant_friction.coulomb_pos_n + 5.0
+    assert pinched.setup.rig.friction == plain.setup.rig.friction  # what the law knows
+    rows = {r["id"]: r for r in check(find(["fig4-21.period", "fig4-21.pinched-period"]), duration_s=4.0)}
+    assert rows["fig4-21.pinched-period"]["disturbance"] == list(PINCHED_FINGERS)
+    assert rows["fig4-21.period"]["laws"]["pneumactl"]["value"] != rows["fig4-21.pinched-period"]["laws"]["pneumactl"]["value"]

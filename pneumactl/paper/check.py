@@ -79,21 +79,22 @@ def check(claims: list[Claim], duration_s: float | None = None,
           progress: Callable[[int, int], None] | None = None, overlay: list[str] = ()) -> list[dict]:
     """One row per claim and law; each scenario and law simulated once. ``overlay``: rig
     overrides of the claims' plant (an identified rig, `paper check --overlay`)."""
-    runs: dict[tuple[str, str], object] = {}
+    runs: dict[tuple[str, str, tuple[str, ...]], object] = {}
     overlay = list(overlay)
-    jobs = sorted({(c.scenario, law) for c in claims for law in c.laws if c.scenario})
-    for k, (scenario, law) in enumerate(jobs):
-        runs[scenario, law] = _simulate(scenario, law, duration_s, overlay)
+    jobs = sorted({(c.scenario, law, c.disturbance) for c in claims for law in c.laws if c.scenario})
+    for k, (scenario, law, disturbance) in enumerate(jobs):
+        runs[scenario, law, disturbance] = _simulate(scenario, law, duration_s, [*overlay, *disturbance])
         if progress is not None:
             progress(k + 1, len(jobs))
     rows = []
     for c in claims:
         row = {"id": c.id, "figure": c.figure, "quantity": c.quantity, "paper": c.paper, "line": c.line,
-               "scenario": c.scenario, "paper_value": c.paper_value, "comparison": c.comparison,
-               "tolerance": c.tolerance, "tolerance_reason": c.tolerance_reason, "laws": {}}
+               "scenario": c.scenario, "disturbance": list(c.disturbance), "paper_value": c.paper_value,
+               "comparison": c.comparison, "tolerance": c.tolerance, "tolerance_reason": c.tolerance_reason,
+               "laws": {}}
         for law in c.laws:
             try:
-                value = float(c.measure(runs.get((c.scenario, law))))
+                value = float(c.measure(runs.get((c.scenario, law, c.disturbance))))
             except (ValueError, IndexError, ZeroDivisionError) as exc:  # too short a run for the measure
                 value, why = math.nan, f"{type(exc).__name__}: {exc}"
             else:
@@ -103,7 +104,7 @@ def check(claims: list[Claim], duration_s: float | None = None,
         if ours and ours["verdict"] == "misses" and not c.scenario:
             ours["why"] = "computed from the paper's equations and the rig recipe, no simulated plant: the value is theirs"
         elif ours and ours["verdict"] == "misses":
-            undone = _why(c, duration_s, overlay)
+            undone = _why(c, duration_s, [*overlay, *c.disturbance])
             fixes = [name for name, v in undone.items() if c.verdict(v) == "meets"]
             ours["without"] = undone
             ours["why"] = ("meets with " + (" or ".join(f"{n} ({undone[n]:.4g})" for n in fixes)) + " alone"

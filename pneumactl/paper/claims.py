@@ -33,6 +33,7 @@ class Claim:
     tolerance_reason: str
     measure: Callable  # (SimResult or None) -> float, in the quantity's unit
     laws: tuple[str, ...] = ("pneumactl", "paper")
+    disturbance: tuple[str, ...] = ()  # rig overrides of the plant alone for this run: what the paper did to its rig
 
     def verdict(self, value: float) -> str:
         if value is None or not math.isfinite(value):
@@ -232,10 +233,13 @@ def hop_value(key: str, scale: float = 1.0) -> Callable:
 
 
 def oscillation_value(key: str, scale: float = 1.0) -> Callable:
+    """A steady value of the oscillation report (analyze.hopping), the air per cycle from the
+    simulated supply's mass, in the claim's unit."""
     def measure(res) -> float:
         from ..analyze.hopping import oscillation_report
 
-        rep = oscillation_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "x_m"))
+        rep = oscillation_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "x_m"),
+                                 t_truth=res.column("/sim/truth", "t_s"), m_supply=res.column("/sim/truth", "m_supply_kg"))
         if not rep or key not in rep:
             raise ValueError("no steady cycles")
         return float(rep[key]) * scale
@@ -355,6 +359,16 @@ def oscillator_flow_share(sign: str) -> Callable:
     return measure
 
 
+def commanded_flow_g_s(res) -> float:
+    """The laws' mean commanded |mdot_a| + |mdot_b| after the first second [g/s] (Fig. 4-22's flows)."""
+    t = res.column("/controller/command", "t_s")
+    after = t >= 1.0
+    if not after.any():
+        raise ValueError("no samples after 1 s")
+    return float(np.mean(np.abs(res.column("/controller/command", "mdot_a_kg_s")[after])
+                         + np.abs(res.column("/controller/command", "mdot_b_kg_s")[after]))) * 1e3
+
+
 def free_space_error_mm(res) -> float:
     """The largest |x_d - x| of an impedance run's ramp from 0.25 s to the first contact [mm]:
     ch. III A3's "position tracking is good for all three cases" (before the wall)."""
@@ -365,6 +379,11 @@ def free_space_error_mm(res) -> float:
     if not free.any():
         raise ValueError("contact before 0.25 s")
     return float(np.max(np.abs(x_d[free] - x[free]))) * 1e3
+
+
+# "letting the piston rod slide between two pinched fingers" (ch. IV A1, line 1618): assumed a grip of
+# about 10 N at a friction coefficient of 0.5, i.e. 5 N more Coulomb friction each way on the plant
+PINCHED_FINGERS = ("simulated_plant.coulomb_pos_n=6.3", "simulated_plant.coulomb_neg_n=6.0")  # bimba-oscillator's 1.3 / 1.0 + 5
 
 
 def _hop_claims(fig: str, case: str, line: int, scenario: str, t_hop: float, t_air: float, simulated: bool):
@@ -566,6 +585,28 @@ CLAIMS: list[Claim] = [
           "the amplitude of oscillation and period of oscillation were very regular (no number)", 1618,
           "oscillator-450kpa", None, "report", 0.0, "no number claimed",
           oscillation_value("steady_amplitude_spread", 100.0), ("pneumactl",)),
+    Claim("fig4-21.period", "Fig. 4-21", "oscillator steady period [s]",
+          "the amplitude of oscillation and period of oscillation were very regular (no number)", 1618,
+          "oscillator-450kpa", None, "report", 0.0, "no number claimed", oscillation_value("steady_period_s"),
+          ("pneumactl",)),
+    Claim("fig4-21.air-per-cycle", "Fig. 4-21", "oscillator air drawn from the supply per cycle [g]",
+          "the figure (no number)", 1618, "oscillator-450kpa", None, "report", 0.0, "no number claimed",
+          oscillation_value("air_per_cycle_g"), ("pneumactl",)),
+    Claim("fig4-22.commanded-flow", "Fig. 4-22", "oscillator: the laws' mean commanded abs(mdot_a) + abs(mdot_b) [g/s]",
+          "Controlled mass flow rates for chamber a and b (the figure; no number)", 1630, "oscillator-450kpa", None,
+          "report", 0.0, "no number claimed", commanded_flow_g_s, ("pneumactl",)),
+    *[Claim(f"fig4-21.pinched-{key}", "Fig. 4-21", f"oscillator with the rod pinched (+5 N Coulomb each way): {what}",
+            "when the system was subject to an external disturbance, such as letting the piston rod slide between "
+            "two pinched fingers, the amplitude and frequency of oscillation remained quite accurate with higher "
+            "resulting commanded mass flow rates" + ("" if value else " (no number)"), 1618, "oscillator-450kpa",
+            value, "~" if value else "report", 0.10 if value else 0.0,
+            "as fig4-21.amplitude: +-10 % (issue 10)" if value else "no number claimed; compare the undisturbed row",
+            measure, ("pneumactl",), PINCHED_FINGERS)
+      for key, what, value, measure in (
+          ("amplitude", "amplitude [mm]", 40.0, oscillation_amplitude_mm),
+          ("period", "steady period [s]", None, oscillation_value("steady_period_s")),
+          ("air-per-cycle", "air drawn from the supply per cycle [g]", None, oscillation_value("air_per_cycle_g")),
+          ("commanded-flow", "the laws' mean commanded abs(mdot_a) + abs(mdot_b) [g/s]", None, commanded_flow_g_s))],
     Claim("fig4-22.exhaust-share", "Fig. 4-22", "oscillator: share of samples chamber a's law exhausts [%]",
           "the mass flow rate from the pressure control law was only executed for positive mass flow rates given "
           "the leakage present in the system", 1625, "oscillator-450kpa", None, "report", 0.0,
