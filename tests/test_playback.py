@@ -156,7 +156,10 @@ def test_playback_from_the_cli_and_its_errors(runner, app, teach_log, tmp_path):
 
 
 def test_live_playback_on_the_simulated_arm(runner, app, teach_log, tmp_path):
-    """The same law through the live loop and the sim driver (volts in, volts out): 2 s of the replay."""
+    """`pneumactl run playback --rig festo-2dof-arm --from TEACH.mcap`: the same law through the live
+    loop and the sim driver (volts in, volts out), 2 s of the replay on the wall clock. Its accuracy
+    is the virtual-clock test's below: under a full suite's load the wall clock's late cycles once
+    doubled the X error (1.1 mm against 0.5-0.65 mm alone)."""
     out = tmp_path / "live.mcap"
     res = runner.invoke(app, ["run", "playback", "--rig", "festo-2dof-arm", "--from", str(teach_log), "--duration", "2",
                               "-o", str(out), "--json"])
@@ -164,6 +167,32 @@ def test_live_playback_on_the_simulated_arm(runner, app, teach_log, tmp_path):
     summary = json.loads(res.stdout)
     pb = summary["report"]["playback"]
     assert summary["exit_status"] == "success" and summary["driver"] == "sim"
+    assert pb["duration_s"] == pytest.approx(2.0, abs=0.01) and pb["x_rms_error_m"] < 5e-3
+
+
+def test_live_playback_on_the_virtual_clock_replays_the_teach_run(teach_log, tmp_path):
+    """The live path of the playback law on the sim driver, paced by a virtual clock (no VM stall can
+    enter): 2 s of the replay track the taught X path and the taught Z push."""
+    from test_run_live import VirtualClock
+
+    from pneumactl.analyze.log_report import analyze
+    from pneumactl.control.registry import controller_spec
+    from pneumactl.hw.pacing import SleepSpinPacer
+    from pneumactl.hw.sim import SimDriver
+    from pneumactl.rig.recipe import load_rig
+    from pneumactl.run.loop import StopRequest, run_live
+    from pneumactl.sim.engine import plant_options
+
+    rig = load_rig("festo-2dof-arm")
+    sc = load_scenario("playback-peg", [f"controller.recording={json.dumps(str(teach_log))}"])
+    law = controller_spec(sc.controller).build(rig, sc.controller_settings, sc.reference, sc)
+    x0 = sc.initial_position_m if sc.initial_position_m is not None else law.reference_at(0.0)
+    clock = VirtualClock()
+    driver = SimDriver(rig, x0_m=x0, seed=sc.seed, plant_options=plant_options(sc, x0), clock=clock,
+                       pacer=SleepSpinPacer(clock=clock, sleep=clock.sleep))
+    outcome = run_live(rig, sc, law, driver, tmp_path / "live.mcap", 2.0, StopRequest(), clock=clock)
+    assert outcome.exit_status == "success", outcome.reason
+    pb = analyze(read_log(tmp_path / "live.mcap"))["playback"]
     assert pb["duration_s"] == pytest.approx(2.0, abs=0.01) and pb["x_rms_error_m"] < 1e-3
     # the first 2 s hold the approach, where the plant's Z breakaway (not the laws' friction) shows most;
     # the whole replay's figure is paper check's fig2-16.z-force
