@@ -185,3 +185,13 @@ def test_a_claims_disturbance_reaches_the_plant_alone_and_runs_apart():
     rows = {r["id"]: r for r in check(find(["fig4-21.period", "fig4-21.pinched-period"]), duration_s=4.0)}
     assert rows["fig4-21.pinched-period"]["disturbance"] == list(PINCHED_FINGERS)
     assert rows["fig4-21.period"]["laws"]["pneumactl"]["value"] != rows["fig4-21.pinched-period"]["laws"]["pneumactl"]["value"]
+
+
+def test_the_peak_trend_compares_the_three_target_inertias_in_order(checked):
+    """fig3-17.peak-trend takes the m = 1 and 0.5 kg runs beside its own m = 2 kg one: its value is
+    the smaller of the two rises of the peak rows, lightest to heaviest, for each law."""
+    rows = {r["id"]: r for r in checked["rows"]}
+    assert rows["fig3-17.peak-trend"]["compares"] == ["impedance-contact-m1", "impedance-contact-m0.5"]
+    for law, x in rows["fig3-17.peak-trend"]["laws"].items():
+        p05, p1, p2 = (rows[f"{fig}.peak"]["laws"][law]["value"] for fig in ("fig3-15", "fig3-16", "fig3-17"))
+        assert x["value"] == pytest.approx(min(p1 / p05, p2 / p1), rel=1e-12)

@@ -81,7 +81,8 @@ def check(claims: list[Claim], duration_s: float | None = None,
     overrides of the claims' plant (an identified rig, `paper check --overlay`)."""
     runs: dict[tuple[str, str, tuple[str, ...]], object] = {}
     overlay = list(overlay)
-    jobs = sorted({(c.scenario, law, c.disturbance) for c in claims for law in c.laws if c.scenario})
+    jobs = sorted({(scenario, law, c.disturbance) for c in claims for law in c.laws
+                   for scenario in (c.scenario, *c.compares) if scenario})
     for k, (scenario, law, disturbance) in enumerate(jobs):
         runs[scenario, law, disturbance] = _simulate(scenario, law, duration_s, [*overlay, *disturbance])
         if progress is not None:
@@ -89,12 +90,14 @@ def check(claims: list[Claim], duration_s: float | None = None,
     rows = []
     for c in claims:
         row = {"id": c.id, "figure": c.figure, "quantity": c.quantity, "paper": c.paper, "line": c.line,
-               "scenario": c.scenario, "disturbance": list(c.disturbance), "paper_value": c.paper_value,
+               "scenario": c.scenario, "compares": list(c.compares), "disturbance": list(c.disturbance),
+               "paper_value": c.paper_value,
                "comparison": c.comparison, "tolerance": c.tolerance, "tolerance_reason": c.tolerance_reason,
                "laws": {}}
         for law in c.laws:
             try:
-                value = float(c.measure(runs.get((c.scenario, law, c.disturbance))))
+                value = float(c.measure(runs.get((c.scenario, law, c.disturbance)),
+                                        *(runs[s, law, c.disturbance] for s in c.compares)))
             except (ValueError, IndexError, ZeroDivisionError) as exc:  # too short a run for the measure
                 value, why = math.nan, f"{type(exc).__name__}: {exc}"
             else:
@@ -103,7 +106,7 @@ def check(claims: list[Claim], duration_s: float | None = None,
         ours = row["laws"].get("pneumactl")
         if ours and ours["verdict"] == "misses" and not c.scenario:
             ours["why"] = "computed from the paper's equations and the rig recipe, no simulated plant: the value is theirs"
-        elif ours and ours["verdict"] == "misses":
+        elif ours and ours["verdict"] == "misses" and not c.compares:  # (a comparison of runs has no one plant to undo)
             undone = _why(c, duration_s, [*overlay, *c.disturbance])
             fixes = [name for name, v in undone.items() if c.verdict(v) == "meets"]
             ours["without"] = undone

@@ -34,6 +34,7 @@ class Claim:
     measure: Callable  # (SimResult or None) -> float, in the quantity's unit
     laws: tuple[str, ...] = ("pneumactl", "paper")
     disturbance: tuple[str, ...] = ()  # rig overrides of the plant alone for this run: what the paper did to its rig
+    compares: tuple[str, ...] = ()  # further scenarios whose runs (same law) `measure` takes after the scenario's
 
     def verdict(self, value: float) -> str:
         if value is None or not math.isfinite(value):
@@ -369,6 +370,13 @@ def commanded_flow_g_s(res) -> float:
                          + np.abs(res.column("/controller/command", "mdot_b_kg_s")[after]))) * 1e3
 
 
+def peak_force_rise(res, *lighter) -> float:
+    """The smallest ratio of one run's peak contact force to the next lighter target inertia's
+    (runs heaviest first): above 1 when the peak rises with m, as ch. III A3 says (17 < 23 < 44 N)."""
+    peaks = [_contact(r)["contacts"][0]["peak_force_n"] for r in (*reversed(lighter), res)]
+    return float(min(b / a for a, b in zip(peaks, peaks[1:])))
+
+
 def free_space_error_mm(res) -> float:
     """The largest |x_d - x| of an impedance run's ramp from 0.25 s to the first contact [mm]:
     ch. III A3's "position tracking is good for all three cases" (before the wall)."""
@@ -536,6 +544,12 @@ CLAIMS: list[Claim] = [
             "Position tracking is good for all three cases (no number)", 992, f"impedance-contact-m{m:g}", None,
             "report", 0.0, "no number claimed", free_space_error_mm)
       for fig, m in (("fig3-15", 0.5), ("fig3-16", 1.0), ("fig3-17", 2.0))],
+    Claim("fig3-17.peak-trend", "Figs. 3-15 ... 3-17", "smallest ratio of the peak contact force to the next "
+          "lighter target inertia's (m = 0.5, 1, 2 kg)", "the peak contact force is seen to increase as the target "
+          "inertia of the system is increased (17 N for m = 0.5 kg, 23 N for m = 1 kg, and 44 N for m = 2 kg)", 992,
+          "impedance-contact-m2", None, "report", 0.0,
+          "no ratio claimed; above 1: rising, as the paper's 17 < 23 < 44 N (smallest ratio 1.35)", peak_force_rise,
+          compares=("impedance-contact-m1", "impedance-contact-m0.5")),
     Claim("fig4-5.linearity", "Fig. 4-5", "Eq. 51's x_d''(x), middle 80 % of the stroke: largest deviation from "
           "a line [% of its span]", "is very nearly linear for a large range of positions (80% of the total "
           "stroke of the actuator)", 1358, "", None, "report", 0.0,
