@@ -155,6 +155,39 @@ def test_replay_of_a_log_on_its_own_plant_reproduces_it(truth_logs):
     assert np.sqrt(np.mean((sim["x_m"] - x) ** 2)) < 0.01 * np.ptp(x)
 
 
+@pytest.mark.parametrize("rig_name, scenario", [("festo-slt16", "sine-1hz"), ("festo-slt20-3way", "impedance-sine-1.5hz"),
+                                                 ("bimba-hopper-proportional", "hop-case-2")])
+def test_replay_restarted_at_the_true_states_is_the_engine(rig_name, scenario, tmp_path):
+    """A noise-free log (24-bit ADCs) replayed on 0.1 s segments, each restarted at the plant's
+    true state (its /sim/truth, through the restart offsets): the replay reproduces the log to a
+    hundredth of the sensors' noise. Whatever identify gets wrong is then the fit's, not the replay's."""
+    from pneumactl.identify.replay import (
+        MEASURES,
+        _measured_state,
+        load_recording,
+        restart_fields,
+        restart_samples,
+        sensor_noise_si,
+        simulate,
+    )
+    from pneumactl.log.reader import read_log
+
+    rig = load_rig(rig_name, [f"sensors.{s}.adc_bits=24" for s in load_rig(rig_name).sensors])
+    path = tmp_path / "clean.mcap"
+    run_simulation(load_scenario(scenario, ["scenario.duration_s=2", "plant.sensor_noise=false"]), rig, path, keep=False)
+    rec = load_recording(path, rig)
+    truth = read_log(path).channels["/sim/truth"]
+    column = {f: truth.rows[:, truth.fields.index(f)] for f in truth.fields}
+    true_state = {"x_m": "x_m", "y_m": "y_m", "p_a_pa": "p_a_pa", "p_b_pa": "p_b_pa", "d/dt x_m": "xdot_m_s",
+                  "d/dt y_m": "ydot_m_s"}
+    fields, starts = restart_fields(rec, rig), restart_samples(rec, 0.1)
+    offsets = np.array([[column[true_state[f]][k] - _measured_state(rec, f, k) for f in fields] for k in starts])
+    replayed = simulate(rec, rig, 0.1, restart_offsets=offsets)
+    for f, y in replayed.items():
+        noise = sensor_noise_si(load_rig(rig_name), MEASURES[f])
+        assert np.sqrt(np.mean((y - rec.measured[f]) ** 2)) < 0.01 * noise, f
+
+
 def test_the_sandwich_covariance_of_a_mean_under_white_and_ar1_residuals():
     """Estimating a mean (J = a column of ones): the sandwich gives sigma^2 / N for white residuals
     and sigma^2 / N (1 + rho) / (1 - rho), the long-run variance, for an AR(1) sequence."""

@@ -4,6 +4,7 @@
     python -m pneumactl.bench.identify --coverage 3   # interval coverage over rigs and noise seeds
     python -m pneumactl.bench.identify --long-logs 3  # the same on 20 s step / excitation logs
     python -m pneumactl.bench.identify --tune         # tune on an identified overlay vs on the recipe
+    python -m pneumactl.bench.identify --bias         # the coverage cases without sensor noise
 
 Prints medians:
 * `identify` of friction + valve + volume (7 parameters: the null offset with the flow) from one 20 s log of festo-slt16 whose
@@ -55,6 +56,35 @@ COVERAGE_CASES = {  # rig: (logs as (scenario, seconds), groups, the plant's tru
                                    "valve_null_offset_mv": 20.0},
                                   ["simulated_plant.coulomb_neg_n=0.9"]),
 }
+
+
+def bias_without_noise() -> None:
+    """The coverage cases' logs with the sensors' noise off (their ADC steps kept): what the fit
+    gets wrong with no noise to blame, beside the interval it reports."""
+    from ..identify.fit import identify, start_values
+    from ..identify.replay import load_recording
+    from ..rig.recipe import load_rig
+    from ..sim.run import run_simulation
+    from ..sim.scenario import load_scenario
+
+    with tempfile.TemporaryDirectory() as d:
+        for rig_name, (logs, groups, truth, held) in COVERAGE_CASES.items():
+            true_rig = load_rig(rig_name, [*held, *(f"simulated_plant.{k}={v}" for k, v in truth.items())])
+            truth = start_values(true_rig)
+            rig = load_rig(rig_name)
+            recipe = start_values(rig)
+            base = [*held, *(f"simulated_plant.{k}={recipe[k]!r}" for k in ("viscous_n_s_m", "coulomb_pos_n", "coulomb_neg_n"))]
+            recs = []
+            for scenario, seconds in logs:
+                path = Path(d) / f"{rig_name}-{scenario}.mcap"
+                run_simulation(load_scenario(scenario, [f"scenario.duration_s={seconds}", "scenario.seed=1",
+                                                        "plant.sensor_noise=false"]), true_rig, path, keep=False)
+                recs.append(load_recording(path, rig))
+            result = identify(rig_name, recs, list(groups), base_overrides=base)
+            print(f"{rig_name}, sensor noise off: cost {result.cost_after / result.noise_floor_cost:.3g} x the noise floor")
+            for n, v, h in zip(result.names, result.value, result.half_width_95):
+                print(f"  {n:28s} error {100 * (v / truth[n] - 1):+7.3f} %  reported 95 % half-width "
+                      f"{100 * h / abs(truth[n]):6.3f} %")
 
 
 def coverage(seeds: int) -> None:
@@ -214,9 +244,14 @@ def main(argv=None) -> None:
                         help="Instead: the interval coverage over the test rigs and this many noise seeds.")
     parser.add_argument("--long-logs", type=int, metavar="SEEDS", default=0,
                         help="Instead: coverage of the 20 s festo-slt16 fit, step and excitation logs, this many seeds.")
+    parser.add_argument("--bias", action="store_true",
+                        help="Instead: the coverage cases fitted on logs without sensor noise (the method's own error).")
     parser.add_argument("--tune", action="store_true",
                         help="Instead: gains tuned on an identified overlay vs on the recipe, run on the rig.")
     args = parser.parse_args(argv)
+    if args.bias:
+        bias_without_noise()
+        return
     if args.tune:
         tune_on_overlay()
         return
