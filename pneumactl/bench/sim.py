@@ -235,6 +235,7 @@ def measure(tiny: bool = False) -> list:
     rows = [Row("sim", f"{name} plant ({PLANT_RUNS[name][0]}, {rate / 1e3:g} kHz sub-steps)", s_sim / w, "x real time",
                 ">= 400", "cylinder", s_sim / w / base) for name, (w, s_sim, rate) in plants.items()]
     wall, sim_s = bench_engine(repeats)
+    bench_solve_ivp(0.02, compiled_rhs=True)  # warm: the derivative's first call from Python compiles it (about 1.5 s)
     ivp = bench_solve_ivp(ivp_s, compiled_rhs=True)
     rows.append(Row("sim", "engine against solve_ivp on the same compiled derivative", ivp / (wall / sim_s), "x",
                     ">= 40", "solve_ivp RK45 rtol 1e-6, x real time", 1.0 / ivp))
@@ -263,6 +264,7 @@ def main(argv: list[str] | None = None) -> None:
     wall, sim_s = bench_engine(a.repeats)
     rt = sim_s / wall
     ivp_per_s = bench_solve_ivp(a.ivp_seconds, compiled_rhs=False)
+    bench_solve_ivp(0.02, compiled_rhs=True)  # warm (the derivative's first call from Python compiles it)
     ivp_compiled_per_s = bench_solve_ivp(a.ivp_seconds, compiled_rhs=True)
     e2e = bench_end_to_end(max(3, a.repeats // 2))
     log_wall, n = bench_log_writing(a.repeats)
