@@ -58,29 +58,36 @@ COVERAGE_CASES = {  # rig: (logs as (scenario, seconds), groups, the plant's tru
 }
 
 
-def bias_without_noise() -> None:
-    """The coverage cases' logs with the sensors' noise off (their ADC steps kept): what the fit
-    gets wrong with no noise to blame, beside the interval it reports."""
+def _case_fit(rig_name: str, folder: Path, seed: int, scenario_overrides=()):
+    """One coverage case (COVERAGE_CASES): its logs simulated on the true plant with this noise
+    seed, fitted from the recipe (the fit's friction model holding the truth's, so the model class
+    contains the truth). Returns the fit and every fitted value as the true rig holds it."""
     from ..identify.fit import identify, start_values
     from ..identify.replay import load_recording
     from ..rig.recipe import load_rig
     from ..sim.run import run_simulation
     from ..sim.scenario import load_scenario
 
+    logs, groups, truth, held = COVERAGE_CASES[rig_name]
+    true_rig = load_rig(rig_name, [*held, *(f"simulated_plant.{k}={v}" for k, v in truth.items())])
+    rig = load_rig(rig_name)
+    recipe = start_values(rig)
+    base = [*held, *(f"simulated_plant.{k}={recipe[k]!r}" for k in ("viscous_n_s_m", "coulomb_pos_n", "coulomb_neg_n"))]
+    recs = []
+    for scenario, seconds in logs:
+        path = folder / f"{rig_name}-{scenario}-{seed}.mcap"
+        run_simulation(load_scenario(scenario, [f"scenario.duration_s={seconds}", f"scenario.seed={seed}",
+                                                *scenario_overrides]), true_rig, path, keep=False)
+        recs.append(load_recording(path, rig))
+    return identify(rig_name, recs, list(groups), base_overrides=base), start_values(true_rig)
+
+
+def bias_without_noise() -> None:
+    """The coverage cases' logs with the sensors' noise off (their ADC steps kept): what the fit
+    gets wrong with no noise to blame, beside the interval it reports."""
     with tempfile.TemporaryDirectory() as d:
-        for rig_name, (logs, groups, truth, held) in COVERAGE_CASES.items():
-            true_rig = load_rig(rig_name, [*held, *(f"simulated_plant.{k}={v}" for k, v in truth.items())])
-            truth = start_values(true_rig)
-            rig = load_rig(rig_name)
-            recipe = start_values(rig)
-            base = [*held, *(f"simulated_plant.{k}={recipe[k]!r}" for k in ("viscous_n_s_m", "coulomb_pos_n", "coulomb_neg_n"))]
-            recs = []
-            for scenario, seconds in logs:
-                path = Path(d) / f"{rig_name}-{scenario}.mcap"
-                run_simulation(load_scenario(scenario, [f"scenario.duration_s={seconds}", "scenario.seed=1",
-                                                        "plant.sensor_noise=false"]), true_rig, path, keep=False)
-                recs.append(load_recording(path, rig))
-            result = identify(rig_name, recs, list(groups), base_overrides=base)
+        for rig_name in COVERAGE_CASES:
+            result, truth = _case_fit(rig_name, Path(d), 1, ["plant.sensor_noise=false"])
             print(f"{rig_name}, sensor noise off: cost {result.cost_after / result.noise_floor_cost:.3g} x the noise floor")
             for n, v, h in zip(result.names, result.value, result.half_width_95):
                 print(f"  {n:28s} error {100 * (v / truth[n] - 1):+7.3f} %  reported 95 % half-width "
@@ -90,31 +97,13 @@ def bias_without_noise() -> None:
 def coverage(seeds: int) -> None:
     """How often the truth lies inside the reported 95 % interval, over the cases and noise seeds,
     and the seed-to-seed spread of each estimate beside the interval's half-width."""
-    from ..identify.fit import identify, start_values
-    from ..identify.replay import load_recording
-    from ..rig.recipe import load_rig
-    from ..sim.run import run_simulation
-    from ..sim.scenario import load_scenario
-
     inside = total = 0
     with tempfile.TemporaryDirectory() as d:
-        for rig_name, (logs, groups, truth, held) in COVERAGE_CASES.items():
-            true_rig = load_rig(rig_name, [*held, *(f"simulated_plant.{k}={v}" for k, v in truth.items())])
-            truth = start_values(true_rig)  # every fitted value as the true rig holds it
-            rig = load_rig(rig_name)
-            recipe = start_values(rig)
-            base = [*held, *(f"simulated_plant.{k}={recipe[k]!r}" for k in ("viscous_n_s_m", "coulomb_pos_n", "coulomb_neg_n"))]
+        for rig_name in COVERAGE_CASES:
             errors: dict[str, list[float]] = {}
             halves: dict[str, list[float]] = {}
             for seed in range(1, seeds + 1):
-                recs = []
-                for scenario, seconds in logs:
-                    path = Path(d) / f"{rig_name}-{scenario}-{seed}.mcap"
-                    run_simulation(load_scenario(scenario, [f"scenario.duration_s={seconds}", f"scenario.seed={seed}"]),
-                                   true_rig, path, keep=False)
-                    recs.append(load_recording(path, rig))
-                # (the fit's model holds the truth's friction model: the intervals are of a right model)
-                result = identify(rig_name, recs, list(groups), base_overrides=base)
+                result, truth = _case_fit(rig_name, Path(d), seed)
                 for n, v, h in zip(result.names, result.value, result.half_width_95):
                     errors.setdefault(n, []).append(v / truth[n] - 1.0)
                     halves.setdefault(n, []).append(h / abs(truth[n]))
