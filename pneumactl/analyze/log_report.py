@@ -106,10 +106,7 @@ def columns_for_run(run_metadata: dict | None) -> dict[str, tuple[str, ...]]:
     run = run_metadata or {}
     if run.get("controller") not in SHIPPED_REPORT_KINDS:
         return NEEDED_COLUMNS
-    try:
-        rig = json.loads(run.get("parameters", "{}")).get("rig", {})
-    except (TypeError, ValueError, AttributeError):
-        return NEEDED_COLUMNS
+    rig = _parameters(run).get("rig", {})
     if not isinstance(rig, dict):
         return NEEDED_COLUMNS
     quantity, tracks_pressures = SHIPPED_REPORT_KINDS[run["controller"]]
@@ -205,8 +202,13 @@ def _oscillation(ch: Channels, log: RunLog) -> dict | None:
 
 
 def _run_parameters(log: RunLog) -> dict:
+    return _parameters(log.metadata.get(schemas.RUN_METADATA, {}))
+
+
+def _parameters(run_metadata: dict) -> dict:
+    """The run metadata's `parameters` JSON ({} when absent or unreadable)."""
     try:
-        p = json.loads(log.metadata.get(schemas.RUN_METADATA, {}).get("parameters", "{}"))
+        p = json.loads(run_metadata.get("parameters", "{}"))
     except (TypeError, ValueError, AttributeError):
         return {}
     return p if isinstance(p, dict) else {}

@@ -27,7 +27,8 @@ from .mcap_file import message_dtype
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 1, 2, 3, 4, 5, 6, 7
-OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA, OP_DATA_END = 8, 9, 10, 11, 12, 15
+OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX, OP_DATA_END = (
+    8, 9, 10, 11, 12, 13, 15)
 
 
 @dataclass
@@ -583,6 +584,7 @@ class _Summary:
     counts: dict[int, int] = field(default_factory=dict)  # messages per channel, to preallocate
     definitions: list[tuple[int, bytes]] = field(default_factory=list)  # schema and channel records
     problem: str = ""  # what is wrong with the footer or summary, "" when intact
+    metadata: dict[str, tuple[int, int]] = field(default_factory=dict)  # name -> (offset, length) of its record
 
 
 def _read_summary(f, size: int) -> _Summary:
@@ -611,6 +613,11 @@ def _read_summary(f, size: int) -> _Summary:
             op, length = data[p], struct.unpack_from("<Q", data, p + 1)[0]
             if op in (OP_SCHEMA, OP_CHANNEL):
                 out.definitions.append((op, bytes(data[p + 9:p + 9 + length])))
+            elif op == OP_METADATA_INDEX:
+                b = _Buf(data, p + 9)
+                offset, rec_len = b.u64(), b.u64()
+                if len(MAGIC) <= offset and offset + rec_len <= summary_start:
+                    out.metadata[b.string()] = (offset, rec_len)
             elif op == OP_STATISTICS:
                 b = _Buf(data, p + 9 + 8 + 2 + 4 * 4 + 8 + 8)
                 end = b.u32() + b.p
@@ -666,40 +673,21 @@ def read_metadata(path: str | Path, name: str) -> dict[str, str] | None:
     """One metadata record of a log, found through its summary's metadata index without reading
     the data (what `analyze` looks at to choose the columns it decodes); None when the file has
     no intact summary or no such record."""
-    from .mcap_file import OP_METADATA_INDEX
-
     try:
         with Path(path).open("rb") as f:
             size = f.seek(0, 2)
-            footer_len = 1 + 8 + 20 + len(MAGIC)
-            if size < len(MAGIC) + footer_len:
+            summary = _read_summary(f, size)
+            offset, rec_len = summary.metadata.get(name, (0, 0))
+            if summary.problem or not rec_len:
                 return None
-            f.seek(size - footer_len)
-            tail = f.read(footer_len)
-            if tail[-len(MAGIC):] != MAGIC or tail[0] != OP_FOOTER:
-                return None
-            summary_start = struct.unpack_from("<Q", tail, 9)[0]
-            if not len(MAGIC) < summary_start < size - footer_len:
-                return None
-            f.seek(summary_start)
-            data = f.read(size - footer_len - summary_start)
-            p = 0
-            while p + 9 <= len(data):
-                op, length = data[p], struct.unpack_from("<Q", data, p + 1)[0]
-                if op == OP_METADATA_INDEX:
-                    b = _Buf(data, p + 9)
-                    offset, rec_len = b.u64(), b.u64()
-                    if b.string() == name and len(MAGIC) <= offset and offset + rec_len <= summary_start:
-                        f.seek(offset)
-                        rec = f.read(rec_len)
-                        if rec[0] != OP_METADATA:
-                            return None
-                        b = _Buf(rec, 9)
-                        return b.map() if b.string() == name else None
-                p += 9 + length
+            f.seek(offset)
+            rec = f.read(rec_len)
+        if rec[0] != OP_METADATA:
+            return None
+        b = _Buf(rec, 9)
+        return b.map() if b.string() == name else None
     except (OSError, struct.error, UnicodeDecodeError, IndexError, ValueError):
         return None
-    return None
 
 
 def read_log(path: str | Path, fast: bool = True, columns: dict[str, tuple[str, ...]] | None = None,
