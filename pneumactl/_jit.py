@@ -81,9 +81,10 @@ class _SayCompilingOnce(event.Listener):
             _SayCompilingOnce.said = True
             import sys
 
-            # measured (2-core machine, empty cache): 11 s for the first plant and law, 7 s for a new pair
+            # measured (2-core machine, empty cache, `python -m pneumactl.bench.compile`): 9-10 s for the
+            # first plant and law, 4-5 s for each new pair
             sys.stderr.write("pneumactl: compiling the simulation kernels this plant and controller have not "
-                             "used yet (10 s for the first, about 7 s for each new pair; cached for later runs)\n")
+                             "used yet (about 10 s for the first, 5 s for each new pair; cached for later runs)\n")
             sys.stderr.flush()
 
     def on_end(self, ev) -> None:
@@ -92,4 +93,22 @@ class _SayCompilingOnce(event.Listener):
 
 event.register("numba:compile", _SayCompilingOnce())
 
-__all__ = ["njit", "types"]
+
+def kernel(signature, **options):
+    """njit for a kernel of one of the contracts' signatures (`control.base.CONTROL_SIG`,
+    `plant.base.ADVANCE_SIG`, `TRUTH_SIG`), compiled when first called rather than when its
+    module is imported. Given the signature, numba compiles at import; the registry imports
+    every law's module to find its SPEC, so the first `sim mrac` after an install compiled all
+    twelve laws (19 s of its 26 s, measured with an empty cache). The callers pass exactly the
+    contract's types, so each kernel still compiles once, to that signature (`contract`;
+    tests/test_kernel_contracts.py holds every law and plant to it)."""
+
+    def wrap(fn):
+        dispatcher = njit(cache=True, **options)(fn)
+        dispatcher.contract = signature
+        return dispatcher
+
+    return wrap
+
+
+__all__ = ["kernel", "njit", "types"]

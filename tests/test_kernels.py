@@ -123,3 +123,20 @@ def test_the_plant_valves_spool_step_reaches_63_percent_at_its_time_constant():
     assert (spool[200] - 5.0) / (7.0 - 5.0) == pytest.approx(1 - math.exp(-1), rel=0.05)
     assert (spool[1000] - 5.0) / (7.0 - 5.0) == pytest.approx(1.0, abs=0.01)  # settled after 5 tau
     drv.close()
+
+
+def test_interp_kernel_is_numpys_interp_to_the_bit():
+    """The laws' and valves' table lookups: numpy's value exactly, at grid points, between them,
+    beyond both ends, on flat pieces and repeated grid values (a valve's dead band), and NaN."""
+    from pneumactl.plant.valve_set import LUT_POINTS
+
+    rng = np.random.default_rng(3)
+    u = np.linspace(0.0, 10.0, LUT_POINTS)
+    area = np.where(np.abs(u - 5.0) < 0.3, 0.0, np.tanh(u - 5.0) * 2e-5)  # a dead band of repeated areas
+    grids = [(u, area), (area.copy(), u), (np.array([0.0, 1.0, 1.0, 2.0, 5.0]), np.array([3.0, -1.0, 4.0, 4.0, 0.5]))]
+    for xp, fp in grids:
+        xp = np.maximum.accumulate(xp)  # increasing, with ties
+        xs = np.concatenate([xp, rng.uniform(xp[0] - 1.0, xp[-1] + 1.0, 2000),
+                             [xp[0] - 1e-300, xp[-1] + 1e-300, np.nan, np.inf, -np.inf]])
+        got = np.array([kernels.interp(float(x), xp, fp) for x in xs])
+        np.testing.assert_array_equal(got, np.interp(xs, xp, fp))

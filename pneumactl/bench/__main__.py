@@ -1,7 +1,7 @@
 """Every benchmark, one table: `python -m pneumactl.bench [--tiny] [--only sim,analyze,...]
 [--markdown FILE] [--json FILE]`.
 
-Runs sim, analyze, loop, study, identify and soak one after another (each measures its own figures
+Runs sim, analyze, loop, study, identify, soak and compile one after another (each measures its own figures
 side by side with their anchors in the same run), then prints one Markdown table — measure, value,
 target, whether it meets it, the ratio to its anchor — and writes it and a JSON copy where asked.
 The full run takes about 10 minutes on a 2-core machine; leave the machine alone meanwhile (the
@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-BENCHMARKS = ("sim", "analyze", "loop", "study", "identify", "soak")
+BENCHMARKS = ("sim", "analyze", "loop", "study", "identify", "soak", "compile")
 
 
 def run(names=BENCHMARKS, tiny: bool = False, say=print) -> list:

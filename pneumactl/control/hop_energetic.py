@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import kernel, njit
 from ..physics import kernels
 from ..physics.orifice import flow_constants
 from .base import CONTROL_SIG, KernelController, check_drives, pack, part
@@ -125,7 +125,7 @@ def hop_energetic_step(dt, meas, prm, lut_ua, lut_aa, lut_ub, lut_ab, terms, com
     area_b = area_for_flow(mdot_b, pb, prm[CF_B], prm)
     area_a = min(max(area_a, lut_aa[0]), lut_aa[-1])
     area_b = min(max(area_b, lut_ab[0]), lut_ab[-1])
-    u_a, u_b = np.interp(area_a, lut_aa, lut_ua), np.interp(area_b, lut_ab, lut_ub)
+    u_a, u_b = kernels.interp(area_a, lut_aa, lut_ua), kernels.interp(area_b, lut_ab, lut_ub)
     i_a = int(prm[VALVE_A])  # the commands in the recipe's valve order
     command[i_a], command[1 - i_a] = u_a, u_b
     terms[T_PAD], terms[T_XDD], terms[T_XDDD], terms[T_S] = p_ad, xdot_d, xddot_d, s
@@ -133,7 +133,7 @@ def hop_energetic_step(dt, meas, prm, lut_ua, lut_aa, lut_ub, lut_ab, terms, com
     terms[T_AA], terms[T_AB], terms[T_UA], terms[T_UB] = area_a, area_b, u_a, u_b
 
 
-@njit(CONTROL_SIG, cache=True)
+@kernel(CONTROL_SIG)
 def hop_energetic_kernel(t, dt, meas, prm, state, terms, command):
     hop_energetic_step(dt, meas, part(prm, 0), part(prm, 1), part(prm, 2), part(prm, 3), part(prm, 4), terms,
                        command)

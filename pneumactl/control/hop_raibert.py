@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import kernel
 from .base import CONTROL_SIG, KernelController, check_drives
 from .measurement import P_A, X_M, XDOT, Y_M
 
@@ -29,7 +29,7 @@ S_PHASE, S_T_THRUST, S_T_START, S_APEX, N_STATE = range(5)
 RAIBERT_TERMS = ("phase", "t_thrust_s", "apex_m", "u_a", "u_b")
 
 
-@njit(CONTROL_SIG, cache=True)
+@kernel(CONTROL_SIG)
 def hop_raibert_kernel(t, dt, meas, prm, state, terms, command):
     x, xdot, pa = meas[X_M], meas[XDOT], meas[P_A]
     contact = meas[Y_M] <= prm[CONTACT_Y]

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import kernel, njit
 from .base import CONTROL_SIG, KernelController, check_drives, pack, part
 from .hop_energetic import (
     A_A,
@@ -79,7 +79,7 @@ def hop_solenoid_step(meas, prm, tau_b, terms, command):
     terms[T_SA], terms[T_SB] = state_a, state_b
 
 
-@njit(CONTROL_SIG, cache=True)
+@kernel(CONTROL_SIG)
 def hop_solenoid_kernel(t, dt, meas, prm, state, terms, command):
     hop_solenoid_step(meas, part(prm, 0), part(prm, 1)[0], terms, command)
 

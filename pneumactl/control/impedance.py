@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import kernel
 from .base import CONTROL_SIG, KernelController, check_drives, pack, part
 from .measurement import P_A, P_B, X_M, XDDOT, XDOT
 from .pressure_smc import N_STATE, PRESSURE_TERMS, lookups, smc_params, track_pressures
@@ -29,7 +29,7 @@ IMPEDANCE_TERMS = ("x_d_m", "xdot_d_m_s", "f_d_n") + PRESSURE_TERMS
 REST_SPEED_M_S = 0.005
 
 
-@njit(CONTROL_SIG, cache=True)
+@kernel(CONTROL_SIG)
 def impedance_kernel(t, dt, meas, prm, state, terms, command):
     imp, ref = part(prm, 5), part(prm, 6)
     r = np.zeros(3)

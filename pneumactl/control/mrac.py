@@ -20,7 +20,8 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import kernel, njit
+from ..physics import kernels
 from .base import CONTROL_SIG, check_drives, pack, part
 from .measurement import F_A, P_A, P_B, X_M, XDOT
 from .references import evaluate, reference_params
@@ -86,7 +87,7 @@ def mrac_step(t, dt, meas, prm, force_prm, ref, state, lut_u, lut_a, terms, ref_
     state[FDOT_D] += (raw - state[FDOT_D]) * (1.0 - math.exp(-prm[W_FDOT] * dt))
     state[F_D_PREV] = f_d
     area, s, u_eq = smc_area(meas[F_A], f_d, state[FDOT_D], x, xdot, meas[P_A], meas[P_B], force_prm)
-    u_v = np.interp(area, lut_a, lut_u)
+    u_v = kernels.interp(area, lut_a, lut_u)
     mdot_a, mdot_b = commanded_mass_flows(area, meas[P_A], meas[P_B], force_prm)
     e1 = edot + prm[ETA] * e  # e1(s) = (s + eta) e(s), Eq. (25), ch. II
     terms[T_XD], terms[T_XDD], terms[T_XDDD] = ref_out[0], ref_out[1], ref_out[2]
@@ -121,7 +122,7 @@ def start_estimates(state: np.ndarray, settings: dict) -> None:
     state[F_CNEG_HAT] = settings["f_cneg_hat0_n"]
 
 
-@njit(CONTROL_SIG, cache=True)
+@kernel(CONTROL_SIG)
 def mrac_kernel(t, dt, meas, prm, state, terms, command):
     """`mrac_step` in the kernel contract: prm packs (outer loop, force loop, reference, lookup)."""
     command[0] = mrac_step(t, dt, meas, part(prm, 0), part(prm, 1), part(prm, 2), state[:N_MRAC_STATE],

@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import kernel
 from .base import CONTROL_SIG, KernelController, pack, part
 
 
-@njit(CONTROL_SIG, cache=True)
+@kernel(CONTROL_SIG)
 def open_loop_kernel(t, dt, meas, prm, state, terms, command):
     """prm packs, per valve: times [s], values, ramp flags (1: reach this value along a line
     from the previous one); then each valve's kind (1: solenoid)."""

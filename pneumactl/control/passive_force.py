@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import kernel
 from ..physics import kernels
 from ..physics.orifice import flow_constants
 from .base import CONTROL_SIG, KernelController, check_drives
@@ -30,7 +30,7 @@ X_V, N_STATE = 0, 1
 PASSIVE_TERMS = ("f_d_n", "x_v_v", "supply_rate_v_n", "u_v")
 
 
-@njit(CONTROL_SIG, cache=True)
+@kernel(CONTROL_SIG)
 def passive_force_kernel(t, dt, meas, prm, state, terms, command):
     f_a = meas[F_A]  # Eq. (11), ch. III: from the chamber pressures
     x_v = state[X_V]

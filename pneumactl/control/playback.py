@@ -26,8 +26,9 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import kernel
 from ..errors import BadInputFile, UsageError
+from ..physics import kernels
 from .base import CONTROL_SIG, KernelController, check_drives, pack, part
 from .measurement import MEAS_FIELDS, SECOND_AXIS_FIELDS
 from .mrac import MRAC_TERMS, N_MRAC_STATE, mrac_step, outer_loop_params, start_estimates
@@ -41,7 +42,7 @@ N_X_TERMS = len(MRAC_TERMS)
 RECORDED = {"/rig/state": ("t_s", "x_m", "f_z_n"), "/controller/reference": ("t_s", "f_dz_n")}
 
 
-@njit(CONTROL_SIG, cache=True)
+@kernel(CONTROL_SIG)
 def playback_kernel(t, dt, meas, prm, state, terms, command):
     mrac, fx, x_ref, lut_ux, lut_ax = part(prm, 0), part(prm, 1), part(prm, 2), part(prm, 3), part(prm, 4)
     fz, z_ref, lut_uz, lut_az, sp = part(prm, 5), part(prm, 6), part(prm, 7), part(prm, 8), part(prm, 9)
@@ -58,7 +59,7 @@ def playback_kernel(t, dt, meas, prm, state, terms, command):
     area_z, s_z, _ = smc_area(f_az, zr[0], zr[1], meas[iz], meas[izd], pc, pd, fz)  # Eq. (15)-(16)
     i_x = int(sp[I_X])
     command[i_x] = u_x
-    command[1 - i_x] = np.interp(area_z, lut_az, lut_uz)
+    command[1 - i_x] = kernels.interp(area_z, lut_az, lut_uz)
     k = N_X_TERMS
     terms[k], terms[k + 1], terms[k + 2], terms[k + 3] = zr[0], zr[1], s_z, f_az
     evaluate(push_ref, t, zr)  # what pushed the slide when taught (Z's set-point + the hand), for the report

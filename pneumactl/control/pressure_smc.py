@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import kernel, njit
+from ..physics import kernels
 from ..physics.orifice import flow_constants
 from .base import CONTROL_SIG, KernelController, check_drives, pack, part
 
@@ -73,8 +74,8 @@ def track_pressures(dt, x, xdot, pa, pb, pa_d, pb_d, prm, lut_ua, lut_aa, lut_ub
     area_a = min(max(area_a, lut_aa[0]), lut_aa[-1])
     area_b = min(max(area_b, lut_ab[0]), lut_ab[-1])
     i_a = int(prm[VALVE_A])
-    command[i_a] = np.interp(area_a, lut_aa, lut_ua)
-    command[1 - i_a] = np.interp(area_b, lut_ab, lut_ub)
+    command[i_a] = kernels.interp(area_a, lut_aa, lut_ua)
+    command[1 - i_a] = kernels.interp(area_b, lut_ab, lut_ub)
     terms[0], terms[1], terms[2], terms[3] = pa_d, pb_d, s_a, s_b
     terms[4], terms[5], terms[6], terms[7] = u_a, u_b, command[i_a], command[1 - i_a]
 
@@ -82,7 +83,7 @@ def track_pressures(dt, x, xdot, pa, pb, pa_d, pb_d, prm, lut_ua, lut_aa, lut_ub
 PRESSURE_TERMS = ("p_ad_pa", "p_bd_pa", "s_a_pa", "s_b_pa", "mdot_a_kg_s", "mdot_b_kg_s")
 
 
-@njit(CONTROL_SIG, cache=True)
+@kernel(CONTROL_SIG)
 def pressure_smc_kernel(t, dt, meas, prm, state, terms, command):
     p, ref = part(prm, 0), part(prm, 5)
     r = np.zeros(3)

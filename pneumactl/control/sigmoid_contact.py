@@ -17,7 +17,8 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import kernel, njit
+from ..physics import kernels
 from .base import CONTROL_SIG, KernelController, check_drives, pack, part
 from .measurement import F_A, P_A, P_B, X_M, XDDOT, XDOT
 from .smc_force import force_loop_params, smc_area, valve_lookup
@@ -32,7 +33,7 @@ def sigmoid_velocity(x, prm):
     return prm[C1_] / (1.0 + math.exp(-(abs(x - prm[X_C]) - prm[C2_]) / prm[C3_])) + prm[C4_]
 
 
-@njit(CONTROL_SIG, cache=True)
+@kernel(CONTROL_SIG)
 def sigmoid_contact_kernel(t, dt, meas, prm, state, terms, command):
     force, sp, lut_u, lut_a = part(prm, 0), part(prm, 1), part(prm, 2), part(prm, 3)
     x, xdot, xddot = meas[X_M], meas[XDOT], meas[XDDOT]
@@ -40,7 +41,7 @@ def sigmoid_contact_kernel(t, dt, meas, prm, state, terms, command):
     f_d = (sp[M_EST] * xddot + sp[B_EST] * xdot + sp[FC_EST] - sp[B_T] * (xdot - xdot_d)
            + sp[F_GRAV])  # Eq. (38), ch. II, with gravity compensation
     area, s, u_eq = smc_area(meas[F_A], f_d, 0.0, x, xdot, meas[P_A], meas[P_B], force)  # Eq. (15)-(16), ch. II
-    command[0] = np.interp(area, lut_a, lut_u)
+    command[0] = kernels.interp(area, lut_a, lut_u)
     terms[0], terms[1], terms[2], terms[3], terms[4] = xdot_d, f_d, s, area, command[0]
 
 

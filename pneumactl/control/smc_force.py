@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import kernel, njit
 from ..physics import kernels
 from ..physics.orifice import flow_constants
 from .base import CONTROL_SIG, check_drives, pack, part
@@ -104,14 +104,14 @@ FORCE_TERMS = ("f_d_n", "fdot_d_n_s", "s_n", "u_eq_m2", "a_v_m2", "u_v", "mdot_a
 def force_smc_step(t, meas, prm, ref, lut_u, lut_a, terms, ref_out):
     evaluate(ref, t, ref_out)
     area, s, u_eq = smc_area(meas[F_A], ref_out[0], ref_out[1], meas[X_M], meas[XDOT], meas[P_A], meas[P_B], prm)
-    u_v = np.interp(area, lut_a, lut_u)
+    u_v = kernels.interp(area, lut_a, lut_u)
     mdot_a, mdot_b = commanded_mass_flows(area, meas[P_A], meas[P_B], prm)
     terms[T_FD], terms[T_FDOT], terms[T_S], terms[T_UEQ] = ref_out[0], ref_out[1], s, u_eq
     terms[T_AV], terms[T_UV], terms[T_MDA], terms[T_MDB] = area, u_v, mdot_a, mdot_b
     return u_v
 
 
-@njit(CONTROL_SIG, cache=True)
+@kernel(CONTROL_SIG)
 def force_smc_kernel(t, dt, meas, prm, state, terms, command):
     """`force_smc_step` in the kernel contract: prm packs (force loop, reference, lookup)."""
     command[0] = force_smc_step(t, meas, part(prm, 0), part(prm, 1), part(prm, 2), part(prm, 3), terms, state)

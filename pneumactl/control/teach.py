@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import kernel
+from ..physics import kernels
 from .base import CONTROL_SIG, KernelController, check_drives, pack, part
 from .measurement import F_A, MEAS_FIELDS, P_A, P_B, SECOND_AXIS_FIELDS, X_M, XDOT
 from .smc_force import A_A, A_B, A_MAX, CF, P_ATM, V_MID_A, V_MID_B, area_lookup, force_loop_params, smc_area
@@ -25,7 +26,7 @@ REST_SPEED_M_S = 0.005  # below this the measured x' is noise: no Coulomb term
 TEACH_TERMS = ("f_dx_n", "f_dz_n", "s_x_n", "s_z_n", "f_az_n")
 
 
-@njit(CONTROL_SIG, cache=True)
+@kernel(CONTROL_SIG)
 def teach_kernel(t, dt, meas, prm, state, terms, command):
     fx, fz, sp = part(prm, 0), part(prm, 1), part(prm, 2)
     lut_ux, lut_ax, lut_uz, lut_az = part(prm, 3), part(prm, 4), part(prm, 5), part(prm, 6)
@@ -39,8 +40,8 @@ def teach_kernel(t, dt, meas, prm, state, terms, command):
     f_dz = sp[GAIN_Z] * meas[ifz] + sp[W_Z]  # the load cell amplified x2, and the slide's weight (ch. II A3)
     area_z, s_z, _ = smc_area(f_az, f_dz, 0.0, meas[iz], meas[izd], pc, pd, fz)
     i_x = int(sp[I_X])
-    command[i_x] = np.interp(area_x, lut_ax, lut_ux)
-    command[1 - i_x] = np.interp(area_z, lut_az, lut_uz)
+    command[i_x] = kernels.interp(area_x, lut_ax, lut_ux)
+    command[1 - i_x] = kernels.interp(area_z, lut_az, lut_uz)
     terms[0], terms[1], terms[2], terms[3], terms[4] = f_dx, f_dz, s_x, s_z, f_az
     terms[5], terms[6] = command[i_x], command[1 - i_x]
 

@@ -40,6 +40,37 @@ def sgn(v):
     return 0.0
 
 
+@njit(cache=True)
+def interp(x, xp, fp):
+    """np.interp(x, xp, fp) for one x, the same value to the bit (xp increasing; the last j with
+    xp[j] <= x, as numpy's and numba's search give). numba's np.interp of a scalar allocates an
+    array per call and took 1.3 s of a first run's compile; this one is bisection and a line."""
+    n = xp.shape[0]
+    if math.isnan(x):
+        return x
+    if x > xp[n - 1]:
+        return fp[n - 1]
+    if x < xp[0]:
+        return fp[0]
+    lo, hi = 0, n  # the first index with xp > x lies in (lo, hi]
+    while lo < hi:
+        mid = lo + ((hi - lo) >> 1)
+        if x >= xp[mid]:
+            lo = mid + 1
+        else:
+            hi = mid
+    j = lo - 1
+    if j == n - 1 or xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    y = slope * (x - xp[j]) + fp[j]
+    if math.isnan(y):  # (as numpy: from the other end, then a flat piece's value)
+        y = slope * (x - xp[j + 1]) + fp[j + 1]
+        if math.isnan(y) and fp[j] == fp[j + 1]:
+            y = fp[j]
+    return y
+
+
 STRIBECK_NEGLIGIBLE = 50.0  # (v / v_s)^2 beyond which exp(-(v / v_s)^2) < 2e-22
 
 

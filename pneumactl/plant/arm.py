@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import kernel, njit
 from .base import (
     ADVANCE_SIG,
     LEAK_IN,
@@ -74,16 +74,24 @@ def hand_point(p, t):
     n = int(p[N_POINTS])
     if n == 0:
         return 0.0, 0.0, 0.0, 0.0
-    times = p[PATH:PATH + n]
-    xs, zs = p[PATH + n:PATH + 2 * n], p[PATH + 2 * n:PATH + 3 * n]
-    if t <= times[0] or n == 1:
-        return xs[0], zs[0], 0.0, 0.0
-    if t >= times[n - 1]:
-        return xs[n - 1], zs[n - 1], 0.0, 0.0
-    i = np.searchsorted(times, t, side="right") - 1
-    span = times[i + 1] - times[i]
-    vx, vz = (xs[i + 1] - xs[i]) / span, (zs[i + 1] - zs[i]) / span
-    return xs[i] + vx * (t - times[i]), zs[i] + vz * (t - times[i]), vx, vz
+    tp, xp, zp = PATH, PATH + n, PATH + 2 * n  # where the times, xs and zs start in p
+    if t <= p[tp] or n == 1:
+        return p[xp], p[zp], 0.0, 0.0
+    if t >= p[tp + n - 1]:
+        return p[xp + n - 1], p[zp + n - 1], 0.0, 0.0
+    # i: the last point at or before t (np.searchsorted(times, t, "right") - 1), by bisection in p
+    # itself: slices of p and searchsorted in every derivative took a tenth of the arm's time
+    lo, hi = 0, n
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if p[tp + mid] <= t:
+            lo = mid + 1
+        else:
+            hi = mid
+    i = lo - 1
+    span = p[tp + i + 1] - p[tp + i]
+    vx, vz = (p[xp + i + 1] - p[xp + i]) / span, (p[zp + i + 1] - p[zp + i]) / span
+    return p[xp + i] + vx * (t - p[tp + i]), p[zp + i] + vz * (t - p[tp + i]), vx, vz
 
 
 @njit(cache=True, fastmath=True)
@@ -146,7 +154,7 @@ def _derivatives(t, s, p, cin, out):
     out[M_SUPPLY] = supply
 
 
-@njit(ADVANCE_SIG, cache=True, fastmath=True)
+@kernel(ADVANCE_SIG, fastmath=True)
 def advance(t, s, p, cin, dt, n_sub, scratch):
     """RK4 over dt in n_sub steps, valve openings held, the hand moving along its path."""
     h = dt / n_sub
@@ -170,7 +178,7 @@ def advance(t, s, p, cin, dt, n_sub, scratch):
                 s[j] = 0.0
 
 
-@njit(TRUTH_SIG, cache=True)
+@kernel(TRUTH_SIG)
 def truth(t, s, p, cin, out):
     out[0] = t
     out[1], out[2], out[3], out[4] = s[X], s[XDOT], s[P_A], s[P_B]

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import kernel, njit
 from ..physics import kernels
 from .base import (
     ADVANCE_SIG,
@@ -115,7 +115,7 @@ def slide_acceleration(v, f_other, mass, model, f_v, f_cpos, f_cneg, f_stribeck,
     return (f_other - friction) / mass  # Eq. (17), ch. II with gravity and stops
 
 
-@njit(ADVANCE_SIG, cache=True, fastmath=True)
+@kernel(ADVANCE_SIG, fastmath=True)
 def advance(t, s, p, cin, dt, n_sub, scratch):
     """Integrate the state over dt with n_sub RK4 steps, inputs held (zero-order hold)."""
     h = dt / n_sub
@@ -154,7 +154,7 @@ def friction_force(s, p):
                                     p[V_STRIBECK])
 
 
-@njit(TRUTH_SIG, cache=True)
+@kernel(TRUTH_SIG)
 def truth(t, s, p, cin, out):
     out[0] = t  # (every truth kernel: the row starts with t_s)
     out[1], out[2], out[3], out[4] = s[X], s[XDOT], s[P_A], s[P_B]

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import kernel, njit
 from .base import (
     ADVANCE_SIG,
     LEAK_IN,
@@ -84,7 +84,7 @@ def _derivatives(s, p, cin, out):
     out[P_B] = r_t / vb * (mdot_b + cin[1, LEAK_IN]) + p[POLY] * pb * p[A_B] * rdot / vb  # Eq. (42), ch. IV (V_b' = -A_b r')
 
 
-@njit(ADVANCE_SIG, cache=True, fastmath=True)
+@kernel(ADVANCE_SIG, fastmath=True)
 def advance(t, s, p, cin, dt, n_sub, scratch):
     """RK4 over dt in n_sub steps, valve openings held."""
     h = dt / n_sub
@@ -103,7 +103,7 @@ def advance(t, s, p, cin, dt, n_sub, scratch):
         s[P_B] = max(s[P_B], 1.0)
 
 
-@njit(TRUTH_SIG, cache=True)
+@kernel(TRUTH_SIG)
 def truth(t, s, p, cin, out):
     out[0] = t
     out[1], out[2], out[3], out[4] = s[X], s[Y], s[XDOT], s[YDOT]

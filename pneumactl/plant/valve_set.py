@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 from .._jit import njit
+from ..physics import kernels
 from .base import COEF, ISO_B, ISO_M, LAW, LAW_ISO6358, LAW_ORIFICE, OPENING
 
 # valve parameter columns
@@ -86,7 +87,7 @@ def actuate(command, vprm, vstate, lut_u, lut_a, dt, ideal_area, cin):
                 u_mean = spool_second_order(u, vstate[v], dt, vprm[v, W_N], vprm[v, ZETA])
             else:
                 u_mean, vstate[v, V_POS] = spool_lag(u, vstate[v, V_POS], dt, vprm[v, TAU])
-            area = np.interp(u_mean, lut_u[v], lut_a[v])
+            area = kernels.interp(u_mean, lut_u[v], lut_a[v])
             if v == 0 and not math.isnan(ideal_area):
                 area = ideal_area
         else:

@@ -9,7 +9,7 @@ compression, as `f_ext_n`. Without a scenario [environment] the wall is out of r
 
 from __future__ import annotations
 
-from .._jit import njit
+from .._jit import kernel
 from .base import TRUTH_SIG
 from .cylinder import NO_WALL_M, WALL_B, WALL_K, WALL_X, XDOT, X, wall_force
 from .cylinder import TRUTH_FIELDS as CYLINDER_TRUTH
@@ -19,7 +19,7 @@ from .cylinder import truth as cylinder_truth
 TRUTH_FIELDS = CYLINDER_TRUTH + ("f_ext_n",)
 
 
-@njit(TRUTH_SIG, cache=True)
+@kernel(TRUTH_SIG)
 def truth(t, s, p, cin, out):
     cylinder_truth(t, s, p, cin, out)
     out[8] = -wall_force(s[X], s[XDOT], p[WALL_X], p[WALL_K], p[WALL_B])  # the load cell: the wall's push on the rod, compression positive

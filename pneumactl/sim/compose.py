@@ -49,9 +49,11 @@ def actuate_and_measure(j, command, area_term, ideal, t, dt, n_sub, vprm, vstate
     """Record step j (controller terms, truth at t), drive the valves with the held commands,
     advance the plant over dt (zero-order hold), then take the measurement of t + dt (``row``:
     the truth it was taken from, which step j + 1 records)."""
-    term_rows[j, :] = terms
+    for i in range(terms.shape[0]):  # (element by element: a row's slice assignment took 1.9 s to compile)
+        term_rows[j, i] = terms[i]
     actuate(command, vprm, vstate, lut_u, lut_a, dt, terms[area_term] if ideal else math.nan, cin)
-    truth_rows[j, :] = row  # the truth at t: what the last measurement was taken from (a function of t, s, p)
+    for i in range(row.shape[0]):  # the truth at t: what the last measurement was taken from (a function of t, s, p)
+        truth_rows[j, i] = row[i]
     plant_advance(t, s, p, cin, dt, n_sub, scratch)
     measure(s, p, cin, sources, table, normals[j], sensor_buf[0], sensor_buf[1], sensor_buf[2], slots, t + dt,
             pipe_state, pipe_prm, dt, meas_rows[j + 1], row)

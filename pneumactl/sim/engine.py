@@ -117,7 +117,25 @@ class Block:
     done_steps: int
 
 
-def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
+def run_arrays(setup: SimulationSetup) -> dict[str, np.ndarray]:
+    """The arrays a kept run is written into as it is made (`run_blocks(keep=...)`): the
+    measurements (one row more than the run's steps: the last measurement), the law's terms
+    and the truth, and each controller topic's rows."""
+    n = setup.n_steps
+    out = {"measurements": np.zeros((n + 1, len(setup.pipeline.fields))),
+           "terms": np.zeros((n, len(setup.controller.term_names))),
+           schemas.TRUTH_TOPIC: np.zeros((n, len(setup.plant.truth_fields)))}
+    for topic, fields in setup.channels.items():
+        if topic.startswith("/controller/"):
+            out[topic] = np.zeros((n, len(fields)))
+    return out
+
+
+def run_blocks(setup: SimulationSetup, block_s: float = 1.0, keep: dict[str, np.ndarray] | None = None
+               ) -> Iterator[Block]:
+    """The run, block by block. ``keep`` (`run_arrays`): the blocks are written into those
+    arrays and their rows are views of them (no copy per block, nothing to stack at the end);
+    without it each block's rows are fresh arrays and memory stays that of one block."""
     rig, sc, ctrl, plant, pipe, valves = (setup.rig, setup.scenario, setup.controller, setup.plant, setup.pipeline,
                                           setup.valves)
     dt, n = setup.control_dt_s, setup.n_steps
@@ -138,9 +156,13 @@ def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
     valves.prepare(plant.chamber_in)
     block_len = max(1, int(round(block_s / dt)))
     # one extra row: the measurement taken at the end of a block starts the next one
-    meas_rows = np.zeros((block_len + 1, len(pipe.fields)))
-    term_rows = np.zeros((block_len, len(ctrl.term_names)))
-    truth_rows = np.zeros((block_len, len(plant.truth_fields)))
+    if keep is None:
+        meas_rows = np.zeros((block_len + 1, len(pipe.fields)))
+        term_rows = np.zeros((block_len, len(ctrl.term_names)))
+        truth_rows = np.zeros((block_len, len(plant.truth_fields)))
+    else:
+        meas_rows = keep["measurements"][:block_len + 1]
+        term_rows, truth_rows = keep["terms"][:block_len], keep[schemas.TRUTH_TOPIC][:block_len]
     row = np.zeros(len(plant.truth_fields))
     base_mass = rig.load.moving_mass_kg
     s_vec, p_vec, n_sub, cin, scratch = plant.s, plant.p, plant.substeps, plant.chamber_in, plant.scratch
@@ -151,11 +173,14 @@ def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
     blocks = step_functions(plant, compiled[0] if compiled is not None else None)
     blocks.measure(s_vec, p_vec, cin, sources, table, normals[block_len], sensor_buf[0], sensor_buf[1], sensor_buf[2],
                    pipe.slots, 0.0, pipe.state, pipe.params, dt, meas_rows[0], row)
-    step_args = (valves.params, valves.state, valves.lut_u, valves.lut_a, cin, s_vec, p_vec, scratch, truth_rows,
-                 term_rows, ctrl.terms, sources, table)
     k = 0
     while k < n:
         m = min(block_len, n - k)
+        if keep is not None:  # this block's rows of the run's arrays
+            meas_rows = keep["measurements"][k:k + m + 1]
+            term_rows, truth_rows = keep["terms"][k:k + m], keep[schemas.TRUTH_TOPIC][k:k + m]
+        step_args = (valves.params, valves.state, valves.lut_u, valves.lut_a, cin, s_vec, p_vec, scratch, truth_rows,
+                     term_rows, ctrl.terms, sources, table)
         normals = np.ascontiguousarray(rng.standard_normal((m, len(names))) * noise_scale)
         block_events = []
         j = 0
@@ -182,11 +207,18 @@ def run_blocks(setup: SimulationSetup, block_s: float = 1.0) -> Iterator[Block]:
                     blocks.actuate_and_measure(jj, command, area_term, ideal, (k + jj) * dt, dt, n_sub, *step_args,
                                                normals, sensor_buf, pipe.slots, pipe.state, pipe.params, meas_rows, row)
             j = stop
-        rows = {schemas.STATE_TOPIC: meas_rows[:m].copy(), schemas.TRUTH_TOPIC: truth_rows[:m].copy()}
         t_col = meas_rows[:m, :1]
-        for topic, idx in ctrl_topics.items():
-            rows[topic] = np.hstack([t_col, term_rows[:m][:, idx]])
-        meas_rows[0] = meas_rows[m]
+        if keep is None:
+            rows = {schemas.STATE_TOPIC: meas_rows[:m].copy(), schemas.TRUTH_TOPIC: truth_rows[:m].copy()}
+            for topic, idx in ctrl_topics.items():
+                rows[topic] = np.hstack([t_col, term_rows[:m][:, idx]])
+            meas_rows[0] = meas_rows[m]  # (the measurement of the block's end starts the next)
+        else:
+            rows = {schemas.STATE_TOPIC: meas_rows[:m], schemas.TRUTH_TOPIC: truth_rows[:m]}
+            for topic, idx in ctrl_topics.items():
+                rows[topic] = keep[topic][k:k + m]
+                rows[topic][:, :1] = t_col
+                np.take(term_rows[:m], idx, axis=1, out=rows[topic][:, 1:])
         k += m
         yield Block(rows, block_events, k)
 
@@ -210,18 +242,18 @@ def simulate(setup: SimulationSetup, on_block: Callable[[Block], None] | None = 
     the run's length: each block goes to ``on_block`` (the log writer) and is dropped."""
     if keep:
         check_memory(setup, sum(len(f) for f in setup.channels.values()) * 8 * 2, "keeps samples in memory of")
-    parts: dict[str, list[np.ndarray]] = {t: [] for t in setup.channels}
+    arrays = run_arrays(setup) if keep else None
     samples = 0
     events = []
     fault = None
-    blocks = run_blocks(setup)
+    blocks = run_blocks(setup, keep=arrays)
     while fault is None:
         try:
             block = next(blocks)
         except StopIteration:
             break
         except (ZeroDivisionError, FloatingPointError) as exc:  # raised inside the compiled plant
-            done = sum(len(p) for p in parts[schemas.STATE_TOPIC]) * setup.control_dt_s
+            done = samples * setup.control_dt_s
             fault = f"the plant left its physical range near t = {done:.3f} s (the model failed: {exc})"
             block = Block({}, [(done, schemas.ERROR, fault)], 0)
         else:
@@ -231,14 +263,15 @@ def simulate(setup: SimulationSetup, on_block: Callable[[Block], None] | None = 
                 block = Block({t: r[:i + 1] for t, r in block.rows.items()},
                               [*block.events, (float(block.rows[schemas.TRUTH_TOPIC][i, 0]), schemas.ERROR, fault)],
                               block.done_steps)
-        if keep:
-            for topic, rows in block.rows.items():
-                parts[topic].append(rows)
         samples += len(block.rows.get(schemas.STATE_TOPIC, ()))
         events += block.events
         if on_block is not None:
             on_block(block)
-    data = {t: np.vstack(p) if p else np.zeros((0, len(setup.channels[t]))) for t, p in parts.items()}
+    if keep:  # what was simulated (a run that left its range ends early), each a view of its array
+        data = {t: (arrays["measurements"] if t == schemas.STATE_TOPIC else arrays[t])[:samples]
+                for t in setup.channels}
+    else:
+        data = {t: np.zeros((0, len(f))) for t, f in setup.channels.items()}
     return SimResult(setup, setup.channels, data, events, fault, samples)
 
 
