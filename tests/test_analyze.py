@@ -180,7 +180,8 @@ def test_bit_flip_in_a_chunk_is_reported_not_skipped(runner, app, chapter2_logs,
     src = chapter2_logs["step-60mm"]
     offsets = _chunk_offsets(src)
     data = bytearray(Path(src).read_bytes())
-    data[offsets[3] + 200] ^= 0x40  # inside the compressed records of the fourth chunk
+    assert len(offsets) >= 3
+    data[offsets[1] + 200] ^= 0x40  # inside the compressed records of the second chunk (of several)
     flipped = tmp_path / "flipped.mcap"
     flipped.write_bytes(bytes(data))
     g = analyze_json(runner, app, flipped, code=3)["general"]
@@ -234,9 +235,11 @@ def test_log_written_by_another_program_reads_without_the_fast_path(runner, app,
 
 def test_recover_round_trip(runner, app, chapter2_logs, tmp_path):
     src = chapter2_logs["payload-step-60mm"]
-    offsets = _chunk_offsets(src)
+    with open(src, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    assert len(chunks) >= 3
     broken = tmp_path / "killed.mcap"
-    broken.write_bytes(Path(src).read_bytes()[:offsets[-5] + 50])
+    broken.write_bytes(Path(src).read_bytes()[:chunks[-2].chunk_start_offset + 50])  # cut inside the last chunk but one
     fixed = tmp_path / "fixed.mcap"
     result = runner.invoke(app, ["log", "recover", str(broken), "-o", str(fixed)])
     assert result.exit_code == 3, result.output  # written, and the data the source lost is said
@@ -254,7 +257,8 @@ def test_recover_round_trip(runner, app, chapter2_logs, tmp_path):
     *msgs, (topic, _, said) = msgs
     assert topic == schemas.EVENTS_TOPIC and b"recovered with data lost" in said
     # every message of every complete chunk survives, in order: the recovered file is a prefix of the original
-    assert len(msgs) > 0.8 * len(orig)
+    before_cut = sum(1 for _, t, _ in orig if t < chunks[-2].message_start_time)
+    assert len(msgs) >= before_cut > 0.3 * len(orig)
     assert msgs == orig[:len(msgs)]
     rep = analyze_json(runner, app, fixed, code=3)  # complete file, but the run had not recorded its end
     assert rep["general"]["exit_status"] is None and rep["general"]["samples"] > 20000

@@ -214,7 +214,7 @@ def test_analyze_plots_a_teach_log_beside_its_playback(runner, app, teach_log, t
     assert height > 0.8 * width  # three stacked panels
 
 
-@pytest.mark.parametrize("damage", ["cut-10", "cut-99", "flipped"])
+@pytest.mark.parametrize("damage", ["cut-50", "cut-99", "flipped"])  # (cut-50: inside its second chunk of three)
 def test_playback_of_a_damaged_teach_log_finishes_with_exit_3(runner, app, teach_log, tmp_path, damage):
     data = bytearray(teach_log.read_bytes())
     if damage == "flipped":  # bytes flipped inside a chunk: its CRC fails, the reader resyncs past it

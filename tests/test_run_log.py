@@ -78,10 +78,13 @@ def test_metadata_attachments_events_and_chunks(logged_run):
     events = [json.loads(m.data) for _, m in messages[schemas.EVENTS_TOPIC]]
     assert any("payload changed to 1.11 kg" in e["message"] for e in events)
     assert messages[schemas.EVENTS_TOPIC][0][0].name == "foxglove.Log"
-    # chunked, compressed, about a second per chunk
+    # chunked (closed when full: an offline run is far faster than a second of wall time a chunk), compressed
+    from pneumactl.log.writer import CHUNK_SIZE_BYTES
+
     chunks = summary.chunk_indexes
-    assert len(chunks) >= 12 and all(c.compression == "zstd" for c in chunks)
-    assert all(c.message_end_time - c.message_start_time <= 1.1e9 for c in chunks)
+    assert len(chunks) >= 3 and all(c.compression == "zstd" for c in chunks)
+    assert all(c.uncompressed_size <= CHUNK_SIZE_BYTES for c in chunks)
+    assert max(c.uncompressed_size for c in chunks) > CHUNK_SIZE_BYTES // 2  # (not one per block any more)
 
 
 def test_fixed_size_records_allow_bulk_reading(logged_run):

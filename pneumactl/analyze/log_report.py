@@ -88,6 +88,15 @@ def report_columns(reference_quantity: str | None, load_cell: bool = False,
     return NEEDED_COLUMNS
 
 
+# what the hop, oscillation, contact and passivity reports read of a run without a tracked quantity on
+# a hopper or an oscillator (an hour of a hopper's log read in 2.6 s, not 3.4 s, without the set-points
+# and estimates)
+HOPPING_PLANTS = ("hopper", "oscillator")
+HOPPING_COLUMNS = {schemas.STATE_TOPIC: ("t_s", "x_m", "y_m", "f_ext_n", "f_a_n"),
+                   schemas.COMMAND_TOPIC: ("t_s", "x_v_v", *COMMAND_PATTERNS),
+                   schemas.TRUTH_TOPIC: ("t_s", "m_supply_kg")}
+
+
 # (reference_quantity, tracks_pressures) of the shipped controllers' specs, so that `analyze`
 # need not import the control laws (and numba) to choose its columns; tests/test_analyze.py
 # checks it against the registry
@@ -112,6 +121,8 @@ def columns_for_run(run_metadata: dict | None) -> dict[str, tuple[str, ...]]:
     quantity, tracks_pressures = SHIPPED_REPORT_KINDS[run["controller"]]
     load_cell = any(k.startswith("sensors.") and k.endswith(".measures") and v == "f_ext" for k, v in rig.items())
     cols = report_columns(quantity, load_cell, tracks_pressures)
+    if quantity is None and rig.get("rig.plant") in HOPPING_PLANTS:
+        cols = HOPPING_COLUMNS  # (none of the hop and oscillation laws has a report of its set-points or estimates)
     # each channel's own time base too (8 bytes a sample): in a log that lost a chunk, channels no
     # longer share one grid, and a log cut before its first reference message still has its samples
     return {topic: tuple(dict.fromkeys(("t_s", *fields))) for topic, fields in cols.items()}

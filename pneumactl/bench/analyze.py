@@ -65,9 +65,7 @@ def write_log(path: Path, minutes: float) -> tuple[float, int]:
     t0 = time.perf_counter()
     for k in range(0, n, 1000):
         t = np.arange(k, min(k + 1000, n)) / 1000.0
-        for topic, rows in synthetic_block(t, rng).items():
-            w.append(topic, rows)
-        w.flush()
+        w.append_block(synthetic_block(t, rng))  # as `pneumactl sim` hands over its blocks: interleaved in time
         while w._queue.qsize() > 50:  # keep the writer's backlog (memory) bounded
             time.sleep(0.01)
     w.close({"exit_status": "success", "reason": "synthetic", "samples": n, "late_cycles": 0})

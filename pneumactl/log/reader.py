@@ -14,7 +14,12 @@ from __future__ import annotations
 
 import json
 import struct
-import zlib
+
+try:  # ISA-L's CRC-32 (the same polynomial as zlib's, the mcap format's) runs at ~60 GB/s against zlib's ~5:
+    from isal.isal_zlib import crc32  # the chunks' and the data section's CRCs were a quarter of reading an hour
+except ImportError:  # pragma: no cover (isal is a dependency; zlib's gives the same values)
+    from zlib import crc32
+from collections import deque
 from dataclasses import dataclass, field
 from fnmatch import fnmatchcase
 from pathlib import Path
@@ -203,23 +208,29 @@ class _Channel:
     decoder: object = None
 
 
+# chunks inflating at once (on as many worker threads) while the reader copies the columns of the
+# one before them: zstd and zlib release the GIL, but on 2 cores two workers were slower than one
+# (an hour's synthetic log read in 3.5-4.1 s against 2.6-2.9 s: three threads on two cores)
+IN_FLIGHT = 1
+
+
 class _Inflater:
-    """Chunks decompressed on one worker thread into two buffers used in turn (zstd and zlib
-    release the GIL: on two cores the next chunk inflates while the reader copies the last
-    one's columns). Reused buffers, not a fresh bytes object per chunk: first-touching fresh
-    memory costs more than the decompression itself on a VM (measured: 2.2 s against 0.46 s
-    for 520 MB)."""
+    """Chunks decompressed on IN_FLIGHT worker threads into buffers used in turn, one more than
+    the chunks in flight (the reader copies out of the last). Reused buffers, not a fresh bytes
+    object per chunk: first-touching fresh memory costs more than the decompression itself on a
+    VM (measured: 2.2 s against 0.46 s for 520 MB)."""
 
     def __init__(self):
+        import threading
         from concurrent.futures import ThreadPoolExecutor
 
-        self.pool = ThreadPoolExecutor(1, thread_name_prefix="pneumactl-inflate")
-        self.buffers = [bytearray(), bytearray()]
+        self.pool = ThreadPoolExecutor(IN_FLIGHT, thread_name_prefix="pneumactl-inflate")
+        self.buffers = [bytearray() for _ in range(IN_FLIGHT + 1)]
         self.turn = 0
-        self.zstd = None  # the worker's decompression context, made once
+        self.local = threading.local()  # each worker's decompression context, made once
 
     def submit(self, compression: str, data: bytes, size: int, crc: int, pos: int):
-        self.turn ^= 1
+        self.turn = (self.turn + 1) % len(self.buffers)
         return self.pool.submit(self._inflate, self.turn, compression, data, size, crc, pos)
 
     def _inflate(self, turn: int, compression: str, data: bytes, size: int, crc: int, pos: int):
@@ -231,19 +242,20 @@ class _Inflater:
                 records = _decompress(compression, data, size)
         except Exception as exc:  # zstd/lz4 raise their own types
             return None, f"chunk at byte {pos} does not decompress ({type(exc).__name__})"
-        if records is None or len(records) != size or (crc and zlib.crc32(records) != crc):
+        if records is None or len(records) != size or (crc and crc32(records) != crc):
             return None, f"chunk at byte {pos} fails its CRC: its messages are not used"
         return records, ""
 
     def _zstd_into(self, turn: int, data: bytes, size: int) -> memoryview | None:
-        if self.zstd is None:
+        zstd = getattr(self.local, "zstd", None)
+        if zstd is None:
             import zstandard
 
-            self.zstd = zstandard.ZstdDecompressor()
+            zstd = self.local.zstd = zstandard.ZstdDecompressor()
         if len(self.buffers[turn]) < size:
             self.buffers[turn] = bytearray(size)
         out = memoryview(self.buffers[turn])[:size]
-        reader = self.zstd.stream_reader(data)
+        reader = zstd.stream_reader(data)
         got = 0
         while got < size:
             k = reader.readinto(out[got:])
@@ -281,9 +293,9 @@ class _Reader:
         self.issues: list[Issue] = []
         self.complete = False
         self.chunks_read = self.chunks_lost = self.messages_lost = 0
-        self.pending_chunk = None  # (offset, future of (records or None if lost, why))
-        self.worker = None  # the thread that inflates chunks
-        self.pending_index: dict[int, np.ndarray] = {}
+        # the chunks inflating, oldest first: [offset, future of (records or None if lost, why), message index]
+        self.in_flight: deque = deque()
+        self.worker = None  # the threads that inflate chunks
         self.expected_counts: dict[int, int] = {}
 
     # --- top level -------------------------------------------------------------
@@ -304,7 +316,7 @@ class _Reader:
             head = f.read(len(MAGIC))
             if head != MAGIC:
                 raise BadInputFile(f"{self.path}: not an MCAP file (no MCAP magic at the start)")
-            crc = zlib.crc32(head)
+            crc = crc32(head)
             summary = _read_summary(f, size)
             self.expected_counts = summary.counts
             for opcode, content in summary.definitions:  # so a damaged definition in the data loses nothing
@@ -340,7 +352,7 @@ class _Reader:
                         self.issues.append(Issue("summary", summary.problem))
                     break
                 content = f.read(length)
-                crc = zlib.crc32(content, zlib.crc32(header, crc))
+                crc = crc32(content, crc32(header, crc))
                 try:
                     self._record(opcode, content, pos)
                 except (struct.error, UnicodeDecodeError, ValueError) as exc:
@@ -350,6 +362,7 @@ class _Reader:
                             break
                         pos = f.tell()
                         continue
+                    self._finish_pending()  # (the chunks before it are judged first: issues in file order)
                     self.issues.append(Issue("corrupt", why))
                 pos += 9 + length
                 readable = pos
@@ -405,14 +418,16 @@ class _Reader:
                                                    expected=self.expected_counts.get(cid), select=select,
                                                    keep_times=self.log_times))
         elif opcode == OP_CHUNK:
-            job = self._chunk(content, pos)  # decompressed on the worker thread while the previous chunk is copied
-            self._finish_pending()
-            self.pending_chunk = job
+            self.in_flight.append([*self._chunk(content, pos), {}])  # inflates while the ones before are copied
+            while len(self.in_flight) > IN_FLIGHT:  # (its message indexes have all been read by now)
+                self._finish_oldest()
         elif opcode == OP_MESSAGE_INDEX:
             b = _Buf(content)
             cid = b.u16()
             n = b.u32()
-            self.pending_index[cid] = np.frombuffer(content, dtype="<u8", count=n // 8, offset=b.p).reshape(-1, 2)
+            if self.in_flight:  # (an index with no chunk before it indexes nothing)
+                self.in_flight[-1][2][cid] = np.frombuffer(content, dtype="<u8", count=n // 8,
+                                                           offset=b.p).reshape(-1, 2)
         elif opcode == OP_MESSAGE:
             self._message(memoryview(content), 0, len(content))
         elif opcode == OP_METADATA:
@@ -430,9 +445,9 @@ class _Reader:
     # --- chunks ------------------------------------------------------------------
 
     def _chunk(self, content: bytes, pos: int):
-        """Start a chunk's decompression and CRC check on the worker thread (zstd and zlib
-        release the GIL: on two cores, the next chunk inflates while this thread copies the
-        last one's columns); the pending chunk (offset, future) `_finish_chunk` takes."""
+        """Start a chunk's decompression and CRC check on a worker thread (zstd and zlib release
+        the GIL: the next chunks inflate while this thread copies the columns of the one before);
+        (offset, future) of the chunk in flight."""
         b = _Buf(content)
         b.u64(), b.u64()
         size, crc = b.u64(), b.u32()
@@ -444,19 +459,20 @@ class _Reader:
         return pos, self.worker.submit(compression, data, size, crc, pos)
 
     def _finish_pending(self) -> None:
-        """Finish the pending chunk; damage inside it (records that do not parse, though its CRC
-        holds) is an issue naming that chunk, and the records after it are still read."""
-        pos = self.pending_chunk[0] if self.pending_chunk else -1
+        """Finish every chunk in flight, in file order."""
+        while self.in_flight:
+            self._finish_oldest()
+
+    def _finish_oldest(self) -> None:
+        """Finish the oldest chunk in flight; damage inside it (records that do not parse, though
+        its CRC holds) is an issue naming that chunk, and the records after it are still read."""
+        pos, job, index = self.in_flight.popleft()
         try:
-            self._finish_chunk()
+            self._finish_chunk(job, index)
         except (struct.error, UnicodeDecodeError, ValueError) as exc:
             self.issues.append(Issue("corrupt", f"chunk at byte {pos} is damaged: {exc}"))
 
-    def _finish_chunk(self) -> None:
-        if self.pending_chunk is None:
-            return
-        pos, job = self.pending_chunk
-        index, self.pending_chunk, self.pending_index = self.pending_index, None, {}
+    def _finish_chunk(self, job, index: dict[int, np.ndarray]) -> None:
         records, why = job.result()
         if records is None:
             self.issues.append(Issue("crc", why))
@@ -488,18 +504,40 @@ class _Reader:
         regular = stride >= rec_len and bool((steps == stride).all())
         if not regular and bool((steps < 0).any()):
             offs = np.sort(offs)
+            steps = np.diff(offs)
         if offs[0] < 0 or offs[-1] + rec_len > len(buf):
             return False
         if regular:  # one block of records, or one record every cycle among the other channels': a view
-            recs = np.ndarray((n,), dtype=dtype, buffer=buf, offset=int(offs[0]), strides=(stride,))
-        else:  # interleaved irregularly: gather
-            recs = buf[offs[:, None] + np.arange(rec_len)].view(dtype).ravel()
+            pieces = [np.ndarray((n,), dtype=dtype, buffer=buf, offset=int(offs[0]), strides=(stride,))]
+        else:
+            pieces = self._runs(buf, dtype, offs, steps)
         # every record must be a message of this channel with the schema's size
-        if not ((recs["op"] == OP_MESSAGE).all() and (recs["len"] == rec_len - 9).all()
-                and (recs["channel"] == ch.id).all()):
-            return False
-        ch.add_records(recs)
+        for recs in pieces:
+            if not ((recs["op"] == OP_MESSAGE).all() and (recs["len"] == rec_len - 9).all()
+                    and (recs["channel"] == ch.id).all()):
+                return False
+        for recs in pieces:
+            ch.add_records(recs)
         return True
+
+    @staticmethod
+    def _runs(buf: np.ndarray, dtype: np.dtype, offs: np.ndarray, steps: np.ndarray) -> list[np.ndarray]:
+        """Sorted record offsets as a few evenly spaced runs, each a view (a chunk holding several
+        blocks of each channel in turn, as a writer that appends one topic at a time makes: each
+        block is a run), or, when they are spaced irregularly, one gathered array."""
+        rec_len = dtype.itemsize
+        # a run ends where the spacing changes: the record after a change starts the next
+        starts = np.flatnonzero(steps[1:] != steps[:-1]) + 2
+        if len(starts) > 16 or (len(steps) and steps.min() < rec_len):  # irregular (or overlapping): gather
+            return [buf[offs[:, None] + np.arange(rec_len)].view(dtype).ravel()]
+        bounds = [0, *starts.tolist(), len(offs)]
+        pieces = []
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            if a >= b:
+                continue
+            stride = int(offs[a + 1] - offs[a]) if b - a > 1 else rec_len
+            pieces.append(np.ndarray((b - a,), dtype=dtype, buffer=buf, offset=int(offs[a]), strides=(stride,)))
+        return pieces
 
     def _scan_chunk(self, records: memoryview, skip: set[int], definitions_only: bool = False) -> None:
         p, end = 0, len(records)
@@ -605,7 +643,7 @@ def _read_summary(f, size: int) -> _Summary:
             return _Summary(problem="the footer points outside the file")
         f.seek(summary_start)
         data = f.read(size - footer_len - summary_start)
-        if summary_crc and zlib.crc32(tail[:1 + 8 + 16], zlib.crc32(data)) != summary_crc:
+        if summary_crc and crc32(tail[:1 + 8 + 16], crc32(data)) != summary_crc:
             return _Summary(problem="the summary section fails its CRC (damaged after the data)")
         out = _Summary()
         p = 0

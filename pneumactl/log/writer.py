@@ -3,10 +3,11 @@ control path by a background thread.
 
 Producers (the simulation engine, a live loop) hand over blocks of rows with
 `append`, which only enqueues; the thread encodes and writes them and closes a
-chunk about once a second (on `flush`, which the simulation calls after each
-one-second block, or after a second of wall time), so a killed run loses at most
-about a second.  Small chunks keep each chunk close short (measured: closing a 1 MiB
-chunk blocks for 7-10 ms).
+chunk when it is full or a second of wall time after the last (or on `flush`), so a
+killed run loses at most about a second of its wall time. A live run's chunks are small
+(about a second of its samples); an offline simulation, a few hundred times faster than
+real time, fills bigger ones, which `analyze` reads at half the cost (a one-hour MRAC log:
+4.2 s with 256 KiB chunks, 2.0 s with 2 MiB).
 """
 
 from __future__ import annotations
@@ -23,7 +24,11 @@ from .. import __version__
 from ..errors import disk_full, is_disk_full
 from . import schemas
 
-CHUNK_SIZE_BYTES = 256 * 1024
+# chunks of records before compression, at most: an offline simulation's (the default). Each chunk
+# costs the reader a fixed ~0.3 ms (its record, message indexes and the channels' column copies),
+# so an hour at 1 kHz in 256 KiB chunks (7200) spent half of `analyze`'s 4.2 s there; in 2 MiB
+# (900), 2.0 s. A chunk still closes at least once a second of wall time (FLUSH_EVERY_S)
+CHUNK_SIZE_BYTES = 2 * 1024 * 1024
 # a live run's writer is a process of its own, where closing a bigger chunk blocks no control loop:
 # about one chunk a second at 1 kHz (the summary's chunk indexes, kept in memory until the end, grow
 # by ~0.8 MB an hour instead of ~2 MB), and still small enough that a disk filling up loses little

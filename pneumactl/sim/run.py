@@ -64,8 +64,8 @@ def run_simulation(scenario: Scenario, rig: str | None, log_path: Path,
     def on_block(block: Block) -> None:
         for t_s, level, message in block.events:
             writer.event(t_s, level, message)
-        writer.append_block(block.rows)  # written in log-time order with the events
-        writer.flush()
+        writer.append_block(block.rows)  # written in log-time order with the events (chunks close when full,
+        # or after a second of wall time: a killed run loses at most that)
         if on_progress is not None:
             on_progress(block.done_steps, setup.n_steps)
 
