@@ -104,3 +104,32 @@ def test_the_mcap_library_validates_every_crc(logged_run):
     kinds = {type(r).__name__ for r in records}
     assert {"Header", "Schema", "Channel", "Message", "Metadata", "Attachment", "DataEnd", "Statistics",
             "ChunkIndex", "SummaryOffset", "Footer"} <= kinds
+
+
+def test_a_chunk_holding_several_blocks_of_a_channel_reads_back_exactly(tmp_path):
+    """A writer handing over one topic at a time puts several blocks of each channel into one chunk:
+    the reader views each block as a run of evenly spaced records and gets every row, in order."""
+    from pneumactl.log.reader import read_log
+    from pneumactl.log.writer import RunLogWriter
+
+    path = tmp_path / "blocks.mcap"
+    w = RunLogWriter(path, {"controller": "x", "rig": "none", "scenario": "blocks", "driver": "test"}, start_time_ns=0)
+    fields = {schemas.STATE_TOPIC: ("t_s", "x_m", "p_a_pa"), schemas.REFERENCE_TOPIC: ("t_s", "x_d_m")}
+    for topic, f in fields.items():
+        w.add_channel(topic, f, "")
+    rng = np.random.default_rng(0)
+    written = {t: [] for t in fields}
+    for k in range(6):
+        t = np.arange(k * 500, (k + 1) * 500) / 1000.0
+        for topic, f in fields.items():
+            rows = np.column_stack([t, rng.normal(size=(len(t), len(f) - 1))])
+            w.append(topic, rows)
+            written[topic].append(rows)
+    w.close({"exit_status": "success", "reason": "test", "samples": 3000, "late_cycles": 0})
+    with open(path, "rb") as f:
+        assert len(make_reader(f).get_summary().chunk_indexes) == 1  # six blocks of each channel in it
+    log = read_log(path)
+    for topic in fields:
+        assert log.channels[topic].fast and np.array_equal(log.channels[topic].rows, np.vstack(written[topic]))
+    part = read_log(path, columns={schemas.STATE_TOPIC: ("x_m", "p_a_pa")})  # adjacent fields, one copy
+    assert np.array_equal(part.channels[schemas.STATE_TOPIC].rows, np.vstack(written[schemas.STATE_TOPIC])[:, 1:])
