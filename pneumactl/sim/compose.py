@@ -6,6 +6,10 @@ the same loop ran 25 % slower. So the loop's source below is written, once per (
 pair, into a small module in the kernel cache folder that imports that law and that plant by
 their module paths, and numba compiles and caches it like any other kernel. Nothing here knows
 any law or plant: a new one is composed the first time a scenario uses it.
+
+`measure` and `actuate_and_measure` are inlined into the loop by numba itself (inline="always"):
+called, each step passed some thirty array views through a call boundary, which cost as much as
+the sensors' whole work (the cylinder 360 -> 385 x real time, the hopper 385 -> 436, measured).
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ _LAW_IMPORT = "from {law_module} import {law_name} as law\n"
 
 _MEASURE_AND_STEP = '''
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure(s, p, cin, sources, table, normals, true_vals, volts, raw, slots, t, pipe_state, pipe_prm, dt, meas, row):
     """Plant truth -> ADC volts -> SI -> filtered measurement (what a rig gives a controller)."""
     plant_truth(t, s, p, cin, row)
@@ -42,7 +46,7 @@ def measure(s, p, cin, sources, table, normals, true_vals, volts, raw, slots, t,
     pipeline_step(raw, slots, t, pipe_state, pipe_prm, dt, meas)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def actuate_and_measure(j, command, area_term, ideal, t, dt, n_sub, vprm, vstate, lut_u, lut_a, cin, s, p, scratch,
                         truth_rows, term_rows, terms, sources, table, normals, sensor_buf, slots, pipe_state,
                         pipe_prm, meas_rows, row):
