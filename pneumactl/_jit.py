@@ -101,10 +101,13 @@ def kernel(signature, **options):
     every law's module to find its SPEC, so the first `sim mrac` after an install compiled all
     twelve laws (19 s of its 26 s, measured with an empty cache). The callers pass exactly the
     contract's types, so each kernel still compiles once, to that signature (`contract`;
-    tests/test_kernel_contracts.py holds every law and plant to it)."""
+    tests/test_kernel_contracts.py holds every law and plant to it). The engine's block loop
+    inlines them (inline="always": its arrays then cross no call boundary each step; the hopper
+    436 -> 457 x real time, the cylinder 385 -> 391); a Python caller (a live run) gets the
+    kernel compiled on its own."""
 
     def wrap(fn):
-        dispatcher = njit(cache=True, **options)(fn)
+        dispatcher = njit(cache=True, inline="always", **options)(fn)
         dispatcher.contract = signature
         return dispatcher
 
