@@ -47,7 +47,7 @@ def _direction(v, threshold):
     return 1.0 if v > threshold else (-1.0 if v < -threshold else 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # (inlined: its eleven array arguments crossed a call each step; cylinder 391 -> 404 x)
 def mrac_step(t, dt, meas, prm, force_prm, ref, state, lut_u, lut_a, terms, ref_out):
     evaluate(ref, t, ref_out)
     x, xdot = meas[X_M], meas[XDOT]
