@@ -9,9 +9,12 @@ convergence of adaptive estimates.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
+
+# (each metric's to_json is dict(vars(self)): its fields are numbers and text, and dataclasses.asdict's
+# deep copy of every field cost a sweep's evaluation a tenth of its metrics' time)
 
 
 @dataclass(frozen=True)
@@ -27,7 +30,7 @@ class StepMetrics:
     steady_state_error_max_m: float  # largest |error| over the same window
 
     def to_json(self) -> dict:
-        return asdict(self)
+        return dict(vars(self))
 
 
 def find_steps(t: np.ndarray, reference: np.ndarray, min_jump: float) -> list[int]:
@@ -93,7 +96,7 @@ class TrackingMetrics:
     rms_error_m: float
 
     def to_json(self) -> dict:
-        return asdict(self)
+        return dict(vars(self))
 
 
 def tracking_error(t: np.ndarray, reference: np.ndarray, response: np.ndarray, after_s: float) -> TrackingMetrics:
@@ -110,7 +113,7 @@ class FrequencyResponse:
     phase_lag_deg: float  # positive when the response lags
 
     def to_json(self) -> dict:
-        return asdict(self)
+        return dict(vars(self))
 
 
 def frequency_response(t: np.ndarray, reference: np.ndarray, response: np.ndarray, frequency_hz: float,
@@ -149,7 +152,7 @@ class Convergence:
     window_s: float = math.nan  # the window compared: the reference's period, or final_window_s
 
     def to_json(self) -> dict:
-        return asdict(self)
+        return dict(vars(self))
 
 
 def estimate_convergence(t: np.ndarray, estimate: np.ndarray, name: str, band_pct: float = 5.0,

@@ -8,6 +8,8 @@ voltage through the valve's voltage <-> area lookup (ch. II A1).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .._jit import kernel, njit
@@ -86,13 +88,19 @@ def valve_lookup(rig) -> tuple[np.ndarray, np.ndarray]:
     return area_lookup(rig.valves[0].valve)
 
 
+@functools.lru_cache(maxsize=64)
 def area_lookup(valve) -> tuple[np.ndarray, np.ndarray]:
-    """A valve's voltage <-> area table with a strictly increasing area axis (ch. II A1's lookup)."""
+    """A valve's voltage <-> area table with a strictly increasing area axis (ch. II A1's lookup).
+    Made once per valve recipe (a ValveRecipe is frozen) and read-only: a sweep builds its law
+    for every sample, and the table was a tenth of an evaluation's overhead."""
     u = np.linspace(valve.min_voltage_v, valve.max_voltage_v, 2001)
     a = np.asarray(valve.area(u), dtype=float)
     # a strictly increasing area axis for the inverse (flat ends and the closed band collapse)
     keep = np.concatenate(([True], np.diff(a) > 0))
-    return np.ascontiguousarray(u[keep]), np.ascontiguousarray(a[keep])
+    u, a = np.ascontiguousarray(u[keep]), np.ascontiguousarray(a[keep])
+    u.setflags(write=False)
+    a.setflags(write=False)
+    return u, a
 
 
 # terms

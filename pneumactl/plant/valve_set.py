@@ -13,7 +13,9 @@ through the conductance C, critical ratio b and index m of its recipe.
 
 from __future__ import annotations
 
+import functools
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -107,18 +109,32 @@ def plant_area_table(rig, binding) -> tuple[np.ndarray, np.ndarray]:
     Table 2-2), not from the catalogue model the controller uses: A(u) = Q_meas(u) rho /
     Psi(P_u, P_d) at the table's test conditions (Eq. 35, ch. II, solved for the area), mirrored
     about the null for the other direction."""
+    sp = rig.simulated_plant
+    test, version = (), None
+    if sp.valve_characteristic:
+        test = tuple(sorted((e.key.split(".", 1)[1], e.value) for e in binding.valve_entries))
+        stat = Path(sp.valve_characteristic).stat()
+        version = (stat.st_mtime_ns, stat.st_size)  # (the table file as it is now)
+    args = (binding.valve, sp.valve_null_offset_v, sp.valve_characteristic, test, sp.valve_flow_scale, version)
+    try:
+        return _plant_area_table(*args)
+    except TypeError:  # a value that cannot be a cache key: made afresh
+        return _plant_area_table.__wrapped__(*args)
+
+
+@functools.lru_cache(maxsize=64)
+def _plant_area_table(valve, shift: float, table_path, test: tuple, flow_scale: float, version):
+    """`plant_area_table` of these values, made once (read-only): a sweep builds the valves for
+    every sample, and the table (4001 points through Eq. 9) was a tenth of an evaluation's overhead."""
     from ..physics.orifice import psi
 
-    valve = binding.valve
     u = np.linspace(valve.min_voltage_v, valve.max_voltage_v, LUT_POINTS)
     # a null error: the plant's spool sits where the law's would at u - offset
-    shift = rig.simulated_plant.valve_null_offset_v
     area = np.asarray(valve.area(u - shift), dtype=float)
-    table_path = rig.simulated_plant.valve_characteristic
     if table_path:
         from ..rig.flow_table import load_flow_table
 
-        test = {e.key.split(".", 1)[1]: e.value for e in binding.valve_entries}
+        test = dict(test)
         table = load_flow_table(table_path, test["reference_density"])
         order = np.argsort(table.voltage_v)
         v_meas = table.voltage_v[order]
@@ -128,7 +144,10 @@ def plant_area_table(rig, binding) -> tuple[np.ndarray, np.ndarray]:
         null = valve.null_voltage_v
         d = np.abs(u - shift - null)
         area = np.sign(u - shift - null) * np.interp(null + d, v_meas, a_meas, left=0.0, right=a_meas[-1])
-    return u, np.ascontiguousarray(area * rig.simulated_plant.valve_flow_scale)
+    area = np.ascontiguousarray(area * flow_scale)
+    u.setflags(write=False)
+    area.setflags(write=False)
+    return u, area
 
 
 class ValveSet:

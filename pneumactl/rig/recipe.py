@@ -446,6 +446,21 @@ def _values(entries, prefix: str) -> dict:
     return {e.key[n:]: e.value for e in entries if e.key.startswith(prefix + ".") and "." not in e.key[n:]}
 
 
+class _Sections(dict):
+    """`_values` of every prefix at once, from one pass over the entries (a rig's load asked for
+    some fifteen prefixes, each a scan of all its entries: a study's evaluation spent a tenth of
+    its overhead there)."""
+
+    def __init__(self, entries):
+        super().__init__()
+        for e in entries:
+            prefix, _, base = e.key.rpartition(".")
+            self.setdefault(prefix, {})[base] = e.value
+
+    def __call__(self, prefix: str) -> dict:
+        return dict(self.get(prefix, {}))
+
+
 # --- loading ------------------------------------------------------------------
 
 
@@ -554,9 +569,10 @@ def load_rig(name_or_path: str | Path, overrides: list[str] | None = None) -> Ri
 
 def _load_rig(path: Path, doc) -> Rig:
     entries, _ = read_recipe(path, RIG_SCHEMA, doc)
-    r, air, cyl = _values(entries, "rig"), _values(entries, "air"), _values(entries, "cylinder")
-    load, fr, stops = _values(entries, "load"), _values(entries, "friction"), _values(entries, "end_stops")
-    lim, daq = _values(entries, "limits"), _values(entries, "daq")
+    values = _Sections(entries)
+    r, air, cyl = values("rig"), values("air"), values("cylinder")
+    load, fr, stops = values("load"), values("friction"), values("end_stops")
+    lim, daq = values("limits"), values("daq")
 
     if cyl["rod"] >= cyl["bore"]:
         raise RecipeError(path, "cylinder.rod", f"expected a rod smaller than the bore "
@@ -580,7 +596,7 @@ def _load_rig(path: Path, doc) -> Rig:
     if n_valves == 0:
         raise RecipeError(path, "[[valve]]", "missing: a rig needs at least one valve")
     for i in range(n_valves):
-        vb = _values(entries, f"valve[{i}]")
+        vb = values(f"valve[{i}]")
         key = f"valve[{i}]"
         recipe = load_valve(vb["model"]) if "/" not in vb["model"] else load_valve(path.parent / vb["model"])
         valve = recipe.valve
@@ -608,7 +624,7 @@ def _load_rig(path: Path, doc) -> Rig:
     sensors = {}
     names = sorted({e.key.split(".")[1] for e in entries if e.key.startswith("sensors.")})
     for name in names:
-        s = _values(entries, f"sensors.{name}")
+        s = values(f"sensors.{name}")
         if s["volts_low"] == s["volts_high"]:
             raise RecipeError(path, f"sensors.{name}.volts_high", "expected volts_high different from volts_low")
         if s["value_low"] == s["value_high"]:  # a zero span: no reading could be told from another
@@ -622,7 +638,7 @@ def _load_rig(path: Path, doc) -> Rig:
     geometry = CylinderGeometry(cyl["bore"], cyl["rod"], cyl["stroke"], cyl["dead_volume_a"], cyl["dead_volume_b"])
     ground = None
     if any(e.key.startswith("ground.") for e in entries):
-        g = _values(entries, "ground")
+        g = values("ground")
         ground = Contact(g["stiffness"], g["damping"])
     return Rig(
         name=r["name"], title=r["title"], source=r["source"], path=str(path), orientation=r["orientation"],
@@ -632,7 +648,7 @@ def _load_rig(path: Path, doc) -> Rig:
         load=Load(load["moving_mass"], load["payload_mass"], load.get("foot_mass")),
         friction=friction, end_stops=Contact(stops["stiffness"], stops["damping"]), ground=ground,
         valves=tuple(valves), sensors=sensors, daq=dict(daq),
-        filters=Filters(_values(entries, "filters")["velocity_cutoff"], _values(entries, "filters")["acceleration_cutoff"]),
+        filters=Filters(values("filters")["velocity_cutoff"], values("filters")["acceleration_cutoff"]),
         limits=Limits(lim["x_min"], lim["x_max"], lim["p_max"], lim.get("f_max"), lim["max_consecutive_late_cycles"],
                       lim["max_stuck_cycles"], lim.get("y_min"), lim.get("y_max"), lim.get("z_min"), lim.get("z_max"),
                       lim.get("f_contact_max"), lim.get("contact_overload") or 0.0),
