@@ -99,7 +99,7 @@ def kernel(signature, **options):
     `plant.base.ADVANCE_SIG`, `TRUTH_SIG`), compiled when first called rather than when its
     module is imported. Given the signature, numba compiles at import; the registry imports
     every law's module to find its SPEC, so the first `sim mrac` after an install compiled all
-    twelve laws (19 s of its 26 s, measured with an empty cache). The callers pass exactly the
+    twelve laws: 18.4 s on an empty cache, 9.3 s when each compiles on first call (`bench.compile`). The callers pass exactly the
     contract's types, so each kernel still compiles once, to that signature (`contract`;
     tests/test_kernel_contracts.py holds every law and plant to it). The engine's block loop
     inlines them (inline="always": its arrays then cross no call boundary each step; the hopper

@@ -89,7 +89,7 @@ def report_columns(reference_quantity: str | None, load_cell: bool = False,
 
 
 # what the hop, oscillation, contact and passivity reports read of a run without a tracked quantity on
-# a hopper or an oscillator (an hour of a hopper's log read in 2.6 s, not 3.4 s, without the set-points
+# a hopper or an oscillator (an hour of a hopper's log analysed in 2.1 s, not 2.8 s, medians of 3, without the set-points
 # and estimates)
 HOPPING_PLANTS = ("hopper", "oscillator")
 HOPPING_COLUMNS = {schemas.STATE_TOPIC: ("t_s", "x_m", "y_m", "f_ext_n", "f_a_n"),

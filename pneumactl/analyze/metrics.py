@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 # (each metric's to_json is dict(vars(self)): its fields are numbers and text, and dataclasses.asdict's
-# deep copy of every field cost a sweep's evaluation a tenth of its metrics' time)
+# deep copy of every field was a sixth of a sweep evaluation's metrics time under cProfile: 11 of 61 ms for 50)
 
 
 @dataclass(frozen=True)

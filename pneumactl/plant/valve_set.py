@@ -125,7 +125,7 @@ def plant_area_table(rig, binding) -> tuple[np.ndarray, np.ndarray]:
 @functools.lru_cache(maxsize=64)
 def _plant_area_table(valve, shift: float, table_path, test: tuple, flow_scale: float, version):
     """`plant_area_table` of these values, made once (read-only): a sweep builds the valves for
-    every sample, and the table (4001 points through Eq. 9) was a tenth of an evaluation's overhead."""
+    every sample, and the table (4001 points through Eq. 9) was 7 % of an evaluation's overhead under cProfile."""
     from ..physics.orifice import psi
 
     u = np.linspace(valve.min_voltage_v, valve.max_voltage_v, LUT_POINTS)

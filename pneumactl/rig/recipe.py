@@ -448,7 +448,7 @@ def _values(entries, prefix: str) -> dict:
 
 class _Sections(dict):
     """`_values` of every prefix at once, from one pass over the entries (a rig's load asked for
-    some fifteen prefixes, each a scan of all its entries: a study's evaluation spent a tenth of
+    some fifteen prefixes, each a scan of all its entries: a sweep's evaluation spent 9 % of
     its overhead there)."""
 
     def __init__(self, entries):
