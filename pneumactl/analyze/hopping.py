@@ -115,6 +115,12 @@ def hopping_report(t: np.ndarray, x: np.ndarray, y: np.ndarray, *, t_truth=None,
                 hop["valve_switchings"] = int(sum(np.count_nonzero(np.diff(s[lift:nxt + 1]))
                                                   for s in switch_signals.values()))
         hops.append(hop)
+    return hop_summary(hops, exergy)
+
+
+def hop_summary(hops: list[dict], exergy: float | None) -> dict:
+    """The report of these hops: the list, and the steady values over the hops after the first
+    STEADY_AFTER (``exergy``: of a kilogram of supply air, J/kg, or None)."""
     out: dict = {"hops": hops, "count": len(hops), "bounces": int(sum(h["bounces"] for h in hops))}
     steady = [h for h in hops[STEADY_AFTER:] if h["t_hop_s"] is not None]
     if steady:
@@ -141,21 +147,35 @@ def oscillation_report(t: np.ndarray, x: np.ndarray, *, t_truth=None, m_supply=N
     # a crossing needs a swing of at least 5 % of the range on either side (noise at rest does not count)
     band = 0.05 * np.ptp(x)
     state = np.where(x > mid + band, 1, np.where(x < mid - band, -1, 0))
-    ups, last = [], 0
-    for i in np.flatnonzero(state):
-        if state[i] == 1 and last == -1:
-            ups.append(int(i))
-        last = state[i]
+    ups = upward_crossings(state, 0).tolist()
     if len(ups) < 3:
         return None
-    exergy = air_exergy_j_per_kg(air)
     cycles = []
     for a, b in zip(ups[:-1], ups[1:]):
         seg = x[a:b + 1]
         drawn = _drawn(t_truth, m_supply, t[a], t[b])
-        cycles.append({"t_start_s": float(t[a]), "period_s": float(t[b] - t[a]),
-                       "amplitude_m": float(0.5 * np.ptp(seg)), "x_max_m": float(seg.max()),
-                       "x_min_m": float(seg.min()), "air_g": drawn * 1e3 if drawn is not None else None})
+        cycles.append(cycle(float(t[a]), float(t[b]), float(seg.max()), float(seg.min()),
+                            drawn * 1e3 if drawn is not None else None))
+    return oscillation_summary(cycles, air_exergy_j_per_kg(air))
+
+
+def upward_crossings(state: np.ndarray, last: int) -> np.ndarray:
+    """Indices where the state (+1 above the band, -1 below, 0 inside) turns +1 and the last
+    non-zero state before it (``last`` before the first sample) was -1."""
+    nz = np.flatnonzero(state)
+    s = state[nz]
+    before = np.concatenate(([last], s[:-1]))
+    return nz[(s == 1) & (before == -1)]
+
+
+def cycle(t_start: float, t_end: float, x_max: float, x_min: float, air_g: float | None) -> dict:
+    """One oscillation cycle: from an upward crossing to the next; amplitude half its peak-to-peak."""
+    return {"t_start_s": t_start, "period_s": t_end - t_start, "amplitude_m": 0.5 * (x_max - x_min),
+            "x_max_m": x_max, "x_min_m": x_min, "air_g": air_g}
+
+
+def oscillation_summary(cycles: list[dict], exergy: float | None) -> dict:
+    """The report of these cycles: the list, and the steady values after the first STEADY_AFTER."""
     out: dict = {"cycles": cycles, "count": len(cycles)}
     steady = cycles[STEADY_AFTER:]
     if steady:

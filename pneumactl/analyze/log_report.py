@@ -174,10 +174,9 @@ def _hopping(ch: Channels, log: RunLog) -> dict | None:
         switches = {}  # (a command channel that lost messages is not on the state's grid)
     out = hopping_report(ch.col(st, "t_s"), ch.col(st, "x_m"), y, **_supply(ch), switch_signals=switches or None,
                          air=_air(log))
-    if out is None and log.metadata.get(schemas.RUN_METADATA, {}).get("controller", "").startswith("hop-"):
+    if out is None and _controller_name(log).startswith("hop-"):
         # a hopping law whose foot never left the ground: say so rather than leave the section out
-        return {"hops": [], "count": 0, "bounces": 0,
-                "note": "no hop: the foot never left the ground (the housing never lifted it)"}
+        return dict(NO_HOP, hops=[])
     return out
 
 
@@ -318,22 +317,29 @@ SECTIONS: list[tuple[str, Callable[[Channels, RunLog], dict | None]]] = [
 ]
 
 
-def general(log: RunLog) -> dict:
+def general(log: RunLog, times: tuple[int, float, float, float] | None = None) -> dict:
+    """What every log has. ``times``: (samples, first t, last t, median step) of the state's time
+    column when the log was streamed (`stream.GeneralStream`): its rows are then not in ``log``."""
     run = log.metadata.get(schemas.RUN_METADATA, {})
     end = log.metadata.get(schemas.RUN_END_METADATA)
-    state = log.channels.get(schemas.STATE_TOPIC)
-    if state is not None and "t_s" not in state.fields:  # (a report that read only the reference's t_s)
-        state = log.channels.get(schemas.REFERENCE_TOPIC)
-    t = state.rows[:, state.fields.index("t_s")] if state is not None and len(state.rows) else np.zeros(0)
-    dt = float(np.median(np.diff(t))) if len(t) > 2 else math.nan
-    duration = float(t[-1] - t[0] + (dt if math.isfinite(dt) else 0.0)) if len(t) else 0.0
+    if times is None:
+        state = log.channels.get(schemas.STATE_TOPIC)
+        if state is not None and "t_s" not in state.fields:  # (a report that read only the reference's t_s)
+            state = log.channels.get(schemas.REFERENCE_TOPIC)
+        t = state.rows[:, state.fields.index("t_s")] if state is not None and len(state.rows) else np.zeros(0)
+        dt = float(np.median(np.diff(t))) if len(t) > 2 else math.nan
+        n = len(t)
+        duration = float(t[-1] - t[0] + (dt if math.isfinite(dt) else 0.0)) if n else 0.0
+    else:
+        n, first, last, dt = times
+        duration = float(last - first + (dt if math.isfinite(dt) else 0.0)) if n else 0.0
     expected = _float(run.get("duration_s"))
     out = {
         "file": log.path,
         "controller": run.get("controller"), "rig": run.get("rig"), "scenario": run.get("scenario"),
         "driver": run.get("driver"), "start_time": run.get("start_time"),
         "control_rate_hz": _float(run.get("control_rate_hz")),
-        "duration_s": duration, "samples": int(len(t)),
+        "duration_s": duration, "samples": int(n),
         "late_cycles": _int(end.get("late_cycles")) if end else None,
         "exit_status": end.get("exit_status") if end else None,
         "reason": end.get("reason") if end else "no pneumactl.run_end record: the run did not finish",
@@ -353,8 +359,8 @@ def general(log: RunLog) -> dict:
         out["issues"].append({"kind": "recovered", "message": "recovered from a damaged log: "
                               + "; ".join(i.get("message", "") for i in _json_list(recovered.get("issues")))})
     samples_end = _int(end.get("samples")) if end else None
-    if samples_end is not None and samples_end > len(t):
-        out["samples_missing"] = samples_end - int(len(t))
+    if samples_end is not None and samples_end > n:
+        out["samples_missing"] = samples_end - int(n)
     if expected is not None and duration < expected - 1.5 * (dt if math.isfinite(dt) else 0.0):
         out["missing_s"] = expected - duration
     return out
@@ -414,6 +420,60 @@ def analyze(log: RunLog) -> dict:
         part = section(ch, log)
         if part:
             report[name] = part
+    return report
+
+
+def report_from_sections(log: RunLog, times: tuple[int, float, float, float], **sections: dict | None) -> dict:
+    """`analyze`'s report of a streamed log (`stream.stream_report`): its general part, and the
+    sections it streams (the others do not apply to it, or it would not have been streamed)."""
+    report = {"general": general(log, times)}
+    for name, _ in SECTIONS:
+        if sections.get(name):
+            report[name] = sections[name]
+    return report
+
+
+NO_HOP = {"hops": [], "count": 0, "bounces": 0, "note": "no hop: the foot never left the ground (the housing never lifted it)"}
+
+
+def _controller_name(log: RunLog) -> str:
+    return log.metadata.get(schemas.RUN_METADATA, {}).get("controller", "")
+
+
+# a log whose report columns decode to more than this is reported in passes over its chunks
+# (`stream.stream_report`: memory flat in the log's length) rather than read whole (one pass, the
+# fastest: an hour of MRAC at 1 kHz decodes to 230 MB and is reported in about 2 s)
+ANALYZE_MEMORY_BYTES = 256 * 2**20
+
+
+def analyze_file(path, columns: dict[str, tuple[str, ...]], memory_bytes: int | None = None,
+                 log_times: bool = True, max_listed: int | None = None) -> dict:
+    """The report of the log at ``path`` from these columns: read whole when they fit in
+    ``memory_bytes`` (default ANALYZE_MEMORY_BYTES), else streamed (read whole after all when it
+    cannot be: a damaged log, or a section without an accumulator, `stream.py`). ``max_listed``:
+    see `limit_listed`."""
+    from ..log.reader import channel_plan, read_log
+
+    budget = ANALYZE_MEMORY_BYTES if memory_bytes is None else memory_bytes
+    plan = channel_plan(path, columns)
+    if plan is not None and sum(8 * len(f) * n for f, n in plan.values()) > budget:
+        from .stream import NotStreamable, stream_report
+
+        try:
+            return stream_report(path, columns, max_listed)
+        except NotStreamable:
+            pass
+    return limit_listed(analyze(read_log(path, columns=columns, log_times=log_times)), max_listed)
+
+
+def limit_listed(report: dict, max_listed: int | None) -> dict:
+    """The report with at most ``max_listed`` of chapter II's steps listed (the first ones), and
+    `steps_count` saying how many there were; every other figure is still over all of them (None:
+    all listed, as `analyze` does)."""
+    c2 = report.get("chapter2") or {}
+    if max_listed is not None and len(c2.get("steps", ())) > max_listed:
+        c2["steps_count"] = len(c2["steps"])
+        c2["steps"] = c2["steps"][:max_listed]
     return report
 
 

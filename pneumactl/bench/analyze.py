@@ -13,7 +13,6 @@ extrapolated, since a full pass takes minutes), with the speed ratio.
 from __future__ import annotations
 
 import argparse
-import resource
 import statistics
 import subprocess
 import sys
@@ -72,14 +71,32 @@ def write_log(path: Path, minutes: float) -> tuple[float, int]:
     return time.perf_counter() - t0, n
 
 
-def time_analyze(path: Path) -> tuple[float, float]:
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+# the report of a log streamed whatever its size (log_report.analyze_file with no memory for a whole read)
+STREAMED = ("import sys; from pneumactl.analyze.log_report import analyze_file, columns_for_run, to_json; "
+            "from pneumactl.log.reader import read_metadata; p = sys.argv[1]; "
+            "print(to_json(analyze_file(p, columns_for_run(read_metadata(p, 'pneumactl.run')), memory_bytes=0)))")
+
+
+def time_analyze(path: Path, streamed: bool = False) -> tuple[float, float]:
+    """Wall time and peak RSS of `pneumactl analyze --json` in a new process (``streamed``: the
+    report in passes over the chunks, as for a log beyond ANALYZE_MEMORY_BYTES)."""
+    cmd = ["-c", STREAMED, str(path)] if streamed else ["-m", "pneumactl", "analyze", str(path), "--json"]
+    return run_measured([sys.executable, *cmd])
+
+
+def run_measured(cmd: list[str]) -> tuple[float, float]:
+    """Wall time and this process's own peak RSS in bytes (wait4's, not RUSAGE_CHILDREN's: that is
+    the largest of every child so far)."""
+    import os
+
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "pneumactl", "analyze", str(path), "--json"], check=True,
-                   stdout=subprocess.DEVNULL)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
-    peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return wall, max(peak_kb, before) * 1024.0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode:
+        raise subprocess.CalledProcessError(proc.returncode, cmd)
+    return wall, usage.ru_maxrss * 1024.0
 
 
 def time_per_message(path: Path, seconds_of_log: float) -> tuple[float, int]:
@@ -102,11 +119,10 @@ def time_per_message(path: Path, seconds_of_log: float) -> tuple[float, int]:
 SIM_LOGS = (("mrac", "step-60mm"), ("hop-energetic", "hop-case-2"))  # the issue's real one-hour logs
 
 
-def write_sim_log(path: Path, controller: str, scenario: str, seconds: float) -> None:
-    """A real `pneumactl sim` log of ``seconds`` (its report read back as the CLI does)."""
-    subprocess.run([sys.executable, "-m", "pneumactl", "sim", controller, "--scenario", scenario,
-                    "--set", f"scenario.duration_s={seconds:g}", "-o", str(path), "--force"], check=True,
-                   stdout=subprocess.DEVNULL)
+def write_sim_log(path: Path, controller: str, scenario: str, seconds: float) -> float:
+    """A real `pneumactl sim` log of ``seconds`` (its report read back as the CLI does); the sim's peak RSS, bytes."""
+    return run_measured([sys.executable, "-m", "pneumactl", "sim", controller, "--scenario", scenario,
+                         "--set", f"scenario.duration_s={seconds:g}", "-o", str(path), "--force"])[1]
 
 
 def measure(tiny: bool = False) -> list:
@@ -135,11 +151,25 @@ def measure(tiny: bool = False) -> list:
         path.unlink()  # (a gigabyte of disk at a time)
         for controller, scenario in SIM_LOGS:
             sim_log = Path(d) / f"{controller}.mcap"
-            write_sim_log(sim_log, controller, scenario, minutes * 60.0)
-            timed = [time_analyze(sim_log) for _ in range(rounds)]
-            rows.append(Row("analyze", f"pneumactl analyze --json of a {minutes:g}-minute `sim {controller} "
-                            f"--scenario {scenario}` log", statistics.median(w for w, _ in timed), "s",
-                            "<= 2.5" if minutes == 60 else ""))
+            if controller == "mrac":  # the sim's memory, flat in the run's length (its report streamed beyond 10 minutes)
+                short = write_sim_log(sim_log, controller, scenario, min(600.0, minutes * 60.0))
+            sim_rss = write_sim_log(sim_log, controller, scenario, minutes * 60.0)
+            if controller == "mrac":
+                rows.append(Row("analyze", f"pneumactl sim {controller} peak RSS, {minutes:g} minutes against "
+                                f"{min(10.0, minutes):g}", (sim_rss / short - 1.0) * 100.0, "% growth",
+                                "<= 10" if minutes >= 60 else "", f"{min(10.0, minutes):g} minutes, MB", short / 1e6))
+            timed, streamed = [], []
+            for _ in range(rounds):  # (alternated: both see the same machine)
+                timed.append(time_analyze(sim_log))
+                streamed.append(time_analyze(sim_log, streamed=True))
+            whole_s = statistics.median(w for w, _ in timed)
+            what = f"a {minutes:g}-minute `sim {controller} --scenario {scenario}` log"
+            rows += [Row("analyze", f"pneumactl analyze --json of {what}", whole_s, "s", "<= 2.5" if minutes == 60 else ""),
+                     Row("analyze", f"the same report streamed (passes over the chunks, as a longer log is): "
+                         f"its time against the whole read's, {what}", statistics.median(w for w, _ in streamed) / whole_s,
+                         "x", "", "whole read, s", whole_s),
+                     Row("analyze", f"peak RSS of the streamed report against the whole read's, {what}",
+                         max(p for _, p in streamed) / 1e6, "MB", "", "whole read, MB", max(p for _, p in timed) / 1e6)]
             sim_log.unlink()
     return rows
 

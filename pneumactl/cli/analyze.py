@@ -18,7 +18,7 @@ def analyze(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap...", he
     """Error and convergence report of a run log; several logs side by side with their differences.
 
     Exit code 3 when a log is partial (truncated, a corrupt chunk, or no recorded end)."""
-    from ..analyze.log_report import NEEDED_COLUMNS, columns_for_run, compare
+    from ..analyze.log_report import NEEDED_COLUMNS, analyze_file, columns_for_run, compare
     from ..analyze.log_report import analyze as analyze_log
     from ..log import schemas
     from ..log.reader import read_log, read_metadata
@@ -34,12 +34,14 @@ def analyze(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap...", he
         return {t: tuple(dict.fromkeys(NEEDED_COLUMNS.get(t, ()) + PLOT_COLUMNS.get(t, ())))
                 for t in set(NEEDED_COLUMNS) | set(PLOT_COLUMNS)}
 
-    runs = [read_log(p, columns=columns(p)) for p in logs]
-    reports = [analyze_log(r) for r in runs]
     written = None
-    if plot is not None:
+    if plot is None:  # one log at a time, each read whole or streamed (log_report.analyze_file)
+        reports = [analyze_file(p, columns(p)) for p in logs]
+    else:
         from ..analyze.plot import plot_logs
 
+        runs = [read_log(p, columns=columns(p)) for p in logs]
+        reports = [analyze_log(r) for r in runs]
         written = plot_logs(runs, plot)
     partial = any(not r["general"]["complete"] for r in reports)
     if as_json:

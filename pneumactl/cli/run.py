@@ -44,11 +44,10 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
 
     Exit codes: 0 done, 1 interlock or driver fault, 69 driver unavailable, 129/130/131/143
     SIGHUP/SIGINT/SIGQUIT/SIGTERM (the outputs are put safe first in every case)."""
-    from ..analyze.log_report import NEEDED_COLUMNS, analyze
+    from ..analyze.log_report import NEEDED_COLUMNS, analyze_file
     from ..control.registry import controller_spec, default_scenario
     from ..hw.factory import make_driver
     from ..log.paths import claim_log_path, release_if_empty
-    from ..log.reader import read_log
     from ..rig.recipe import load_rig
     from ..run.loop import StopRequest, install_signal_handlers, restore_signal_handlers, run_live
     from ..sim.engine import plant_options
@@ -93,7 +92,7 @@ def run(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     finally:
         restore_signal_handlers(previous)
     try:
-        report = analyze(read_log(path, columns=NEEDED_COLUMNS))
+        report = analyze_file(path, NEEDED_COLUMNS)  # (streamed when long: a day's run in flat memory)
     except PneumactlError as exc:  # a log cut short by a full disk or a dead writer: the run's end says why
         report = {"unreadable": str(exc)}
     loop = outcome.loop.summary() if outcome.loop is not None else {}

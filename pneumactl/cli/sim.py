@@ -11,6 +11,11 @@ from ..errors import UsageError
 from .common import OVERLAY_HELP, ProgressBar, console, overlay_sets, print_json, styled
 from .report_view import print_chapter2, print_sections
 
+# the summary's report is read back from the log whole up to this many bytes of columns (a
+# ten-minute position loop: 29 MB), in passes over its chunks beyond (flat memory however long the run)
+SIM_REPORT_MEMORY_BYTES = 32 * 2**20
+# the summary lists the first steps only (an hour of step-60mm has 2160; `analyze` of the log lists all)
+SIM_LISTED_STEPS = 1000
 FROM_HELP = "playback: the teach run's log (MCAP) to replay; the run lasts as long as it."
 
 
@@ -43,10 +48,9 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     """Simulate CONTROLLER on a rig for a scenario; write an MCAP log and print a summary.
 
     Exit code 1 when the simulated plant leaves its physical range (the log keeps the run up to there)."""
-    from ..analyze.log_report import analyze, report_columns
+    from ..analyze.log_report import analyze_file, report_columns
     from ..control.registry import controller_spec, default_scenario
     from ..log.paths import claim_log_path, release_if_empty
-    from ..log.reader import read_log
     from ..sim.run import run_simulation
     from ..sim.scenario import load_scenario
 
@@ -72,9 +76,8 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     res = outcome.result
     # from the log just written: only what this controller's report reads, without log times
     load_cell = any(sn.measures == "f_ext" for sn in res.setup.rig.sensors.values())
-    log = read_log(path, columns=report_columns(spec.reference_quantity, load_cell, spec.tracks_pressures),
-                   log_times=False)
-    full = analyze(log)
+    full = analyze_file(path, report_columns(spec.reference_quantity, load_cell, spec.tracks_pressures),
+                        SIM_REPORT_MEMORY_BYTES, log_times=False, max_listed=SIM_LISTED_STEPS)
     report = full.get("chapter2", {})
     n = res.samples
     summary = {"log": str(path), "controller": controller, "scenario": sc.name, "rig": res.setup.rig.name,

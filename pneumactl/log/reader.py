@@ -301,8 +301,11 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
 
 class _Reader:
     def __init__(self, path: Path, fast: bool, columns: dict[str, tuple[str, ...]] | None = None,
-                 log_times: bool = True):
+                 log_times: bool = True, sink=None):
         self.path, self.fast, self.columns, self.log_times = path, fast, columns, log_times
+        # sink(topic, fields, log_times, rows): each chunk's decoded rows are handed on and not kept
+        # (`stream_log`); the channels then hold only their counts
+        self.sink = sink
         self.schemas: dict[int, tuple[str, str, bytes]] = {}
         self.channels: dict[int, _Channel] = {}
         self.metadata: dict[str, dict[str, str]] = {}
@@ -384,6 +387,8 @@ class _Reader:
                 pos += 9 + length
                 readable = pos
         self._finish_pending()
+        if self.sink is not None:
+            self._drain()  # (messages outside chunks)
         if not self.channels and not self.metadata:
             if any(i.kind != "truncated" for i in self.issues):
                 raise BadInputFile(f"{self.path}: damaged beyond reading: {self.issues[0].message}")
@@ -431,8 +436,9 @@ class _Reader:
             if fields is not None and self.columns is not None:
                 wanted = self.columns.get(topic, ())
                 select = tuple(i for i, f in enumerate(fields) if any(fnmatchcase(f, w) for w in wanted))
+            expected = None if self.sink is not None else self.expected_counts.get(cid)
             self.channels.setdefault(cid, _Channel(cid, topic, encoding, name, s_enc, s_data, fields,
-                                                   expected=self.expected_counts.get(cid), select=select,
+                                                   expected=expected, select=select,
                                                    keep_times=self.log_times))
         elif opcode == OP_CHUNK:
             self.in_flight.append([*self._chunk(content, pos), {}])  # inflates while the ones before are copied
@@ -488,6 +494,17 @@ class _Reader:
             self._finish_chunk(job, index)
         except (struct.error, UnicodeDecodeError, ValueError) as exc:
             self.issues.append(Issue("corrupt", f"chunk at byte {pos} is damaged: {exc}"))
+        if self.sink is not None:
+            self._drain()
+
+    def _drain(self) -> None:
+        """Hand the rows decoded so far to the sink, channel by channel, and forget them."""
+        for ch in self.channels.values():
+            if ch.parts:
+                parts, ch.parts = ch.parts, []
+                times = parts[0][0] if len(parts) == 1 else np.concatenate([t for t, _ in parts])
+                rows = parts[0][1] if len(parts) == 1 else np.concatenate([r for _, r in parts])
+                self.sink(ch.topic, ch.out_fields, times, rows)
 
     def _finish_chunk(self, job, index: dict[int, np.ndarray]) -> None:
         records, why = job.result()
@@ -743,6 +760,61 @@ def read_metadata(path: str | Path, name: str) -> dict[str, str] | None:
         return b.map() if b.string() == name else None
     except (OSError, struct.error, UnicodeDecodeError, IndexError, ValueError):
         return None
+
+
+def channel_plan(path: str | Path, columns: dict[str, tuple[str, ...]] | None) -> dict[str, tuple[tuple[str, ...], int]] | None:
+    """topic -> (the fields `read_log` would decode with these ``columns``, message count) of every
+    fixed-size channel, from the file's summary alone; None when the summary is missing or
+    damaged, or when a channel to be read is not one the fast path reads (what a streamed report needs to know
+    before it reads)."""
+    try:
+        with Path(path).open("rb") as f:
+            summary = _read_summary(f, f.seek(0, 2))
+    except OSError:
+        return None
+    if summary.problem or not summary.definitions:
+        return None
+    schemas_by_id: dict[int, tuple[str, bytes]] = {}
+    out: dict[str, tuple[tuple[str, ...], int]] = {}
+    try:
+        for opcode, content in summary.definitions:
+            b = _Buf(content)
+            if opcode == OP_SCHEMA:
+                sid = b.u16()
+                b.string()
+                encoding = b.string()
+                schemas_by_id[sid] = (encoding, b.bytes32())
+            else:
+                cid, sid = b.u16(), b.u16()
+                topic, encoding = b.string(), b.string()
+                s_enc, s_data = schemas_by_id.get(sid, ("", b""))
+                fields = None
+                if encoding == schemas.MESSAGE_ENCODING and s_enc == schemas.SCHEMA_ENCODING:
+                    fields = schemas.fields_from_ros2msg(s_data.decode("utf-8", "replace"))
+                if fields is None and (columns is None or topic in columns) or topic in out:
+                    return None  # (a channel read message by message, such as the events' JSON, is fine unless read)
+                if fields is None:
+                    continue
+                wanted = None if columns is None else columns.get(topic, ())
+                kept = fields if wanted is None else tuple(f for f in fields if any(fnmatchcase(f, w) for w in wanted))
+                out[topic] = (kept, int(summary.counts.get(cid, 0)))
+    except (struct.error, UnicodeDecodeError, IndexError):
+        return None
+    return out
+
+
+def stream_log(path: str | Path, columns: dict[str, tuple[str, ...]] | None, sink) -> RunLog:
+    """Read a log as `read_log` does, but hand each chunk's rows of the fixed-size channels to
+    ``sink(topic, fields, log_times, rows)`` instead of keeping them: the RunLog returned has the
+    metadata, attachments, events, issues and message counts, and no rows (memory stays that of
+    a chunk, whatever the length of the log)."""
+    p = Path(path)
+    if not p.is_file():
+        raise BadInputFile(f"{p}: no such file")
+    try:
+        return _Reader(p, True, columns, True, sink=sink).read()
+    except OSError as exc:
+        raise BadInputFile(f"{p}: cannot read: {exc.strerror or exc}") from None
 
 
 def read_log(path: str | Path, fast: bool = True, columns: dict[str, tuple[str, ...]] | None = None,

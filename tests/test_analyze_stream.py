@@ -1,0 +1,142 @@
+"""`analyze` of a long log in passes over its chunks (analyze/stream.py): the same report as reading
+it whole, on every sample log and with its blocks cut at every size; a damaged log read whole
+instead; and memory that does not grow with the log's length."""
+
+import json
+import math
+import shutil
+import tracemalloc
+from pathlib import Path
+
+import pytest
+
+from pneumactl.analyze import log_report, stream
+from pneumactl.analyze.log_report import analyze, analyze_file, columns_for_run, to_json
+from pneumactl.analyze.stream import NotStreamable, stream_report
+from pneumactl.log import schemas
+from pneumactl.log.reader import read_log, read_metadata
+from pneumactl.sim.run import run_simulation
+from pneumactl.sim.scenario import load_scenario
+
+SAMPLE_LOGS = sorted((Path(__file__).parent.parent / "sample_logs").glob("*.mcap"))
+# what must stream (a test that every log fell back would pass without streaming anything)
+MUST_STREAM = {"mrac-step-60mm", "mrac-step-20mm", "mrac-sine-1hz", "mrac-payload-step-60mm", "mrac-payload-sine-0.5hz",
+               "hop-energetic-hop-case-2", "hop-solenoid-hop-solenoid-case-1", "hop-raibert-hop-raibert-case-2", "oscillator-oscillator-450kpa",
+               "teach-teach-peg",
+               "force-smc-force-1hz", "force-smc-force-20hz", "impedance-impedance-sine-1.5hz", "pressure-smc-pressure-10hz", "playback-playback-peg"}
+# summed over the whole run block by block (an rms; a frequency fit's normal equations), not by numpy
+# over one array (pairwise; lstsq): the last bits differ
+SUMMED = {"rms_error_m", "rms_error_pa", "x_rms_error_m", "z_force_rms_error_n", "z_force_taught_rms_n",
+          "z_force_rms_error_ratio", "z_setpoint_rms_error_n", "amplitude_ratio", "phase_lag_deg", "amplitude_error_pct"}
+
+
+def differences(a, b, path="") -> list[str]:
+    """Where two reports (as JSON) differ: exactly, NaN equal to NaN, the SUMMED keys to 1e-9 (measured:
+    1e-15 for an rms, 5e-13 for the amplitude error of a fit, a difference near zero)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        if set(a) != set(b):
+            return [f"{path}: keys {sorted(set(a) ^ set(b))}"]
+        return [d for k in a for d in differences(a[k], b[k], f"{path}/{k}")]
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return [f"{path}: {len(a)} against {len(b)} items"]
+        return [d for i, (u, v) in enumerate(zip(a, b)) for d in differences(u, v, f"{path}[{i}]")]
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return []
+    if path.rsplit("/", 1)[-1] in SUMMED and isinstance(a, float) and isinstance(b, float):
+        return [] if math.isclose(a, b, rel_tol=1e-9) else [f"{path}: {a} against {b}"]
+    return [] if a == b and type(a) is type(b) else [f"{path}: {a!r} against {b!r}"]
+
+
+def as_json(report: dict) -> dict:
+    return json.loads(to_json(report))
+
+
+def columns(path) -> dict:
+    return columns_for_run(read_metadata(path, schemas.RUN_METADATA))
+
+
+@pytest.mark.parametrize("path", SAMPLE_LOGS, ids=lambda p: p.stem)
+def test_the_streamed_report_is_the_whole_one(path, monkeypatch):
+    cols = columns(path)
+    whole = as_json(analyze(read_log(path, columns=cols)))
+    for split in (None, 1, 7, 997):  # blocks of a chunk, and cut so that every window meets a boundary
+        monkeypatch.setattr(stream, "SPLIT_ROWS", split)
+        try:
+            streamed = as_json(stream_report(path, cols))
+        except NotStreamable as exc:
+            assert path.stem not in MUST_STREAM, exc
+            # a section without an accumulator: analyze_file reads it whole instead
+            assert differences(whole, as_json(analyze_file(path, cols, memory_bytes=0))) == []
+            return
+        assert differences(whole, streamed) == [], split
+
+
+def test_a_damaged_log_is_read_whole(tmp_path):
+    """A bit flipped in a chunk (the summary intact) and a file cut short (no summary): the streamed
+    path gives way to the whole read, which reports the damage."""
+    src = next(p for p in SAMPLE_LOGS if p.stem == "mrac-payload-step-60mm")
+    flipped, cut = tmp_path / "flipped.mcap", tmp_path / "cut.mcap"
+    data = bytearray(src.read_bytes())
+    data[len(data) // 3] ^= 0x10
+    flipped.write_bytes(bytes(data))
+    cut.write_bytes(src.read_bytes()[: len(data) * 2 // 3])
+    for damaged in (flipped, cut):
+        cols = columns(damaged) if damaged is flipped else log_report.NEEDED_COLUMNS
+        whole = as_json(analyze(read_log(damaged, columns=cols)))
+        assert not whole["general"]["complete"]
+        assert differences(whole, as_json(analyze_file(damaged, cols, memory_bytes=0))) == []
+
+
+def test_the_cli_streams_a_log_beyond_its_budget(runner, app, monkeypatch, tmp_path):
+    src = next(p for p in SAMPLE_LOGS if p.stem == "hop-solenoid-hop-solenoid-case-1")
+    path = tmp_path / src.name
+    shutil.copy(src, path)
+    whole = runner.invoke(app, ["analyze", str(path), "--json"])
+    calls = []
+    monkeypatch.setattr(log_report, "ANALYZE_MEMORY_BYTES", 0)
+    monkeypatch.setattr(stream, "stream_report", lambda p, c, m: calls.append(p) or stream_report(p, c, m))
+    streamed = runner.invoke(app, ["analyze", str(path), "--json"])
+    assert calls == [path] and whole.exit_code == streamed.exit_code == 0
+    assert differences(json.loads(whole.output), json.loads(streamed.output)) == []
+
+
+def _peak_bytes(fn) -> int:
+    tracemalloc.start()
+    try:
+        fn()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_streamed_memory_does_not_grow_with_the_log(tmp_path):
+    """A run four times as long: the whole read holds some 25 MB more (its columns), the streamed
+    one about the same (a chunk, and the steps found; measured 8.6 MB at 240 s, 8.9 MB at 960 s)."""
+    logs = {}
+    for seconds in (60, 240):
+        sc = load_scenario("step-60mm", [f"scenario.duration_s={seconds}"])
+        logs[seconds] = run_simulation(sc, None, tmp_path / f"{seconds}.mcap", keep=False).log_path
+    cols = columns(logs[60])
+    whole = {s: _peak_bytes(lambda p=p: analyze(read_log(p, columns=cols))) for s, p in logs.items()}
+    streamed = {s: _peak_bytes(lambda p=p: stream_report(p, cols)) for s, p in logs.items()}
+    grown = whole[240] - whole[60]
+    assert grown > 10e6  # (the measure can tell a report that grows)
+    assert streamed[240] - streamed[60] < 0.1 * grown, (whole, streamed)
+    assert streamed[240] < whole[240] / 2
+
+
+def test_a_summary_lists_the_first_steps_and_measures_all(monkeypatch):
+    """`sim`'s summary of a long run lists max_listed steps: the same ones streamed or read whole,
+    with steps_count, and the worst steady-state errors still over every step."""
+    path = next(p for p in SAMPLE_LOGS if p.stem == "mrac-payload-step-60mm")
+    cols = columns(path)
+    whole = as_json(analyze(read_log(path, columns=cols)))["chapter2"]
+    assert len(whole["steps"]) > 3
+    for memory in (0, None):  # streamed, read whole
+        listed = as_json(analyze_file(path, cols, memory_bytes=memory, max_listed=3))["chapter2"]
+        assert listed["steps"] == whole["steps"][:3] and listed["steps_count"] == len(whole["steps"])
+        for plateau in ("upper", "lower"):
+            key = f"max_steady_state_error_{plateau}_m"
+            assert listed[key] == whole[key] == max(abs(s["steady_state_error_m"]) for s in whole["steps"]
+                                                    if s["plateau"] == plateau)
