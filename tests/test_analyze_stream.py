@@ -12,18 +12,13 @@ import pytest
 
 from pneumactl.analyze import log_report, stream
 from pneumactl.analyze.log_report import analyze, analyze_file, columns_for_run, to_json
-from pneumactl.analyze.stream import NotStreamable, stream_report
+from pneumactl.analyze.stream import stream_report
 from pneumactl.log import schemas
 from pneumactl.log.reader import read_log, read_metadata
 from pneumactl.sim.run import run_simulation
 from pneumactl.sim.scenario import load_scenario
 
 SAMPLE_LOGS = sorted((Path(__file__).parent.parent / "sample_logs").glob("*.mcap"))
-# what must stream (a test that every log fell back would pass without streaming anything)
-MUST_STREAM = {"mrac-step-60mm", "mrac-step-20mm", "mrac-sine-1hz", "mrac-payload-step-60mm", "mrac-payload-sine-0.5hz",
-               "hop-energetic-hop-case-2", "hop-solenoid-hop-solenoid-case-1", "hop-raibert-hop-raibert-case-2", "oscillator-oscillator-450kpa",
-               "teach-teach-peg",
-               "force-smc-force-1hz", "force-smc-force-20hz", "impedance-impedance-sine-1.5hz", "pressure-smc-pressure-10hz", "playback-playback-peg"}
 # summed over the whole run block by block (an rms; a frequency fit's normal equations), not by numpy
 # over one array (pairwise; lstsq): the last bits differ
 SUMMED = {"rms_error_m", "rms_error_pa", "x_rms_error_m", "z_force_rms_error_n", "z_force_taught_rms_n",
@@ -62,14 +57,7 @@ def test_the_streamed_report_is_the_whole_one(path, monkeypatch):
     whole = as_json(analyze(read_log(path, columns=cols)))
     for split in (None, 1, 7, 997):  # blocks of a chunk, and cut so that every window meets a boundary
         monkeypatch.setattr(stream, "SPLIT_ROWS", split)
-        try:
-            streamed = as_json(stream_report(path, cols))
-        except NotStreamable as exc:
-            assert path.stem not in MUST_STREAM, exc
-            # a section without an accumulator: analyze_file reads it whole instead
-            assert differences(whole, as_json(analyze_file(path, cols, memory_bytes=0))) == []
-            return
-        assert differences(whole, streamed) == [], split
+        assert differences(whole, as_json(stream_report(path, cols))) == [], split  # (every section streams)
 
 
 def test_a_damaged_log_is_read_whole(tmp_path):
@@ -140,3 +128,33 @@ def test_a_summary_lists_the_first_steps_and_measures_all(monkeypatch):
             key = f"max_steady_state_error_{plateau}_m"
             assert listed[key] == whole[key] == max(abs(s["steady_state_error_m"]) for s in whole["steps"]
                                                     if s["plateau"] == plateau)
+
+
+@pytest.mark.parametrize("name", ["passive-force-impact-40n", "passive-force-impact-40n-damped", "open-loop"])
+def test_the_streamed_passivity_is_the_whole_one(name, monkeypatch, tmp_path):
+    """The supply integral of Lemma 3 streamed (the impact runs' contact report is not, so the
+    load cell's threshold is raised past every force in both paths to compare the rest)."""
+    from pneumactl.analyze import contact, stream_sections
+
+    if name == "open-loop":  # an open-loop valve on a 4-way rig: the integral without a bound (Lemma 2)
+        sc = load_scenario("valve-steps", ["scenario.duration_s=3"])
+        path = run_simulation(sc, None, tmp_path / "open.mcap", keep=False).log_path
+    else:
+        path = next(p for p in SAMPLE_LOGS if p.stem == name)
+    monkeypatch.setattr(contact, "CONTACT_N", 1e12)
+    monkeypatch.setattr(stream_sections, "CONTACT_N", 1e12)
+    cols = columns(path)
+    whole = as_json(analyze(read_log(path, columns=cols)))
+    assert "passivity" in whole and "contact" not in whole
+    for split in (None, 1, 7, 997):
+        monkeypatch.setattr(stream, "SPLIT_ROWS", split)
+        assert differences(whole, as_json(stream_report(path, cols))) == [], split
+
+
+def test_the_passivity_trace_stays_short():
+    """Every 10 samples up to a million, then coarser: at most TRACE_POINTS points (a day at 1 kHz)."""
+    from pneumactl.analyze.contact import TRACE_POINTS, trace_stride
+
+    assert trace_stride(3) == trace_stride(1_000_000) == 10 and trace_stride(1_000_001) == 20
+    for n in (1_000_001, 2_500_000, 86_400_000):
+        assert -(-n // trace_stride(n)) <= TRACE_POINTS

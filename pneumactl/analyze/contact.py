@@ -44,13 +44,26 @@ def _decay_time(t: np.ndarray, u: np.ndarray, t0: float) -> float | None:
     tt, dev = t[k], u[k] - _final(u[k]) if k.sum() >= 40 else None
     if dev is None:
         return None
+    return first_decayed(tt, dev, t0)
+
+
+def first_decayed(tt: np.ndarray, dev: np.ndarray, t0: float) -> float | None:
+    """`_decay_time` on the command's deviation from its final value after t0: the first 50 ms window
+    (every 10 ms) whose rms is DECAY_FRACTION of the first's. Each window is the slice of its
+    samples (tt is sorted): linear in the log, where a mask per window went quadratic."""
     window = DECAY_WINDOW_S
     starts = np.arange(tt[0], tt[-1] - window, 0.01)
     if len(starts) < 2:
         return None
-    rms = np.array([np.sqrt(np.mean(dev[(tt >= a) & (tt < a + window)] ** 2)) for a in starts])
-    below = np.flatnonzero(rms <= DECAY_FRACTION * rms[0])
-    return float(starts[below[0]] - t0) if len(below) else None
+    lo, hi = np.searchsorted(tt, starts, side="left"), np.searchsorted(tt, starts + window, side="left")
+    first = None
+    for a, i, j in zip(starts.tolist(), lo.tolist(), hi.tolist()):
+        rms = np.sqrt(np.mean(dev[i:j] ** 2))
+        if first is None:
+            first = rms
+        if rms <= DECAY_FRACTION * first:
+            return float(a - t0)
+    return None
 
 
 def _swing_left(t: np.ndarray, u: np.ndarray, t0: float) -> float | None:
@@ -122,23 +135,51 @@ def passivity_report(t: np.ndarray, x_v: np.ndarray, f_a: np.ndarray, *, k0: flo
 
     s = integral(s_rate)
     i_min = int(np.argmin(s))
-    out: dict = {"supply_integral_final": float(s[-1]), "supply_integral_min": float(s[i_min]),
-                 "t_min_s": float(t[i_min]),
-                 # the integral every 10 ms, for a plot or a reader to see it over time
-                 "trace_t_s": [float(v) for v in t[::10]], "trace_supply_integral": [float(v) for v in s[::10]]}
+    stride = trace_stride(len(t))
+    out = passivity_figures(float(s[-1]), float(s[i_min]), float(t[i_min]), t[::stride], s[::stride])
     if k0 is None or k1 is None or not (k0 > 0 and k1 > 0):
-        out["note"] = "no bound: not a passive-force run (an open-loop valve is not passive, Lemma 2)"
         return out
+    alpha, delta, v0 = storage(k0, k1, float(f_a[0]), float(x_v[0]))
+    s2 = integral(delta * s_rate + alpha * k0 * f_d * x_v)  # Eq. (41)
+    return two_port_figures(out, k0, k1, f_d, v0, float(s.min()), float(s2.min()), s2[::stride])
+
+
+# the integral's trace: every 10 samples (10 ms at 1 kHz), coarser beyond a million samples, so that
+# it holds at most this many points (a day's run would otherwise list 8.6 M)
+TRACE_POINTS = 100_000
+
+
+def trace_stride(n: int) -> int:
+    return 10 * max(1, -(-n // (10 * TRACE_POINTS)))
+
+
+def passivity_figures(final: float, minimum: float, t_min: float, trace_t, trace_s) -> dict:
+    """The supply integral's figures (the start of `passivity_report`'s output; a note until a bound is added)."""
+    return {"supply_integral_final": final, "supply_integral_min": minimum, "t_min_s": t_min,
+            # the integral over time, for a plot or a reader to see it
+            "trace_t_s": [float(v) for v in trace_t], "trace_supply_integral": [float(v) for v in trace_s],
+            "note": "no bound: not a passive-force run (an open-loop valve is not passive, Lemma 2)"}
+
+
+def storage(k0: float, k1: float, f_a0: float, x_v0: float) -> tuple[float, float, float]:
+    """(alpha, delta, V(0)) of the weighted storage (`passivity_report`'s docstring)."""
     alpha = 2.0 * k1 / k0
     delta = alpha * k0 - k1  # Eq. (29) with the weighted storage
-    v0 = 0.5 * f_a[0] ** 2 + alpha * 0.5 * x_v[0] ** 2  # Eq. (12) + alpha Eq. (24), ch. III
-    s2 = integral(delta * s_rate + alpha * k0 * f_d * x_v)  # Eq. (41)
+    v0 = 0.5 * f_a0 ** 2 + alpha * 0.5 * x_v0 ** 2  # Eq. (12) + alpha Eq. (24), ch. III
+    return alpha, delta, v0
+
+
+def two_port_figures(out: dict, k0: float, k1: float, f_d: float, v0: float, s_min: float, s2_min: float,
+                     trace_s2) -> dict:
+    """A passive-force run's bound of Eq. (33) and two-port supply of Eq. (41), added to ``out``."""
+    alpha, delta, _ = storage(k0, k1, 0.0, 0.0)
+    out.pop("note")
     out.update({"k0": k0, "k1": k1, "paper_delta": k0 - k1, "alpha": alpha, "delta": delta, "storage_v0": float(v0),
-                "bound": float(-v0 / delta), "two_port_integral_min": float(s2.min()), "two_port_bound": float(-v0),
-                "two_port_above_bound": bool(s2.min() >= -v0),
-                "trace_two_port_integral": [float(v) for v in s2[::10]]})
+                "bound": float(-v0 / delta), "two_port_integral_min": s2_min, "two_port_bound": float(-v0),
+                "two_port_above_bound": bool(s2_min >= -v0),
+                "trace_two_port_integral": [float(v) for v in trace_s2]})
     if f_d == 0.0:
-        out["above_bound"] = bool(s.min() >= -v0 / delta)
+        out["above_bound"] = bool(s_min >= -v0 / delta)
     return out
 
 

@@ -226,13 +226,23 @@ def _parameters(run_metadata: dict) -> dict:
 
 def _spool_offset(ch: Channels, log: RunLog) -> np.ndarray | None:
     """x_v: the passive-force law's own, or an open-loop 4-way valve's command less its closed voltage."""
-    cmd = schemas.COMMAND_TOPIC
-    if ch.has(cmd, "x_v_v"):
-        return ch.col(cmd, "x_v_v")
+    source = spool_offset_source({t: f for t, (f, _) in ch.data.items()}, log)
+    if source is None:
+        return None
+    field, closed = source
+    column = ch.col(schemas.COMMAND_TOPIC, field)
+    return column if closed is None else column - closed
+
+
+def spool_offset_source(fields: dict[str, tuple[str, ...]], log: RunLog) -> tuple[str, float | None] | None:
+    """Where x_v comes from, given the topics' fields: (command field, the closed voltage to take
+    off it, or None for the law's own x_v_v), or None."""
+    cmd = fields.get(schemas.COMMAND_TOPIC, ())
+    if "x_v_v" in cmd:
+        return "x_v_v", None
     valves = valve_roles(log)
-    if len(valves) == 1 and valves[0].connection == "4-way" and not valves[0].solenoid and ch.has(cmd, valves[0].field):
-        closed = valves[0].safe_voltage_v if valves[0].safe_voltage_v is not None else 5.0
-        return ch.col(cmd, valves[0].field) - closed
+    if len(valves) == 1 and valves[0].connection == "4-way" and not valves[0].solenoid and valves[0].field in cmd:
+        return valves[0].field, valves[0].safe_voltage_v if valves[0].safe_voltage_v is not None else 5.0
     return None
 
 
@@ -442,8 +452,8 @@ def _controller_name(log: RunLog) -> str:
 
 # a log whose report columns decode to more than this is reported in passes over its chunks
 # (`stream.stream_report`: memory flat in the log's length) rather than read whole (one pass, the
-# fastest: an hour of MRAC at 1 kHz decodes to 230 MB and is reported in about 2 s)
-ANALYZE_MEMORY_BYTES = 256 * 2**20
+# fastest: an hour of MRAC at 1 kHz decodes to 259 MB, of a hopper to 288 MB, each reported in about 2 s)
+ANALYZE_MEMORY_BYTES = 384 * 2**20
 
 
 def analyze_file(path, columns: dict[str, tuple[str, ...]], memory_bytes: int | None = None,

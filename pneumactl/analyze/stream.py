@@ -11,11 +11,11 @@ may a frequency fit's (normal equations summed block by block, not one lstsq).
 tests/test_analyze_stream.py holds both paths to the same report on every sample log.
 
 A pass reads only what the report reads (`columns`). Pass 1 finds what the report's later passes
-depend on (the reference's range and steps, the foot's flights, the last sample's time); pass 2
-and 3 measure the windows those define. A log that cannot be streamed exactly is read whole
+depend on (the reference's range and steps, the foot's flights, the contacts, the last sample's
+time); passes 2 to 4 measure the windows those define (a contact's final force before its settling,
+the command's final value before its decay). A log that cannot be streamed exactly is read whole
 instead (`NotStreamable`): one without an intact summary (a damaged or cut log), channels of
-unequal length (lost messages), NaN samples, rows out of time order, or a section that has no
-accumulator yet and applies to this run (contact, passivity).
+unequal length (lost messages), NaN samples or rows out of time order.
 """
 
 from __future__ import annotations
@@ -292,8 +292,10 @@ def stream_report(path: str | Path, columns: dict[str, tuple[str, ...]], max_lis
     from .log_report import report_from_sections
     from .stream_sections import (
         Chapter2Stream,
+        ContactStream,
         HoppingStream,
         OscillationStream,
+        PassivityStream,
         PlaybackStream,
         PressureTrackingStream,
         check_unstreamed,
@@ -308,8 +310,9 @@ def stream_report(path: str | Path, columns: dict[str, tuple[str, ...]], max_lis
         raise NotStreamable("channels of unequal length")
     general = GeneralStream(fields)
     chapter2, hopping, oscillation = Chapter2Stream(fields, max_listed), HoppingStream(fields), OscillationStream(fields)
-    pressure, playback = PressureTrackingStream(fields), PlaybackStream(fields)
-    sections = [general, chapter2, hopping, oscillation, pressure, playback]
+    pressure, playback, passivity = PressureTrackingStream(fields), PlaybackStream(fields), PassivityStream(fields)
+    contact = ContactStream(fields)
+    sections = [general, chapter2, hopping, oscillation, contact, passivity, pressure, playback]
     log = run_pass(Path(path), columns, fields, sections)
     if log.partial or not log.complete:
         raise NotStreamable("the log is damaged")
@@ -321,5 +324,6 @@ def stream_report(path: str | Path, columns: dict[str, tuple[str, ...]], max_lis
         run_pass(Path(path), columns, fields, more)
         more = [s for s in more if s.end_pass()]
     return report_from_sections(log, general.result(), chapter2=chapter2.result(log), hopping=hopping.result(log),
-                                oscillation=oscillation.result(log), pressure_tracking=pressure.result(log), playback=playback.result(log))
+                                oscillation=oscillation.result(log), pressure_tracking=pressure.result(log), playback=playback.result(log),
+                                passivity=passivity.result(log), contact=contact.result(log))
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..log import schemas
 from . import metrics
-from .contact import CONTACT_N
+from .contact import APART_S, CONTACT_N
 from .hopping import LIFT_M, MIN_FLIGHT_S, MIN_STANCE_S, air_exergy_j_per_kg, hop_summary
 from .report import ESTIMATES, MIN_SAMPLES
 from .stream import MAX_EVENTS, Block, NotStreamable, TimeStats, _Crossings, _Gather, _LastOutside, _Section
@@ -457,8 +457,6 @@ class HoppingStream(_Section):
     def __init__(self, fields):
         super().__init__(fields)
         self.active = self.has(ST, "y_m") and self.has(ST, "x_m") and self.has(ST, "t_s")
-        self.load_cell = self.has(ST, "f_ext_n") and self.has(ST, "t_s")
-        self.touched = False
         self.switch_fields = [f for f in fields.get(CMD, ()) if f != "t_s"]
         self.changes = dict.fromkeys(self.switch_fields, 0)
         self.switch_last: dict[str, float] = {}
@@ -470,8 +468,6 @@ class HoppingStream(_Section):
     def block(self, blk: Block) -> None:
         if self.pass_no != 1:
             return
-        if self.load_cell and not self.touched:
-            self.touched = bool(np.any(np.abs(blk.col(ST, "f_ext_n")) > CONTACT_N))
         if not self.active:
             return
         t, x, y = blk.col(ST, "t_s"), blk.col(ST, "x_m"), blk.col(ST, "y_m")
@@ -785,16 +781,347 @@ class PlaybackStream(_Section):
             "z_force": c.get("z_force")}
 
 
+class _Integral:
+    """contact.passivity_report's trapezoid integral of a rate, streamed: the same sequential sum
+    (np.cumsum from the carried total), its first minimum, and its trace every `stride` samples."""
+
+    def __init__(self, stride: int):
+        self.stride = stride
+        self.total = 0.0
+        self.last: tuple[float, float] | None = None  # (t, rate) of the sample before the block
+        self.minimum, self.t_min = math.inf, math.nan
+        self.trace: list[np.ndarray] = []
+
+    def feed(self, start: int, t: np.ndarray, rate: np.ndarray) -> None:
+        if self.last is None:
+            s = np.concatenate(([0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))))
+        else:
+            tt, rr = np.concatenate(([self.last[0]], t)), np.concatenate(([self.last[1]], rate))
+            s = np.cumsum(np.concatenate(([self.total], 0.5 * (rr[1:] + rr[:-1]) * np.diff(tt))))[1:]
+        self.total, self.last = float(s[-1]), (float(t[-1]), float(rate[-1]))
+        i = int(np.argmin(s))
+        if s[i] < self.minimum:
+            self.minimum, self.t_min = float(s[i]), float(t[i])
+        self.trace.append(s[(-start) % self.stride::self.stride])
+
+    def traced(self) -> np.ndarray:
+        return np.concatenate(self.trace) if self.trace else np.zeros(0)
+
+
+class PassivityStream(_Section):
+    """contact.passivity_report of a passive-force or open-loop run, streamed: pass 1 counts the
+    samples (the trace's stride), pass 2 integrates the supply rates."""
+
+    def __init__(self, fields):
+        super().__init__(fields)
+        self.n = 0
+        self.active = self.has(ST, "f_a_n") and self.has(ST, "t_s")
+
+    def plan(self, log) -> None:
+        from .contact import storage, trace_stride
+        from .log_report import _run_parameters, spool_offset_source
+
+        params = _run_parameters(log)
+        controller = params.get("controller", {}) if isinstance(params.get("controller"), dict) else {}
+        self.name = controller.get("controller")
+        self.spool = spool_offset_source(self.fields, log)  # (command field, closed voltage or None), or None
+        self.active = (self.active and self.name in ("passive-force", "open-loop") and self.spool is not None
+                       and self.n >= 3)
+        if not self.active:
+            return
+        self.k0 = self.k1 = None
+        if self.name == "passive-force":
+            self.k0, self.k1 = float(controller["k0"]), float(controller["k1_n_s_v"])
+            self.f_d = float(controller.get("f_d_n", 0.0)) + float(controller.get("coulomb_compensation_n", 0.0))
+        self.bounded = self.k0 is not None and self.k1 is not None and self.k0 > 0 and self.k1 > 0
+        self.storage = storage
+        self.s, self.s2 = _Integral(trace_stride(self.n)), _Integral(trace_stride(self.n))
+        self.t_trace: list[np.ndarray] = []
+        self.v0: float | None = None
+
+    def block(self, blk: Block) -> None:
+        if self.pass_no == 1:
+            self.n += blk.n
+            return
+        if self.pass_no != 2 or not self.active:
+            return
+        t, f_a = blk.col(ST, "t_s"), blk.col(ST, "f_a_n")
+        field, closed = self.spool
+        x_v = blk.col(CMD, field) if closed is None else blk.col(CMD, field) - closed
+        s_rate = -x_v * f_a  # the supply rate of Lemma 1, ch. III
+        self.s.feed(blk.start, t, s_rate)
+        self.t_trace.append(t[(-blk.start) % self.s.stride::self.s.stride])
+        if self.bounded:
+            if self.v0 is None:
+                alpha, delta, self.v0 = self.storage(self.k0, self.k1, float(f_a[0]), float(x_v[0]))
+                self.alpha, self.delta = alpha, delta
+            self.s2.feed(blk.start, t, self.delta * s_rate + self.alpha * self.k0 * self.f_d * x_v)  # Eq. (41)
+
+    def end_pass(self) -> bool:
+        self.pass_no += 1
+        return self.pass_no == 2 and self.active
+
+    def result(self, log) -> dict | None:
+        from .contact import passivity_figures, two_port_figures
+
+        if not self.active:
+            return None
+        s = self.s
+        out = passivity_figures(s.total, s.minimum, s.t_min, np.concatenate(self.t_trace), s.traced())
+        if not self.bounded:
+            return out
+        return two_port_figures(out, self.k0, self.k1, self.f_d, self.v0, s.minimum, self.s2.minimum, self.s2.traced())
+
+
+class _Contact:
+    """One contact of contact.contact_report: its touches grouped (pass 1), then measured."""
+
+    def __init__(self, start: int, t_start: float):
+        self.start, self.end, self.t_start, self.t_end, self.touches = start, start, t_start, t_start, 1
+        self.peak, self.peak_abs = 0.0, -1.0
+        self.final_part: _Gather | None = _Gather()
+        self.final = math.nan
+        self.outside = _LastOutside()
+        self.j: tuple[int, float, float] | None = None  # (index, t, x): the first sample at or after 5 ms before it
+        self.before: tuple[float, float] | None = None  # (t, x) of the sample before it
+
+    def as_json(self) -> dict:
+        approach = None
+        if self.j is not None and self.before is not None and self.j[0] < self.start - 1:
+            approach = float((self.before[1] - self.j[2]) / (self.before[0] - self.j[1]))
+        o = self.outside
+        settle = (float(o.t_after - self.t_start) if o.t_after is not None else None) if o.last >= 0 else 0.0
+        return {"t_contact_s": self.t_start, "t_end_s": self.t_end, "approach_velocity_m_s": approach,
+                "peak_force_n": self.peak, "final_force_n": self.final, "settling_time_s": settle,
+                "bounces": self.touches - 1}
+
+
+class ContactStream(_Section):
+    """contact.contact_report, streamed: pass 1 the touches (the load cell above CONTACT_N) grouped
+    into contacts; pass 2 each contact's peak, the samples of its final force and its approach, and
+    the command's samples after the first contact counted; pass 3 each contact's settling, the
+    samples of the command's final value and of its last 0.25 s; pass 4 the command's decay windows."""
+
+    def __init__(self, fields):
+        super().__init__(fields)
+        self.active = self.has(ST, "f_ext_n") and self.has(ST, "t_s")
+        self.with_x = self.has(ST, "x_m")
+        self.t_cmd = (CMD, "t_s") if self.has(CMD, "t_s") else (ST, "t_s")
+        self.touching = False
+        self.t_prev = math.nan
+        self.contacts: list[_Contact] = []
+        self.t_last_touch = -math.inf  # the last touching sample of the last touch
+        self.n, self.t_cmd_last = 0, math.nan
+        self.u_count = 0  # command samples at or after the first contact
+        self.decay = False
+
+    # -- pass 1: the touches and contacts --
+    def _touches(self, blk: Block) -> None:
+        t, f = blk.col(ST, "t_s"), blk.col(ST, "f_ext_n")
+        self.n += blk.n
+        self.t_cmd_last = float(blk.col(*self.t_cmd)[-1])
+        touching = np.abs(f) > CONTACT_N
+        changed = np.flatnonzero(touching != np.concatenate(([self.touching], touching[:-1])))
+        for k in changed.tolist():
+            if touching[k]:  # a touch begins: a bounce of the last contact, or a new one
+                if self.contacts and float(t[k]) - self.t_last_touch <= APART_S:
+                    self.contacts[-1].touches += 1
+                else:
+                    self.contacts.append(_Contact(blk.start + k, float(t[k])))
+                    if len(self.contacts) > MAX_EVENTS:
+                        raise NotStreamable("too many contacts")
+            else:  # it ends: its last touching sample is the one before
+                c = self.contacts[-1]
+                c.end, c.t_end = blk.start + k, float(t[k - 1]) if k > 0 else self.t_prev
+                self.t_last_touch = c.t_end
+        self.touching, self.t_prev = bool(touching[-1]), float(t[-1])
+        if self.touching:  # (still touching: so far)
+            c = self.contacts[-1]
+            c.end, c.t_end = blk.start + blk.n, float(t[-1])
+            self.t_last_touch = c.t_end
+
+    def plan(self, log) -> None:
+        from .log_report import spool_offset_source
+
+        self.active = self.active and bool(self.contacts)
+        if not self.active:
+            return
+        self.spool = spool_offset_source(self.fields, log)  # (field, closed voltage or None), or None
+        for c in self.contacts:
+            c.final_from = max(c.end - max(20, int(0.1 * (c.end - c.start))), c.start)  # contact._final's window
+        self.next_j = self.next_before = self.next_window = 0
+
+    def _u(self, blk: Block) -> np.ndarray:
+        field, closed = self.spool
+        return blk.col(CMD, field) if closed is None else blk.col(CMD, field) - closed
+
+    # -- pass 2 and 3: each contact's window --
+    def _approach(self, blk: Block, t: np.ndarray) -> None:
+        x, g0, g1 = blk.col(ST, "x_m"), blk.start, blk.start + blk.n
+        cs = self.contacts
+        while self.next_j < len(cs) and cs[self.next_j].t_start - 0.005 <= t[-1]:  # contact.APPROACH_WINDOW_S
+            k = int(np.searchsorted(t, cs[self.next_j].t_start - 0.005, side="left"))
+            cs[self.next_j].j = (g0 + k, float(t[k]), float(x[k]))
+            self.next_j += 1
+        while self.next_before < len(cs) and cs[self.next_before].start - 1 < g1:
+            i = cs[self.next_before].start - 1
+            if i >= g0:
+                cs[self.next_before].before = (float(t[i - g0]), float(x[i - g0]))
+            self.next_before += 1
+
+    def _windows(self, blk: Block) -> None:
+        g0, g1 = blk.start, blk.start + blk.n
+        t, f = blk.col(ST, "t_s"), blk.col(ST, "f_ext_n")
+        if self.pass_no == 2 and self.with_x:
+            self._approach(blk, t)
+        k = self.next_window
+        while k < len(self.contacts) and self.contacts[k].start < g1:
+            c = self.contacts[k]
+            lo, hi = max(c.start, g0), min(c.end, g1)
+            if hi > lo:
+                seg = f[lo - g0:hi - g0]
+                if self.pass_no == 2:
+                    i = int(np.argmax(np.abs(seg)))
+                    if abs(seg[i]) > c.peak_abs:
+                        c.peak, c.peak_abs = float(seg[i]), float(abs(seg[i]))
+                    a = max(c.final_from, lo)
+                    if hi > a:
+                        c.final_part.add(f[a - g0:hi - g0])
+                else:
+                    band = np.abs(seg - c.final) > 0.05 * abs(c.final) if c.final != 0 else np.ones(len(seg), bool)
+                    c.outside.feed(lo - c.start, band, t[lo - g0:hi - g0])
+            if c.end <= g1:
+                self.next_window += 1 if k == self.next_window else 0
+            k += 1
+
+    def block(self, blk: Block) -> None:
+        if not self.active:
+            return
+        if self.pass_no == 1:
+            self._touches(blk)
+            return
+        if self.pass_no in (2, 3):
+            self._windows(blk)
+        if self.spool is None:
+            return
+        tc = blk.col(*self.t_cmd)
+        after = tc >= self.contacts[0].t_start
+        if self.pass_no == 2:
+            self.u_count += int(np.count_nonzero(after))
+        elif self.pass_no == 3 and self.decay:
+            u = self._u(blk)[after]
+            k0, self.u_seen = self.u_seen, self.u_seen + len(u)
+            if self.u_seen > self.u_final_from:
+                self.u_final.add(u[max(self.u_final_from - k0, 0):])
+            self.u_last.add(u[tc[after] >= self.t_cmd_last - 0.25])
+        elif self.pass_no == 4 and self.decay:
+            self.windows.feed(tc[after], self._u(blk)[after] - self.final_u)
+
+    def end_pass(self) -> bool:
+        self.pass_no += 1
+        if not self.active:
+            return False
+        if self.pass_no == 2:
+            return True
+        if self.pass_no == 3:
+            for c in self.contacts:
+                c.final = float(np.median(c.final_part.values()))
+                c.final_part = None
+            self.next_window = 0
+            self.decay = self.spool is not None and self.u_count >= 40  # (contact._decay_time's)
+            if self.decay:
+                self.u_final_from = self.u_count - max(20, int(0.1 * self.u_count))  # among the samples after t0
+                self.u_seen, self.u_final, self.u_last = 0, _Gather(), _Gather()
+            return True
+        if self.pass_no == 4 and self.decay:
+            self.final_u = float(np.median(self.u_final.values()))
+            self.u_final = None
+            self.windows = _DecayWindows(self.contacts[0].t_start, self.t_cmd_last)
+            return True
+        if self.pass_no == 5 and self.decay:
+            self.windows.finish()
+        return False
+
+    def result(self, log) -> dict | None:
+        from .contact import CONTACT_N as threshold
+
+        if not self.active:
+            return None
+        out: dict = {"contacts": [c.as_json() for c in self.contacts], "count": len(self.contacts),
+                     "contact_threshold_n": threshold}
+        if self.spool is not None:
+            out["command_decay_time_s"] = self.windows.decayed if self.decay else None
+            out["command_swing_left"] = self._swing_left()
+        return out
+
+    def _swing_left(self) -> float | None:
+        """contact._swing_left from the first 50 ms's deviation and the last 0.25 s's samples."""
+        if not self.decay or self.u_count < 300:
+            return None
+        first = self.windows.head_rms()
+        uu = self.u_last.values()
+        last = np.sqrt(np.mean((uu - np.mean(uu)) ** 2))
+        return float(last / first) if first > 0 else None
+
+
+class _DecayWindows:
+    """contact.first_decayed over the command's deviation fed in blocks: the 50 ms windows every
+    10 ms (np.arange's starts: start + i ((start + step) - start)), each the mean over its samples,
+    those a later window needs kept across a block's end; and the first 50 ms's deviation
+    (contact._swing_left's reference)."""
+
+    def __init__(self, t0: float, t_end: float):
+        from .contact import DECAY_FRACTION, DECAY_WINDOW_S
+
+        self.t0, self.t_end, self.window, self.fraction = t0, t_end, DECAY_WINDOW_S, DECAY_FRACTION
+        self.tt = self.dev = None
+        self.s0: float | None = None
+        self.i, self.first = 0, None
+        self.decayed: float | None = None
+        self.head: list[np.ndarray] = []
+
+    def feed(self, tt: np.ndarray, dev: np.ndarray) -> None:
+        if not len(tt):
+            return
+        if self.s0 is None:
+            self.s0 = float(tt[0])
+            self.step = (self.s0 + 0.01) - self.s0
+            self.n_windows = max(0, math.ceil((self.t_end - self.window - self.s0) / 0.01))
+        self.head.append(dev[tt < self.s0 + self.window])
+        self.tt = tt if self.tt is None else np.concatenate((self.tt, tt))
+        self.dev = dev if self.dev is None else np.concatenate((self.dev, dev))
+        self._measure(float(self.tt[-1]))
+
+    def _start(self, i: int) -> float:
+        return self.s0 + i * self.step if i else self.s0
+
+    def _measure(self, seen_until: float) -> None:
+        """Every window not measured yet whose samples have all been seen."""
+        if self.n_windows < 2:
+            return
+        while self.decayed is None and self.i < self.n_windows:
+            a = self._start(self.i)
+            if a + self.window > seen_until:
+                break
+            lo, hi = np.searchsorted(self.tt, [a, a + self.window], side="left")
+            rms = np.sqrt(np.mean(self.dev[lo:hi] ** 2))
+            if self.first is None:
+                self.first = rms
+            if rms <= self.fraction * self.first:
+                self.decayed = float(a - self.t0)
+            self.i += 1
+        keep = int(np.searchsorted(self.tt, self._start(self.i), side="left"))  # (what a later window reads)
+        self.tt, self.dev = self.tt[keep:], self.dev[keep:]
+
+    def finish(self) -> None:
+        if self.s0 is not None:
+            self._measure(math.inf)
+
+    def head_rms(self) -> float:
+        head = np.concatenate(self.head) if self.head else np.zeros(0)
+        return float(np.sqrt(np.mean(head ** 2)))
+
+
 def check_unstreamed(log, fields: dict, chapter2: Chapter2Stream, hopping: HoppingStream) -> None:
-    """NotStreamable when a section without an accumulator applies to this run (what its
-    in-memory function would return something for)."""
-    from .log_report import _controller
-
-    def has(topic, field):
-        return field in fields.get(topic, ())
-
-    controller = _controller(log).get("controller")
-    if hopping.touched:
-        raise NotStreamable("the contact report is not streamed")
-    if controller in ("passive-force", "open-loop") and has(ST, "f_a_n"):
-        raise NotStreamable("the passivity report is not streamed")
+    """NotStreamable when a section without an accumulator applies to this run: none today (every
+    section of log_report.SECTIONS has one); the hook stays for the next section added."""
