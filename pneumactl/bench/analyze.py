@@ -84,19 +84,26 @@ def time_analyze(path: Path, streamed: bool = False) -> tuple[float, float]:
     return run_measured([sys.executable, *cmd])
 
 
-def run_measured(cmd: list[str]) -> tuple[float, float]:
-    """Wall time and this process's own peak RSS in bytes (wait4's, not RUSAGE_CHILDREN's: that is
-    the largest of every child so far)."""
-    import os
+# runs a command as its own child and writes that child's peak RSS (kB) to a file: a child started
+# by this process directly reports this process's peak as its own (Linux keeps the high-water mark
+# of the memory a vfork-ed child execs away from), whatever it used itself
+_PEAK_RSS = ("import os, sys\n"
+             "pid = os.fork()\n"
+             "if pid == 0:\n"
+             "    os.execv(sys.argv[2], sys.argv[2:])\n"
+             "_, status, usage = os.wait4(pid, 0)\n"
+             "open(sys.argv[1], 'w').write(str(usage.ru_maxrss))\n"
+             "sys.exit(os.waitstatus_to_exitcode(status))\n")
 
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - t0
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    if proc.returncode:
-        raise subprocess.CalledProcessError(proc.returncode, cmd)
-    return wall, usage.ru_maxrss * 1024.0
+
+def run_measured(cmd: list[str]) -> tuple[float, float]:
+    """Wall time and the command's own peak RSS in bytes."""
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "peak_kb"
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", _PEAK_RSS, str(out), *cmd], check=True, stdout=subprocess.DEVNULL)
+        wall = time.perf_counter() - t0
+        return wall, float(out.read_text()) * 1024.0
 
 
 def time_per_message(path: Path, seconds_of_log: float) -> tuple[float, int]:
