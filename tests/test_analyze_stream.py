@@ -158,3 +158,17 @@ def test_the_passivity_trace_stays_short():
     assert trace_stride(3) == trace_stride(1_000_000) == 10 and trace_stride(1_000_001) == 20
     for n in (1_000_001, 2_500_000, 86_400_000):
         assert -(-n // trace_stride(n)) <= TRACE_POINTS
+
+
+@pytest.mark.parametrize("stem, section, key", [("hop-energetic-hop-case-2", "hopping", "hops"),
+                                                ("hop-solenoid-hop-solenoid-case-1", "hopping", "hops"),
+                                                ("oscillator-oscillator-450kpa", "oscillation", "cycles")])
+def test_a_summary_lists_the_first_hops_and_cycles_and_measures_all(stem, section, key):
+    path = next(p for p in SAMPLE_LOGS if p.stem == stem)
+    cols = columns(path)
+    whole = as_json(analyze(read_log(path, columns=cols)))[section]
+    assert len(whole[key]) > 4
+    for memory in (0, None):  # streamed, read whole
+        listed = as_json(analyze_file(path, cols, memory_bytes=memory, max_listed=4))[section]
+        assert listed[key] == whole[key][:4] and listed["count"] == whole["count"] == len(whole[key])
+        assert differences({k: v for k, v in whole.items() if k != key}, {k: v for k, v in listed.items() if k != key}) == []

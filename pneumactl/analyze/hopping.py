@@ -60,14 +60,18 @@ def _spread(v: np.ndarray) -> float:
     return float((v.max() - v.min()) / abs(np.median(v))) if len(v) and np.median(v) != 0 else float("nan")
 
 
-def _steady(rows: list[dict], keys: tuple[str, ...]) -> dict:
-    """steady_<key> (the median) and steady_<key less its unit>_spread of each key over rows."""
+def _steady(columns: dict[str, np.ndarray], keys: tuple[str, ...]) -> dict:
+    """steady_<key> (the median) and steady_<key less its unit>_spread of each key's values."""
     out = {}
     for key in keys:
-        v = np.array([r[key] for r in rows])
+        v = np.asarray(columns[key], dtype=float)
         out[f"steady_{key}"] = float(np.median(v))
         out[f"steady_{key[:-2]}_spread"] = _spread(v)
     return out
+
+
+def _column(rows: list[dict], key: str) -> np.ndarray:
+    return np.array([r[key] for r in rows])
 
 
 def _drawn(t_truth: np.ndarray | None, m_supply: np.ndarray | None, t0: float, t1: float) -> float | None:
@@ -124,15 +128,27 @@ def hop_summary(hops: list[dict], exergy: float | None) -> dict:
     out: dict = {"hops": hops, "count": len(hops), "bounces": int(sum(h["bounces"] for h in hops))}
     steady = [h for h in hops[STEADY_AFTER:] if h["t_hop_s"] is not None]
     if steady:
-        out.update(_steady(steady, ("t_hop_s", "t_air_s", "apex_m", "foot_clearance_m")))
-        out["steady_hops"] = len(steady)
-        air_g = [h["air_g"] for h in steady if h["air_g"] is not None]
-        out["air_per_hop_g"] = float(np.median(air_g)) if air_g else None
-        out["air_per_hop_spread"] = _spread(np.array(air_g)) if air_g else None
-        out["air_energy_per_hop_j"] = (out["air_per_hop_g"] * 1e-3 * exergy
-                                       if air_g and exergy is not None else None)
-        sw = [h["valve_switchings"] for h in steady if h["valve_switchings"] is not None]
-        out["valve_switchings_per_hop"] = float(np.median(sw)) if sw else None
+        columns = {k: _column(steady, k) for k in HOP_STEADY_KEYS}
+        columns["air_g"] = [h["air_g"] for h in steady if h["air_g"] is not None]
+        columns["valve_switchings"] = [h["valve_switchings"] for h in steady if h["valve_switchings"] is not None]
+        out.update(steady_hop_values(columns, exergy))
+    return out
+
+
+HOP_STEADY_KEYS = ("t_hop_s", "t_air_s", "apex_m", "foot_clearance_m")
+
+
+def steady_hop_values(columns: dict, exergy: float | None) -> dict:
+    """`hop_summary`'s steady values from the steady hops' columns (air_g and valve_switchings: those
+    known): shared with the streamed report, which keeps columns, not a dict per hop."""
+    out = _steady(columns, HOP_STEADY_KEYS)
+    out["steady_hops"] = len(columns["t_hop_s"])
+    air_g = columns["air_g"]
+    out["air_per_hop_g"] = float(np.median(air_g)) if len(air_g) else None
+    out["air_per_hop_spread"] = _spread(np.asarray(air_g, dtype=float)) if len(air_g) else None
+    out["air_energy_per_hop_j"] = (out["air_per_hop_g"] * 1e-3 * exergy if len(air_g) and exergy is not None else None)
+    sw = columns["valve_switchings"]
+    out["valve_switchings_per_hop"] = float(np.median(sw)) if len(sw) else None
     return out
 
 
@@ -179,10 +195,17 @@ def oscillation_summary(cycles: list[dict], exergy: float | None) -> dict:
     out: dict = {"cycles": cycles, "count": len(cycles)}
     steady = cycles[STEADY_AFTER:]
     if steady:
-        out.update(_steady(steady, ("period_s", "amplitude_m")))
-        out["steady_cycles"] = len(steady)
-        air_g = [c["air_g"] for c in steady if c["air_g"] is not None]
-        out["air_per_cycle_g"] = float(np.median(air_g)) if air_g else None
-        out["air_energy_per_cycle_j"] = (out["air_per_cycle_g"] * 1e-3 * exergy
-                                         if air_g and exergy is not None else None)
+        columns = {k: _column(steady, k) for k in ("period_s", "amplitude_m")}
+        columns["air_g"] = [c["air_g"] for c in steady if c["air_g"] is not None]
+        out.update(steady_cycle_values(columns, exergy))
+    return out
+
+
+def steady_cycle_values(columns: dict, exergy: float | None) -> dict:
+    """`oscillation_summary`'s steady values from the steady cycles' columns (air_g: those known)."""
+    out = _steady(columns, ("period_s", "amplitude_m"))
+    out["steady_cycles"] = len(columns["period_s"])
+    air_g = columns["air_g"]
+    out["air_per_cycle_g"] = float(np.median(air_g)) if len(air_g) else None
+    out["air_energy_per_cycle_j"] = (out["air_per_cycle_g"] * 1e-3 * exergy if len(air_g) and exergy is not None else None)
     return out

@@ -477,13 +477,20 @@ def analyze_file(path, columns: dict[str, tuple[str, ...]], memory_bytes: int | 
 
 
 def limit_listed(report: dict, max_listed: int | None) -> dict:
-    """The report with at most ``max_listed`` of chapter II's steps listed (the first ones), and
-    `steps_count` saying how many there were; every other figure is still over all of them (None:
-    all listed, as `analyze` does)."""
+    """The report with at most ``max_listed`` of chapter II's steps, of the hops and of the
+    oscillation's cycles listed (the first ones): `steps_count` says how many steps there were, the
+    hop and cycle reports' `count` how many of those; every other figure is still over all of them
+    (None: all listed, as `analyze` does)."""
+    if max_listed is None:
+        return report
     c2 = report.get("chapter2") or {}
-    if max_listed is not None and len(c2.get("steps", ())) > max_listed:
+    if len(c2.get("steps", ())) > max_listed:
         c2["steps_count"] = len(c2["steps"])
         c2["steps"] = c2["steps"][:max_listed]
+    for section, key in (("hopping", "hops"), ("oscillation", "cycles")):
+        part = report.get(section) or {}
+        if len(part.get(key, ())) > max_listed:
+            part[key] = part[key][:max_listed]
     return report
 
 

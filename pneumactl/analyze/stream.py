@@ -287,7 +287,7 @@ class GeneralStream(_Section):
 
 def stream_report(path: str | Path, columns: dict[str, tuple[str, ...]], max_listed: int | None = None) -> dict:
     """The `analyze` report of a log, read in passes (see the module's docstring); NotStreamable when
-    it cannot be streamed exactly. ``max_listed``: list at most so many steps
+    it cannot be streamed exactly. ``max_listed``: list at most so many steps, hops and cycles
     (log_report.limit_listed), so that a day's summary does not hold fifty thousand."""
     from .log_report import report_from_sections
     from .stream_sections import (
@@ -298,7 +298,6 @@ def stream_report(path: str | Path, columns: dict[str, tuple[str, ...]], max_lis
         PassivityStream,
         PlaybackStream,
         PressureTrackingStream,
-        check_unstreamed,
     )
 
     plan = channel_plan(path, columns)
@@ -309,21 +308,21 @@ def stream_report(path: str | Path, columns: dict[str, tuple[str, ...]], max_lis
     if len(counts) > 1:
         raise NotStreamable("channels of unequal length")
     general = GeneralStream(fields)
-    chapter2, hopping, oscillation = Chapter2Stream(fields, max_listed), HoppingStream(fields), OscillationStream(fields)
+    chapter2, hopping = Chapter2Stream(fields, max_listed), HoppingStream(fields, max_listed)
+    oscillation = OscillationStream(fields, max_listed)
     pressure, playback, passivity = PressureTrackingStream(fields), PlaybackStream(fields), PassivityStream(fields)
     contact = ContactStream(fields)
     sections = [general, chapter2, hopping, oscillation, contact, passivity, pressure, playback]
     log = run_pass(Path(path), columns, fields, sections)
     if log.partial or not log.complete:
         raise NotStreamable("the log is damaged")
-    check_unstreamed(log, fields, chapter2, hopping)
     for s in sections:
         s.plan(log)
     more = [s for s in sections if s.end_pass()]
     while more:
         run_pass(Path(path), columns, fields, more)
         more = [s for s in more if s.end_pass()]
-    return report_from_sections(log, general.result(), chapter2=chapter2.result(log), hopping=hopping.result(log),
-                                oscillation=oscillation.result(log), pressure_tracking=pressure.result(log), playback=playback.result(log),
-                                passivity=passivity.result(log), contact=contact.result(log))
+    named = {"chapter2": chapter2, "hopping": hopping, "oscillation": oscillation, "contact": contact,
+             "passivity": passivity, "pressure_tracking": pressure, "playback": playback}
+    return report_from_sections(log, general.result(), **{name: s.result(log) for name, s in named.items()})
 

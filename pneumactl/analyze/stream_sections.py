@@ -5,15 +5,48 @@ Each method names the in-memory code it follows; keep the two in step (tests/tes
 from __future__ import annotations
 
 import math
+from array import array
 
 import numpy as np
 
 from ..log import schemas
 from . import metrics
-from .contact import APART_S, CONTACT_N
-from .hopping import LIFT_M, MIN_FLIGHT_S, MIN_STANCE_S, air_exergy_j_per_kg, hop_summary
+from .contact import (
+    APART_S,
+    CONTACT_N,
+    DECAY_FRACTION,
+    DECAY_WINDOW_S,
+    passivity_figures,
+    storage,
+    trace_stride,
+    two_port_figures,
+)
+from .hopping import (
+    HOP_STEADY_KEYS,
+    LIFT_M,
+    MIN_FLIGHT_S,
+    MIN_STANCE_S,
+    STEADY_AFTER,
+    air_exergy_j_per_kg,
+    cycle,
+    steady_cycle_values,
+    steady_hop_values,
+    upward_crossings,
+)
+from .log_report import (
+    NO_HOP,
+    _air,
+    _controller,
+    _controller_name,
+    _rig_plant,
+    _run_parameters,
+    payload_change_times,
+    plant_truth,
+    spool_offset_source,
+)
 from .report import ESTIMATES, MIN_SAMPLES
 from .stream import MAX_EVENTS, Block, NotStreamable, TimeStats, _Crossings, _Gather, _LastOutside, _Section
+from .valves import valve_roles
 
 ST, REF, EST, CMD, TRUTH = (schemas.STATE_TOPIC, schemas.REFERENCE_TOPIC, schemas.ESTIMATE_TOPIC,
                             schemas.COMMAND_TOPIC, schemas.TRUTH_TOPIC)
@@ -198,7 +231,6 @@ class Chapter2Stream(_Section):
             self.est_times.feed(blk.col(*self.est_t))
 
     def plan(self, log) -> None:
-        from .log_report import _controller, payload_change_times, plant_truth
 
         self.truth = plant_truth(log)
         self.payload_times = payload_change_times(log)
@@ -406,13 +438,13 @@ class Chapter2Stream(_Section):
 
 
 class _TruthAt:
-    """np.interp of the plant truth's supply mass at sorted times (hopping._drawn), streamed: each
-    time interpolated on the two samples around it, which is what np.interp does on all of them."""
+    """np.interp of the plant truth's supply mass at increasing times (hopping._drawn), streamed:
+    each time interpolated on the two samples around it, which is what np.interp does on all of them."""
 
-    def __init__(self, times: list[float]):
-        self.queries = np.unique(times)
+    def __init__(self, times):
+        self.queries = np.asarray(times, dtype=float)  # (lift-offs or crossings: increasing)
+        self.values = np.empty(len(self.queries))
         self.next, self.carry, self.n = 0, None, 0
-        self.at: dict[float, float] = {}
 
     def feed(self, xp: np.ndarray, fp: np.ndarray) -> None:
         if not len(xp):
@@ -424,10 +456,10 @@ class _TruthAt:
         while self.next < len(q):
             v = float(q[self.next])
             if v < xp[0] and self.carry is None:
-                self.at[v] = float(fp[0])
+                self.values[self.next] = fp[0]
             elif v < xp[-1]:
                 j = int(np.searchsorted(xp, v, side="right")) - 1
-                self.at[v] = float(np.interp(v, xp[j:j + 2], fp[j:j + 2]))
+                self.values[self.next] = np.interp(v, xp[j:j + 2], fp[j:j + 2])
             else:
                 break
             self.next += 1
@@ -435,13 +467,12 @@ class _TruthAt:
 
     def finish(self) -> None:
         if self.carry is not None:
-            for v in self.queries[self.next:].tolist():  # at or after the last sample: its value
-                self.at[v] = self.carry[1]
+            self.values[self.next:] = self.carry[1]  # at or after the last sample: its value
             self.next = len(self.queries)
 
-    def drawn_g(self, t0: float, t1: float) -> float | None:
-        """hopping._drawn in grams (None with fewer than two truth samples)."""
-        return float(self.at[t1] - self.at[t0]) * 1e3 if self.n >= 2 else None
+    def drawn_g(self) -> np.ndarray | None:
+        """hopping._drawn in grams from each time to the next (None with fewer than two truth samples)."""
+        return (self.values[1:] - self.values[:-1]) * 1e3 if self.n >= 2 else None
 
 
 def _truth_rows(names: tuple[str, ...], rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -449,12 +480,12 @@ def _truth_rows(names: tuple[str, ...], rows: np.ndarray) -> tuple[np.ndarray, n
 
 
 class HoppingStream(_Section):
-    """hopping.hopping_report, streamed: pass 1 the foot's flights (hopping.flights), each with its
-    housing apex, foot clearance and the valve switch counts at its lift-off; pass 2 the supply mass
-    at the hops' lift-offs (the plant truth, its own stream). Pass 1 also sees whether the load
-    cell ever touched (the contact report, not streamed, applies then)."""
+    """hopping.hopping_report, streamed: pass 1 the foot's flights (hopping.flights), each hop's
+    housing apex, foot clearance and the valve switch counts at its lift-off, kept as columns (a day
+    of hops is some 200 000); pass 2 the supply mass at the lift-offs (the plant truth, its own
+    stream). ``max_listed``: the hops listed (log_report.limit_listed); all are measured."""
 
-    def __init__(self, fields):
+    def __init__(self, fields, max_listed: int | None = None):
         super().__init__(fields)
         self.active = self.has(ST, "y_m") and self.has(ST, "x_m") and self.has(ST, "t_s")
         self.switch_fields = [f for f in fields.get(CMD, ()) if f != "t_s"]
@@ -463,7 +494,11 @@ class HoppingStream(_Section):
         self.n, self.nonzero = 0, False
         self.prev_up: bool | None = None
         self.open = None  # an excursion still up at the end of a block: [start, t_start, max x, max y, counts]
-        self.excursions: list[tuple] = []  # (start, end, t_start, t_end, apex, clearance, switch counts at start)
+        self.hop: list | None = None  # the hop being built: [t_lift, t_land, t_last_land, bounces, apex, clearance, counts]
+        self.columns = {k: array("d") for k in ("t_lift", "t_land", "apex", "clearance")}  # of the hops found
+        self.bounce_counts = array("q")
+        self.switch_counts = {f: array("q") for f in self.switch_fields}  # at each hop's lift-off
+        self.max_listed = max_listed
 
     def block(self, blk: Block) -> None:
         if self.pass_no != 1:
@@ -497,42 +532,47 @@ class HoppingStream(_Section):
             s, t_s, mx, my, counts = self.open
             self.open = None
             if float(t[f]) - t_s >= MIN_FLIGHT_S:
-                self.excursions.append((s, g0 + f, t_s, float(t[f]), max(mx, float(x[:f + 1].max())),
-                                        max(my, float(y[:f + 1].max())), counts))
+                self._excursion(t_s, float(t[f]), max(mx, float(x[:f + 1].max())), max(my, float(y[:f + 1].max())),
+                                counts)
         following = np.searchsorted(falling, rising, side="right")
         closed = following < len(falling)
         r_closed, f_closed = rising[closed], falling[following[closed]]
         for r, f in zip(r_closed[t[f_closed] - t[r_closed] >= MIN_FLIGHT_S].tolist(),
                         f_closed[t[f_closed] - t[r_closed] >= MIN_FLIGHT_S].tolist()):
-            self.excursions.append((g0 + r, g0 + f, float(t[r]), float(t[f]), float(x[r:f + 1].max()),
-                                    float(y[r:f + 1].max()), {k: int(c[r]) for k, c in cum.items()}))
+            self._excursion(float(t[r]), float(t[f]), float(x[r:f + 1].max()), float(y[r:f + 1].max()),
+                            {k: int(c[r]) for k, c in cum.items()})
         if len(rising) and not closed[-1]:
             r = int(rising[-1])
             self.open = [g0 + r, float(t[r]), float(x[r:].max()), float(y[r:].max()),
                          {k: int(c[r]) for k, c in cum.items()}]
-        if len(self.excursions) > MAX_EVENTS:
-            raise NotStreamable("too many flights")
+
+    def _excursion(self, t_s: float, t_e: float, apex: float, clearance: float, counts: dict) -> None:
+        """A flight (hopping.flights): a bounce of the hop before it, or the next hop."""
+        if self.hop is not None and t_s - self.hop[2] < MIN_STANCE_S:
+            self.hop[3] += 1  # the foot sprang off the ground on landing
+            self.hop[2] = t_e
+            return
+        self._close_hop()
+        self.hop = [t_s, t_e, t_e, 0, apex, clearance, counts]
+
+    def _close_hop(self) -> None:
+        if self.hop is None:
+            return
+        t_lift, t_land, _, bounces, apex, clearance, counts = self.hop
+        for key, v in (("t_lift", t_lift), ("t_land", t_land), ("apex", apex), ("clearance", clearance)):
+            self.columns[key].append(v)
+        self.bounce_counts.append(bounces)
+        for f, c in self.switch_counts.items():
+            c.append(counts[f])
+        self.hop = None
 
     def plan(self, log) -> None:
-        from .valves import valve_roles
 
+        self._close_hop()
         self.solenoids = [v.field for v in valve_roles(log) if v.solenoid and v.field in self.switch_fields]
-        self.hops = self._flights()
         self.truth = None  # the supply mass at the lift-offs: the air per hop (from one lift-off to the next)
-        if self.has(TRUTH, "m_supply_kg") and self.has(TRUTH, "t_s") and len(self.hops) > 1:
-            self.truth = _TruthAt([h["t_lift"] for h in self.hops])
-
-    def _flights(self) -> list[dict]:
-        """hopping.flights over the excursions found."""
-        hops: list[dict] = []
-        for s, e, t_s, t_e, apex, clearance, counts in self.excursions:
-            if hops and t_s - hops[-1]["t_last_land"] < MIN_STANCE_S:
-                hops[-1]["bounces"] += 1
-                hops[-1]["t_last_land"] = t_e
-                continue
-            hops.append({"t_lift": t_s, "t_land": t_e, "t_last_land": t_e, "bounces": 0, "apex": apex,
-                         "clearance": clearance, "counts": counts})
-        return hops
+        if self.has(TRUTH, "m_supply_kg") and self.has(TRUTH, "t_s") and len(self.columns["t_lift"]) > 1:
+            self.truth = _TruthAt(self.columns["t_lift"])
 
     def free(self, topic: str, names: tuple[str, ...], rows: np.ndarray) -> None:
         if self.pass_no == 2 and topic == TRUTH and self.truth is not None:
@@ -545,45 +585,57 @@ class HoppingStream(_Section):
         return self.pass_no == 2 and self.truth is not None
 
     def result(self, log) -> dict | None:
-        from .log_report import NO_HOP, _air, _controller_name
 
         if not self.active or self.n < 3 or not self.nonzero:
             return None
+        n = len(self.columns["t_lift"])
+        if not n:
+            return dict(NO_HOP, hops=[]) if _controller_name(log).startswith("hop-") else None  # (as log_report._hopping)
+        t_lift, t_land = np.frombuffer(self.columns["t_lift"]), np.frombuffer(self.columns["t_land"])
+        apex, clearance = np.frombuffer(self.columns["apex"]), np.frombuffer(self.columns["clearance"])
+        bounces = np.frombuffer(self.bounce_counts, dtype=np.int64)
+        t_hop, t_air = t_lift[1:] - t_lift[:-1], t_land - t_lift
+        air_g = self.truth.drawn_g() if self.truth is not None else None
+        switchings = None
+        if self.solenoids:
+            at_lift = sum(np.frombuffer(self.switch_counts[f], dtype=np.int64) for f in self.solenoids)
+            switchings = at_lift[1:] - at_lift[:-1]
+        listed = n if self.max_listed is None else min(n, self.max_listed)
         hops = []
-        for k, f in enumerate(self.hops):
-            nxt = self.hops[k + 1] if k + 1 < len(self.hops) else None
-            hop = {"t_liftoff_s": f["t_lift"], "t_touchdown_s": f["t_land"], "t_air_s": f["t_land"] - f["t_lift"],
-                   "t_hop_s": nxt["t_lift"] - f["t_lift"] if nxt is not None else None,
-                   "apex_m": f["apex"], "foot_clearance_m": f["clearance"], "bounces": f["bounces"],
-                   "air_g": None, "valve_switchings": None}
-            if nxt is not None:
-                if self.truth is not None:
-                    hop["air_g"] = self.truth.drawn_g(f["t_lift"], nxt["t_lift"])
-                if self.solenoids:
-                    hop["valve_switchings"] = int(sum(nxt["counts"][s] - f["counts"][s] for s in self.solenoids))
-            hops.append(hop)
-        if hops:
-            return hop_summary(hops, air_exergy_j_per_kg(_air(log)))
-        return dict(NO_HOP, hops=[]) if _controller_name(log).startswith("hop-") else None  # (as log_report._hopping)
+        for k in range(listed):
+            last = k == n - 1
+            hops.append({"t_liftoff_s": float(t_lift[k]), "t_touchdown_s": float(t_land[k]), "t_air_s": float(t_air[k]),
+                         "t_hop_s": None if last else float(t_hop[k]), "apex_m": float(apex[k]),
+                         "foot_clearance_m": float(clearance[k]), "bounces": int(bounces[k]),
+                         "air_g": None if last or air_g is None else float(air_g[k]),
+                         "valve_switchings": None if last or switchings is None else int(switchings[k])})
+        out: dict = {"hops": hops, "count": n, "bounces": int(bounces.sum())}
+        steady = slice(STEADY_AFTER, n - 1)  # (the last hop has no period)
+        if n - 1 > STEADY_AFTER:
+            columns = dict(zip(HOP_STEADY_KEYS, (t_hop[steady], t_air[steady], apex[steady], clearance[steady])))
+            columns["air_g"] = air_g[steady] if air_g is not None else []
+            columns["valve_switchings"] = switchings[steady] if switchings is not None else []
+            out.update(steady_hop_values(columns, air_exergy_j_per_kg(_air(log))))
+        return out
 
 
 class OscillationStream(_Section):
     """hopping.oscillation_report, streamed: pass 1 the position's range, pass 2 its upward
-    crossings of the mid-position band and each cycle's extremes, pass 3 the supply mass at the
-    crossings (the plant truth)."""
+    crossings of the mid-position band and each cycle's extremes (as columns), pass 3 the supply
+    mass at the crossings (the plant truth). ``max_listed``: the cycles listed."""
 
-    def __init__(self, fields):
+    def __init__(self, fields, max_listed: int | None = None):
         super().__init__(fields)
+        self.max_listed = max_listed
         self.active = self.has(ST, "x_m") and self.has(ST, "t_s")
         self.n, self.x_min, self.x_max = 0, math.inf, -math.inf
         self.last_state = 0
-        self.ups: list[float] = []  # the crossings' times
-        self.extremes: list[tuple[float, float]] = []  # (max, min) of x from each crossing to the next
+        self.ups = array("d")  # the crossings' times
+        self.highs, self.lows = array("d"), array("d")  # the extremes of x from each crossing to the next
         self.running: tuple[float, float] | None = None  # since the last crossing
         self.truth: _TruthAt | None = None
 
     def plan(self, log) -> None:
-        from .log_report import _rig_plant
 
         self.active = self.active and _rig_plant(log) == "oscillator" and self.n >= 3 and self.x_max - self.x_min > 0
         if self.active:
@@ -600,7 +652,6 @@ class OscillationStream(_Section):
             return
         if self.pass_no != 2:
             return
-        from .hopping import upward_crossings
 
         t = blk.col(ST, "t_s")
         state = np.where(x > self.mid + self.band, 1, np.where(x < self.mid - self.band, -1, 0))
@@ -612,14 +663,13 @@ class OscillationStream(_Section):
         for u in ups:  # each crossing closes the cycle before it (its sample belongs to both)
             if self.running is not None:
                 seg = x[lo:u + 1]
-                self.extremes.append((max(self.running[0], float(seg.max())), min(self.running[1], float(seg.min()))))
+                self.highs.append(max(self.running[0], float(seg.max())))
+                self.lows.append(min(self.running[1], float(seg.min())))
             self.ups.append(float(t[u]))
             self.running, lo = (float(x[u]), float(x[u])), u
         if self.running is not None:
             seg = x[lo:]
             self.running = (max(self.running[0], float(seg.max())), min(self.running[1], float(seg.min())))
-        if len(self.ups) > MAX_EVENTS:
-            raise NotStreamable("too many oscillation cycles")
 
     def free(self, topic: str, names: tuple[str, ...], rows: np.ndarray) -> None:
         if self.pass_no == 3 and topic == TRUTH and self.truth is not None:
@@ -637,14 +687,22 @@ class OscillationStream(_Section):
         return False
 
     def result(self, log) -> dict | None:
-        from .hopping import cycle, oscillation_summary
-        from .log_report import _air
 
         if not self.active or len(self.ups) < 3:
             return None
-        cycles = [cycle(a, b, hi, lo, self.truth.drawn_g(a, b) if self.truth is not None else None)
-                  for a, b, (hi, lo) in zip(self.ups[:-1], self.ups[1:], self.extremes)]
-        return oscillation_summary(cycles, air_exergy_j_per_kg(_air(log)))
+        ups, highs, lows = np.frombuffer(self.ups), np.frombuffer(self.highs), np.frombuffer(self.lows)
+        air_g = self.truth.drawn_g() if self.truth is not None else None
+        n = len(ups) - 1
+        listed = n if self.max_listed is None else min(n, self.max_listed)
+        cycles = [cycle(float(ups[k]), float(ups[k + 1]), float(highs[k]), float(lows[k]),
+                        float(air_g[k]) if air_g is not None else None) for k in range(listed)]
+        out: dict = {"cycles": cycles, "count": n}
+        if n > STEADY_AFTER:
+            steady = slice(STEADY_AFTER, n)
+            columns = {"period_s": (ups[1:] - ups[:-1])[steady], "amplitude_m": (0.5 * (highs - lows))[steady],
+                       "air_g": air_g[steady] if air_g is not None else []}
+            out.update(steady_cycle_values(columns, air_exergy_j_per_kg(_air(log))))
+        return out
 
 
 class PressureTrackingStream(_Section):
@@ -668,7 +726,6 @@ class PressureTrackingStream(_Section):
         self.fits: dict[str, _FrequencyFit] = {}
 
     def plan(self, log) -> None:
-        from .log_report import _run_parameters
 
         controller = _run_parameters(log).get("controller", {})
         self.periodic = isinstance(controller, dict) and controller.get("controller") == "pressure-smc"
@@ -740,7 +797,6 @@ class PlaybackStream(_Section):
         self.xd_min, self.xd_max = math.inf, -math.inf
 
     def plan(self, log) -> None:
-        from .log_report import _controller
 
         self.controller = _controller(log)
         self.active = self.active and self.controller.get("controller") == "playback"
@@ -818,8 +874,6 @@ class PassivityStream(_Section):
         self.active = self.has(ST, "f_a_n") and self.has(ST, "t_s")
 
     def plan(self, log) -> None:
-        from .contact import storage, trace_stride
-        from .log_report import _run_parameters, spool_offset_source
 
         params = _run_parameters(log)
         controller = params.get("controller", {}) if isinstance(params.get("controller"), dict) else {}
@@ -834,7 +888,6 @@ class PassivityStream(_Section):
             self.k0, self.k1 = float(controller["k0"]), float(controller["k1_n_s_v"])
             self.f_d = float(controller.get("f_d_n", 0.0)) + float(controller.get("coulomb_compensation_n", 0.0))
         self.bounded = self.k0 is not None and self.k1 is not None and self.k0 > 0 and self.k1 > 0
-        self.storage = storage
         self.s, self.s2 = _Integral(trace_stride(self.n)), _Integral(trace_stride(self.n))
         self.t_trace: list[np.ndarray] = []
         self.v0: float | None = None
@@ -853,7 +906,7 @@ class PassivityStream(_Section):
         self.t_trace.append(t[(-blk.start) % self.s.stride::self.s.stride])
         if self.bounded:
             if self.v0 is None:
-                alpha, delta, self.v0 = self.storage(self.k0, self.k1, float(f_a[0]), float(x_v[0]))
+                alpha, delta, self.v0 = storage(self.k0, self.k1, float(f_a[0]), float(x_v[0]))
                 self.alpha, self.delta = alpha, delta
             self.s2.feed(blk.start, t, self.delta * s_rate + self.alpha * self.k0 * self.f_d * x_v)  # Eq. (41)
 
@@ -862,7 +915,6 @@ class PassivityStream(_Section):
         return self.pass_no == 2 and self.active
 
     def result(self, log) -> dict | None:
-        from .contact import passivity_figures, two_port_figures
 
         if not self.active:
             return None
@@ -941,7 +993,6 @@ class ContactStream(_Section):
             self.t_last_touch = c.t_end
 
     def plan(self, log) -> None:
-        from .log_report import spool_offset_source
 
         self.active = self.active and bool(self.contacts)
         if not self.active:
@@ -1043,12 +1094,10 @@ class ContactStream(_Section):
         return False
 
     def result(self, log) -> dict | None:
-        from .contact import CONTACT_N as threshold
-
         if not self.active:
             return None
         out: dict = {"contacts": [c.as_json() for c in self.contacts], "count": len(self.contacts),
-                     "contact_threshold_n": threshold}
+                     "contact_threshold_n": CONTACT_N}
         if self.spool is not None:
             out["command_decay_time_s"] = self.windows.decayed if self.decay else None
             out["command_swing_left"] = self._swing_left()
@@ -1071,7 +1120,6 @@ class _DecayWindows:
     (contact._swing_left's reference)."""
 
     def __init__(self, t0: float, t_end: float):
-        from .contact import DECAY_FRACTION, DECAY_WINDOW_S
 
         self.t0, self.t_end, self.window, self.fraction = t0, t_end, DECAY_WINDOW_S, DECAY_FRACTION
         self.tt = self.dev = None
@@ -1120,8 +1168,3 @@ class _DecayWindows:
     def head_rms(self) -> float:
         head = np.concatenate(self.head) if self.head else np.zeros(0)
         return float(np.sqrt(np.mean(head ** 2)))
-
-
-def check_unstreamed(log, fields: dict, chapter2: Chapter2Stream, hopping: HoppingStream) -> None:
-    """NotStreamable when a section without an accumulator applies to this run: none today (every
-    section of log_report.SECTIONS has one); the hook stays for the next section added."""

@@ -5,10 +5,16 @@ from __future__ import annotations
 from .common import fmt, table
 
 
+def _listed(title: str, listed: int, count: int | None) -> str:
+    """A table's title, saying so when it lists only the first of more (`sim`'s summary of a long run)."""
+    return f"{title} (the first {listed} of {count})" if count is not None and count > listed else title
+
+
 def print_chapter2(con, c2: dict) -> None:
     if "steps" in c2:
-        t = table("Steps", ["t [s]", "plateau", "rise 10-90 % [ms]", "overshoot [%]", "settling 2 % [s]",
-                            "steady-state error [mm]"])
+        t = table(_listed("Steps", len(c2["steps"]), c2.get("steps_count")),
+                  ["t [s]", "plateau", "rise 10-90 % [ms]", "overshoot [%]", "settling 2 % [s]",
+                   "steady-state error [mm]"])
         for s in c2["steps"]:
             t.add_row(fmt(s["t_step_s"], 4), s["plateau"], fmt(s["rise_time_s"] * 1e3, 4), fmt(s["overshoot_pct"], 3),
                       fmt(s["settling_time_s"], 3), fmt(s["steady_state_error_m"] * 1e3, 3))
@@ -59,8 +65,9 @@ def print_hopping(con, hop: dict | None) -> None:
                       + (f" ({energy:.2f} J available)" if energy is not None else "")
                       + (f", {hop['valve_switchings_per_hop']:.0f} valve switchings per hop"
                          if hop.get("valve_switchings_per_hop") is not None else ""))
-    t = table("Hops", ["lift-off [s]", "T_hop [s]", "T_air [s]", "apex [mm]", "foot clearance [mm]", "bounces",
-                       "air [mg]", "switchings"])
+    t = table(_listed("Hops", len(hop["hops"]), hop.get("count")),
+              ["lift-off [s]", "T_hop [s]", "T_air [s]", "apex [mm]", "foot clearance [mm]", "bounces", "air [mg]",
+               "switchings"])
     for h in hop["hops"]:
         t.add_row(fmt(h["t_liftoff_s"], 4), fmt(h["t_hop_s"], 3), fmt(h["t_air_s"], 3), fmt(h["apex_m"] * 1e3, 3),
                   fmt(h["foot_clearance_m"] * 1e3, 3), str(h["bounces"]),
