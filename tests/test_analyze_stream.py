@@ -172,3 +172,14 @@ def test_a_summary_lists_the_first_hops_and_cycles_and_measures_all(stem, sectio
         listed = as_json(analyze_file(path, cols, memory_bytes=memory, max_listed=4))[section]
         assert listed[key] == whole[key][:4] and listed["count"] == whole["count"] == len(whole[key])
         assert differences({k: v for k, v in whole.items() if k != key}, {k: v for k, v in listed.items() if k != key}) == []
+
+
+def test_a_section_without_an_accumulator_reads_the_log_whole(monkeypatch):
+    """A report section added to log_report.SECTIONS without its accumulator is not left out of a
+    long log's report: the log is read whole."""
+    path = next(p for p in SAMPLE_LOGS if p.stem == "mrac-step-60mm")
+    extra = ("extra", lambda ch, log: {"seen": True})
+    monkeypatch.setattr(log_report, "SECTIONS", [*log_report.SECTIONS, extra])
+    with pytest.raises(stream.NotStreamable):
+        stream_report(path, columns(path))
+    assert as_json(analyze_file(path, columns(path), memory_bytes=0))["extra"] == {"seen": True}

@@ -285,11 +285,15 @@ class GeneralStream(_Section):
         return s.n, s.first, s.last, s.steps.median() if s.n > 2 else math.nan
 
 
+# log_report.SECTIONS that have an accumulator (stream_sections.py), in stream_report's order
+STREAMED_SECTIONS = ("chapter2", "hopping", "oscillation", "contact", "passivity", "pressure_tracking", "playback")
+
+
 def stream_report(path: str | Path, columns: dict[str, tuple[str, ...]], max_listed: int | None = None) -> dict:
     """The `analyze` report of a log, read in passes (see the module's docstring); NotStreamable when
     it cannot be streamed exactly. ``max_listed``: list at most so many steps, hops and cycles
     (log_report.limit_listed), so that a day's summary does not hold fifty thousand."""
-    from .log_report import report_from_sections
+    from .log_report import SECTIONS, report_from_sections
     from .stream_sections import (
         Chapter2Stream,
         ContactStream,
@@ -300,6 +304,9 @@ def stream_report(path: str | Path, columns: dict[str, tuple[str, ...]], max_lis
         PressureTrackingStream,
     )
 
+    unstreamed = [name for name, _ in SECTIONS if name not in STREAMED_SECTIONS]
+    if unstreamed:  # (a section added to log_report without its accumulator here: read whole, not left out)
+        raise NotStreamable(f"no accumulator for the {', '.join(unstreamed)} report")
     plan = channel_plan(path, columns)
     if plan is None:
         raise NotStreamable("no intact summary")
@@ -322,7 +329,6 @@ def stream_report(path: str | Path, columns: dict[str, tuple[str, ...]], max_lis
     while more:
         run_pass(Path(path), columns, fields, more)
         more = [s for s in more if s.end_pass()]
-    named = {"chapter2": chapter2, "hopping": hopping, "oscillation": oscillation, "contact": contact,
-             "passivity": passivity, "pressure_tracking": pressure, "playback": playback}
+    named = dict(zip(STREAMED_SECTIONS, (chapter2, hopping, oscillation, contact, passivity, pressure, playback)))
     return report_from_sections(log, general.result(), **{name: s.result(log) for name, s in named.items()})
 

@@ -194,7 +194,7 @@ class Chapter2Stream(_Section):
         self.windows: list[tuple[int, int, float, float, float]] = []  # (start, end, t at start, from, to) of each step
         self.next_window = 0
         self.window: _StepWindow | None = None  # the one being measured
-        self.steps: list[metrics.StepMetrics] = []
+        self.steps: list[dict] = []  # the steps listed (to_json)
         self.crossings: _Crossings | None = None
         self.period = math.nan
         self.tail: dict[str, _Gather] = {}
@@ -214,13 +214,13 @@ class Chapter2Stream(_Section):
             offset = blk.start + (1 if self.xd_last is None else 0)  # the index of the sample after each difference
             if len(d):
                 self.xd_jump = max(self.xd_jump, float(d.max()))
-                for k in np.flatnonzero(d > MIN_JUMP).tolist():
-                    if len(self.jumps) >= MAX_EVENTS:
-                        self.jumps_overflow = True
-                        break
-                    i = offset + k - blk.start
-                    before = float(x_d[i - 1]) if i > 0 else self.xd_last
-                    self.jumps.append((offset + k, float(t[i]), before, float(x_d[i])))
+                k = np.flatnonzero(d > MIN_JUMP)
+                room = MAX_EVENTS - len(self.jumps)
+                if len(k) > room:  # (a sine's every sample may move more: only a steps reference needs them)
+                    self.jumps_overflow, k = True, k[:room]
+                i = k + (offset - blk.start)  # in the block
+                before = np.concatenate(([self.xd_last], x_d))[i] if self.xd_last is not None else x_d[i - 1]
+                self.jumps += zip((i + blk.start).tolist(), t[i].tolist(), before.tolist(), x_d[i].tolist())
             self.xd_last = float(x_d[-1])
         if self.force:
             if not self.has(REF, "x_d_m"):
@@ -231,7 +231,6 @@ class Chapter2Stream(_Section):
             self.est_times.feed(blk.col(*self.est_t))
 
     def plan(self, log) -> None:
-
         self.truth = plant_truth(log)
         self.payload_times = payload_change_times(log)
         self.position = self.position and _controller(log).get("controller") != "playback"
