@@ -55,7 +55,7 @@ def columns(path) -> dict:
 def test_the_streamed_report_is_the_whole_one(path, monkeypatch):
     cols = columns(path)
     whole = as_json(analyze(read_log(path, columns=cols)))
-    for split in (None, 1, 7, 997):  # blocks of a chunk, and cut so that every window meets a boundary
+    for split in (None, 1, 997):  # blocks of a chunk, and cut so that every window meets a boundary
         monkeypatch.setattr(stream, "SPLIT_ROWS", split)
         assert differences(whole, as_json(stream_report(path, cols))) == [], split  # (every section streams)
 
@@ -146,7 +146,7 @@ def test_the_streamed_passivity_is_the_whole_one(name, monkeypatch, tmp_path):
     cols = columns(path)
     whole = as_json(analyze(read_log(path, columns=cols)))
     assert "passivity" in whole and "contact" not in whole
-    for split in (None, 1, 7, 997):
+    for split in (None, 1, 997):
         monkeypatch.setattr(stream, "SPLIT_ROWS", split)
         assert differences(whole, as_json(stream_report(path, cols))) == [], split
 

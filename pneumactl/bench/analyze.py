@@ -158,9 +158,10 @@ def measure(tiny: bool = False) -> list:
         path.unlink()  # (a gigabyte of disk at a time)
         for controller, scenario in SIM_LOGS:
             sim_log = Path(d) / f"{controller}.mcap"
-            if controller == "mrac":  # the sim's memory, flat in the run's length (its report streamed beyond 10 minutes)
-                short = write_sim_log(sim_log, controller, scenario, min(600.0, minutes * 60.0))
             sim_rss = write_sim_log(sim_log, controller, scenario, minutes * 60.0)
+            if controller == "mrac":  # the sim's memory, flat in the run's length (its report streamed beyond 10 minutes)
+                short = write_sim_log(Path(d) / "short.mcap", controller, scenario, 600.0) if minutes > 10 else sim_rss
+                (Path(d) / "short.mcap").unlink(missing_ok=True)
             if controller == "mrac":
                 rows.append(Row("analyze", f"pneumactl sim {controller} peak RSS, {minutes:g} minutes against "
                                 f"{min(10.0, minutes):g}", (sim_rss / short - 1.0) * 100.0, "% growth",
