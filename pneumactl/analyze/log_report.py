@@ -470,7 +470,7 @@ def analyze_file(path, columns: dict[str, tuple[str, ...]], memory_bytes: int | 
         from .stream import NotStreamable, stream_report
 
         try:
-            return stream_report(path, columns, max_listed)
+            return stream_report(path, columns, max_listed, plan)
         except NotStreamable:
             pass
     return limit_listed(analyze(read_log(path, columns=columns, log_times=log_times)), max_listed)

@@ -289,10 +289,12 @@ class GeneralStream(_Section):
 STREAMED_SECTIONS = ("chapter2", "hopping", "oscillation", "contact", "passivity", "pressure_tracking", "playback")
 
 
-def stream_report(path: str | Path, columns: dict[str, tuple[str, ...]], max_listed: int | None = None) -> dict:
+def stream_report(path: str | Path, columns: dict[str, tuple[str, ...]], max_listed: int | None = None,
+                  plan: dict | None = None) -> dict:
     """The `analyze` report of a log, read in passes (see the module's docstring); NotStreamable when
     it cannot be streamed exactly. ``max_listed``: list at most so many steps, hops and cycles
-    (log_report.limit_listed), so that a day's summary does not hold fifty thousand."""
+    (log_report.limit_listed), so that a day's summary does not hold fifty thousand. ``plan``: the
+    log's `channel_plan` for these columns, when the caller has read it."""
     from .log_report import SECTIONS, report_from_sections
     from .stream_sections import (
         Chapter2Stream,
@@ -307,7 +309,7 @@ def stream_report(path: str | Path, columns: dict[str, tuple[str, ...]], max_lis
     unstreamed = [name for name, _ in SECTIONS if name not in STREAMED_SECTIONS]
     if unstreamed:  # (a section added to log_report without its accumulator here: read whole, not left out)
         raise NotStreamable(f"no accumulator for the {', '.join(unstreamed)} report")
-    plan = channel_plan(path, columns)
+    plan = plan if plan is not None else channel_plan(path, columns)
     if plan is None:
         raise NotStreamable("no intact summary")
     fields = {t: f for t, (f, _) in plan.items()}
