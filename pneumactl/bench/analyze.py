@@ -138,24 +138,29 @@ def measure(tiny: bool = False) -> list:
 
     minutes, decode_s, rounds = (0.25, 2.0, 1) if tiny else (60.0, 60.0, 3)
     with tempfile.TemporaryDirectory() as d:
-        path = Path(d) / "log.mcap"
+        path, half = Path(d) / "log.mcap", Path(d) / "half.mcap"  # (half: is analyze linear in the log?)
         _, n = write_log(path, minutes)
-        walls, rates, rss = [], [], 0.0
-        for _ in range(rounds):  # alternate, so that both see the same machine
+        write_log(half, minutes / 2.0)
+        walls, rates, rss, halves = [], [], 0.0, []
+        for _ in range(rounds):  # alternate, so that all see the same machine
             wall, peak = time_analyze(path)
             walls.append(wall)
             rss = max(rss, peak)
             dec_wall, dec_count = time_per_message(path, decode_s)
             rates.append(dec_count / dec_wall)
-        wall, rate = statistics.median(walls), statistics.median(rates)
+            halves.append(time_analyze(half)[0])
+        wall, rate, half_s = statistics.median(walls), statistics.median(rates), statistics.median(halves)
         per_message_s = n * len(CHANNELS) / rate
         size = f"{minutes:g}-minute synthetic log"
         rows = [Row("analyze", f"pneumactl analyze --json of a {size} (new process)", wall, "s",
                     "<= 2.5" if minutes == 60 else ""),
                 Row("analyze", f"analyze against the mcap library's per-message decoding, {size}",
                     per_message_s / wall, "x", ">= 40", "per-message decoding, s", per_message_s),
-                Row("analyze", f"analyze's peak RSS, {size}", rss / 1e6, "MB")]
+                Row("analyze", f"analyze's peak RSS, {size}", rss / 1e6, "MB"),
+                Row("analyze", f"analyze of the {size} against half of it (linear: 2, less the start-up)",
+                    wall / half_s, "x", "<= 2.2" if minutes == 60 else "", "half the log, s", half_s)]
         path.unlink()  # (a gigabyte of disk at a time)
+        half.unlink()
         for controller, scenario in SIM_LOGS:
             sim_log = Path(d) / f"{controller}.mcap"
             sim_rss = write_sim_log(sim_log, controller, scenario, minutes * 60.0)
