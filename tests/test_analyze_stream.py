@@ -83,7 +83,7 @@ def test_the_cli_streams_a_log_beyond_its_budget(runner, app, monkeypatch, tmp_p
     whole = runner.invoke(app, ["analyze", str(path), "--json"])
     calls = []
     monkeypatch.setattr(log_report, "ANALYZE_MEMORY_BYTES", 0)
-    monkeypatch.setattr(stream, "stream_report", lambda p, c, m, plan: calls.append(p) or stream_report(p, c, m, plan))
+    monkeypatch.setattr(stream, "stream_report", lambda p, *args: calls.append(p) or stream_report(p, *args))
     streamed = runner.invoke(app, ["analyze", str(path), "--json"])
     assert calls == [path] and whole.exit_code == streamed.exit_code == 0
     assert differences(json.loads(whole.output), json.loads(streamed.output)) == []

@@ -457,11 +457,11 @@ ANALYZE_MEMORY_BYTES = 384 * 2**20
 
 
 def analyze_file(path, columns: dict[str, tuple[str, ...]], memory_bytes: int | None = None,
-                 log_times: bool = True, max_listed: int | None = None) -> dict:
+                 log_times: bool = True, max_listed: int | None = None, on_progress=None) -> dict:
     """The report of the log at ``path`` from these columns: read whole when they fit in
     ``memory_bytes`` (default ANALYZE_MEMORY_BYTES), else streamed (read whole after all when it
     cannot be: a damaged log, or a section without an accumulator, `stream.py`). ``max_listed``:
-    see `limit_listed`."""
+    see `limit_listed`; ``on_progress(pass, rows read, rows)``: a streamed report's progress."""
     from ..log.reader import channel_plan, read_log
 
     budget = ANALYZE_MEMORY_BYTES if memory_bytes is None else memory_bytes
@@ -470,7 +470,7 @@ def analyze_file(path, columns: dict[str, tuple[str, ...]], memory_bytes: int | 
         from .stream import NotStreamable, stream_report
 
         try:
-            return stream_report(path, columns, max_listed, plan)
+            return stream_report(path, columns, max_listed, plan, on_progress)
         except NotStreamable:
             pass
     return limit_listed(analyze(read_log(path, columns=columns, log_times=log_times)), max_listed)

@@ -93,14 +93,17 @@ class _Aligner:
 
 
 def run_pass(path: Path, columns: dict[str, tuple[str, ...]], fields: dict[str, tuple[str, ...]],
-             sections: list) -> RunLog:
+             sections: list, on_rows=None) -> RunLog:
     """One read of the log: every section's `block` with each aligned block, `free` with each block of
-    the other topics. Raises NotStreamable for rows out of time order."""
+    the other topics; ``on_rows(rows read so far)`` after each block (progress). Raises NotStreamable
+    for rows out of time order."""
     paired = {t: f for t, f in fields.items() if t in PAIRED_TOPICS}
 
     def on_block(blk: Block) -> None:
         for s in sections:
             s.block(blk)
+        if on_rows is not None:
+            on_rows(blk.start + blk.n)
 
     aligner = _Aligner(paired, on_block)
     last_time: dict[str, int] = {}
@@ -290,11 +293,12 @@ STREAMED_SECTIONS = ("chapter2", "hopping", "oscillation", "contact", "passivity
 
 
 def stream_report(path: str | Path, columns: dict[str, tuple[str, ...]], max_listed: int | None = None,
-                  plan: dict | None = None) -> dict:
+                  plan: dict | None = None, on_progress=None) -> dict:
     """The `analyze` report of a log, read in passes (see the module's docstring); NotStreamable when
     it cannot be streamed exactly. ``max_listed``: list at most so many steps, hops and cycles
     (log_report.limit_listed), so that a day's summary does not hold fifty thousand. ``plan``: the
-    log's `channel_plan` for these columns, when the caller has read it."""
+    log's `channel_plan` for these columns, when the caller has read it. ``on_progress(pass, rows read,
+    rows)`` as each pass goes (a day's log takes a minute)."""
     from .log_report import SECTIONS, report_from_sections
     from .stream_sections import (
         Chapter2Stream,
@@ -322,14 +326,20 @@ def stream_report(path: str | Path, columns: dict[str, tuple[str, ...]], max_lis
     pressure, playback, passivity = PressureTrackingStream(fields), PlaybackStream(fields), PassivityStream(fields)
     contact = ContactStream(fields)
     sections = [general, chapter2, hopping, oscillation, contact, passivity, pressure, playback]
-    log = run_pass(Path(path), columns, fields, sections)
+    rows = max(counts, default=0)
+
+    def progress(k: int):
+        return None if on_progress is None else (lambda done: on_progress(k, done, rows))
+
+    log = run_pass(Path(path), columns, fields, sections, progress(1))
     if log.partial or not log.complete:
         raise NotStreamable("the log is damaged")
     for s in sections:
         s.plan(log)
-    more = [s for s in sections if s.end_pass()]
+    more, k = [s for s in sections if s.end_pass()], 1
     while more:
-        run_pass(Path(path), columns, fields, more)
+        k += 1
+        run_pass(Path(path), columns, fields, more, progress(k))
         more = [s for s in more if s.end_pass()]
     named = dict(zip(STREAMED_SECTIONS, (chapter2, hopping, oscillation, contact, passivity, pressure, playback)))
     return report_from_sections(log, general.result(), **{name: s.result(log) for name, s in named.items()})

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import EXIT_DATA_LOSS, BadInputFile, UsageError
-from .common import console, fmt, handle_errors, new_app, print_json, styled, table, writable_file
+from .common import console, fmt, handle_errors, new_app, print_json, report_with_progress, styled, table, writable_file
 from .report_view import print_chapter2, print_sections
 
 
@@ -18,7 +18,7 @@ def analyze(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap...", he
     """Error and convergence report of a run log; several logs side by side with their differences.
 
     Exit code 3 when a log is partial (truncated, a corrupt chunk, or no recorded end)."""
-    from ..analyze.log_report import NEEDED_COLUMNS, analyze_file, columns_for_run, compare
+    from ..analyze.log_report import NEEDED_COLUMNS, columns_for_run, compare
     from ..analyze.log_report import analyze as analyze_log
     from ..log import schemas
     from ..log.reader import read_log, read_metadata
@@ -36,7 +36,7 @@ def analyze(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap...", he
 
     written = None
     if plot is None:  # one log at a time, each read whole or streamed (log_report.analyze_file)
-        reports = [analyze_file(p, columns(p)) for p in logs]
+        reports = [report_with_progress(p, columns(p)) for p in logs]
     else:
         from ..analyze.plot import plot_logs
 

@@ -263,3 +263,15 @@ class ProgressBar:
     def stop(self) -> None:
         if self.bar is not None:
             self.bar.stop()
+
+
+def report_with_progress(path: Path, columns: dict, **options) -> dict:
+    """log_report.analyze_file, with a progress bar while a long log is reported in passes."""
+    from ..analyze.log_report import analyze_file
+
+    bar = ProgressBar(f"analyze {path.name}", 0, after_s=1.0, percent=True)
+    try:
+        return analyze_file(path, columns, on_progress=lambda k, done, rows: bar.update(done, f"pass {k}", total=rows),
+                            **options)
+    finally:
+        bar.stop()

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import UsageError
-from .common import OVERLAY_HELP, ProgressBar, console, overlay_sets, print_json, styled
+from .common import OVERLAY_HELP, ProgressBar, console, overlay_sets, print_json, report_with_progress, styled
 from .report_view import print_chapter2, print_sections
 
 # the summary's report is read back from the log whole up to this many bytes of columns (a
@@ -48,7 +48,7 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     """Simulate CONTROLLER on a rig for a scenario; write an MCAP log and print a summary.
 
     Exit code 1 when the simulated plant leaves its physical range (the log keeps the run up to there)."""
-    from ..analyze.log_report import analyze_file, report_columns
+    from ..analyze.log_report import report_columns
     from ..control.registry import controller_spec, default_scenario
     from ..log.paths import claim_log_path, release_if_empty
     from ..sim.run import run_simulation
@@ -76,8 +76,8 @@ def sim(controller: Annotated[str, typer.Argument(help="Controller: mrac, force-
     res = outcome.result
     # from the log just written: only what this controller's report reads, without log times
     load_cell = any(sn.measures == "f_ext" for sn in res.setup.rig.sensors.values())
-    full = analyze_file(path, report_columns(spec.reference_quantity, load_cell, spec.tracks_pressures),
-                        SIM_REPORT_MEMORY_BYTES, log_times=False, max_listed=SIM_LISTED_STEPS)
+    full = report_with_progress(path, report_columns(spec.reference_quantity, load_cell, spec.tracks_pressures),
+                                memory_bytes=SIM_REPORT_MEMORY_BYTES, log_times=False, max_listed=SIM_LISTED_STEPS)
     report = full.get("chapter2", {})
     n = res.samples
     summary = {"log": str(path), "controller": controller, "scenario": sc.name, "rig": res.setup.rig.name,
