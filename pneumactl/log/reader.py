@@ -185,7 +185,7 @@ class _Channel:
                 self.out_times = np.zeros(self.filled, dtype="<u8")
             self.parts.append((self.out_times[:self.filled].copy(), self.out_rows[:self.filled].copy()))
             self.out_rows = self.out_times = None
-        self.parts.append((np.array(times), np.array(rows)))
+        self.parts.append((np.asarray(times), np.asarray(rows)))  # (every caller hands over arrays of its own)
 
     @property
     def out_fields(self) -> tuple[str, ...]:
@@ -764,42 +764,29 @@ def read_metadata(path: str | Path, name: str) -> dict[str, str] | None:
 
 def channel_plan(path: str | Path, columns: dict[str, tuple[str, ...]] | None) -> dict[str, tuple[tuple[str, ...], int]] | None:
     """topic -> (the fields `read_log` would decode with these ``columns``, message count) of every
-    fixed-size channel, from the file's summary alone; None when the summary is missing or
-    damaged, or when a channel to be read is not one the fast path reads (what a streamed report needs to know
-    before it reads)."""
+    fixed-size channel, from the file's summary alone (its definitions read as the reader reads
+    them); None when the summary is missing or damaged, or when a channel to be read is not one the
+    fast path reads (what a streamed report needs to know before it reads)."""
+    p = Path(path)
     try:
-        with Path(path).open("rb") as f:
+        with p.open("rb") as f:
             summary = _read_summary(f, f.seek(0, 2))
     except OSError:
         return None
     if summary.problem or not summary.definitions:
         return None
-    schemas_by_id: dict[int, tuple[str, bytes]] = {}
-    out: dict[str, tuple[tuple[str, ...], int]] = {}
+    reader = _Reader(p, True, columns)
     try:
         for opcode, content in summary.definitions:
-            b = _Buf(content)
-            if opcode == OP_SCHEMA:
-                sid = b.u16()
-                b.string()
-                encoding = b.string()
-                schemas_by_id[sid] = (encoding, b.bytes32())
-            else:
-                cid, sid = b.u16(), b.u16()
-                topic, encoding = b.string(), b.string()
-                s_enc, s_data = schemas_by_id.get(sid, ("", b""))
-                fields = None
-                if encoding == schemas.MESSAGE_ENCODING and s_enc == schemas.SCHEMA_ENCODING:
-                    fields = schemas.fields_from_ros2msg(s_data.decode("utf-8", "replace"))
-                if fields is None and (columns is None or topic in columns) or topic in out:
-                    return None  # (a channel read message by message, such as the events' JSON, is fine unless read)
-                if fields is None:
-                    continue
-                wanted = None if columns is None else columns.get(topic, ())
-                kept = fields if wanted is None else tuple(f for f in fields if any(fnmatchcase(f, w) for w in wanted))
-                out[topic] = (kept, int(summary.counts.get(cid, 0)))
-    except (struct.error, UnicodeDecodeError, IndexError):
+            reader._record(opcode, content, -1)
+    except (struct.error, UnicodeDecodeError, ValueError):
         return None
+    out: dict[str, tuple[tuple[str, ...], int]] = {}
+    for ch in reader.channels.values():
+        if ch.fields is None and (columns is None or ch.topic in columns) or ch.topic in out:
+            return None  # (a channel read message by message, such as the events' JSON, is fine unless read)
+        if ch.fields is not None:
+            out[ch.topic] = (ch.out_fields, int(summary.counts.get(ch.id, 0)))
     return out
 
 
