@@ -207,6 +207,42 @@ def test_the_sandwich_covariance_of_a_mean_under_white_and_ar1_residuals():
     assert sandwich_covariance(jac, ar, [n], 200)[0, 0] == pytest.approx(long_run / n, rel=0.1)
 
 
+
+def test_the_roughness_screen_leaves_out_a_segment_that_jumps_and_keeps_those_that_bend():
+    """`_rough_segments` on residuals made by the test: three logs' segments, each a smooth
+    function of the two values (a parabola in the cost), except one segment whose residuals jump
+    by 5 noise units when value 0 crosses a point inside its interval (as a replay that decides
+    a stick-slip or a landing does), and one whose residuals curve smoothly. Only the jumping
+    segment is left out; a value with no interval (sigma inf) is not stepped."""
+    from pneumactl.identify.fit import _Layout, _rough_segments
+
+    n, c = 30, 2  # samples and channels per log, three segments of 10 samples each
+    layout = _Layout(rows=[(0, n, c), (n * c, n, c)], restarts=[np.array([0, 10, 20])] * 2, columns=[(0, 0)] * 2,
+                     scales=[np.zeros(0)] * 2)
+    rng = np.random.default_rng(3)
+    noise = rng.normal(size=2 * n * c)
+    jump_rows = layout.segment_rows(1, 1)
+    bend_rows = layout.segment_rows(0, 2)
+
+    def residuals(x):
+        r = noise + 3.0 * x[0] - 2.0 * x[1]  # linear in the values: a parabola in the cost
+        r[bend_rows] += 100.0 * x[0] ** 2  # curved, but smooth
+        r[jump_rows] += 5.0 * (x[0] > 0.013)
+        return r
+
+    sigma = np.array([0.01, 0.02, np.inf])
+    evaluated = []
+
+    def evaluate(points):
+        evaluated.extend(points)
+        return [residuals(x) for x in points]
+
+    kept = [np.ones(n), np.ones(n)]
+    masks = _rough_segments(np.zeros(3), sigma, 3, layout, kept, evaluate)
+    assert masks[1][10:20].tolist() == [0.0] * 10  # the segment that jumps
+    assert masks[1][:10].all() and masks[1][20:].all() and masks[0].all()  # the curved one is kept
+    assert len(evaluated) == 1 + 2 * 4  # the optimum, then each value with an interval at 4 steps
+
 def test_bad_input_gets_one_line_and_writes_nothing(truth_logs, runner, app, tmp_path):
     out = tmp_path / "never.toml"
 

@@ -63,7 +63,8 @@ def identify(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap ...", 
                     "written": str(write) if write else None})
         return
     t = table(f"identify {r.name} from {len(logs)} log(s): {result.evaluations} simulations, {result.segments} segments "
-              f"({result.segments_left_out} left out: they restart while the rod creeps); [simulated_plant] values",
+              f"({result.segments_left_out} left out: they restart while the rod creeps; {result.segments_rough} "
+              "left out: their replay jumps, not bends, within the intervals); [simulated_plant] values",
               ["parameter", "recipe", "identified", "95 % interval", "determined"])
     for p in result.to_json()["parameters"]:
         lo, hi = p["interval_95"]

@@ -68,6 +68,15 @@ WELL_DETERMINED = 0.5  # a 95 % half-width above half the value: the logs did no
 NOISE_FLOOR_FACTOR = 2.0  # a fitted cost above twice the noise's: the model does not reproduce the logs
 UNSEPARATED = 1e-6  # a value's Jacobian column this small once the restart offsets are partialled out
 CORRELATED = 0.9  # |correlation| above which a pair is reported as badly separated
+# The screen for segments whose replay is not smooth in the plant's values (`_rough_segments`): each
+# value is stepped by these multiples of its sigma, and a segment whose cost strays from a parabola
+# through the steps by more than ROUGH_COST (rms) is left out and the last pass repeated. Measured on
+# the proportional hopper's hop-case-2 log (seed 1): its first segment, the valve opening at 10 V with the
+# foot pressed into the ground, jumped by 220 (the 95 % interval is a rise of 1.92) between two values
+# 0.005 sigma apart; every other segment strayed by under 1.
+ROUGH_STEPS_SIGMA = (-2.0, -1.0, 1.0, 2.0)
+ROUGH_COST = 0.5
+ROUGH_ROUNDS = 2
 
 
 def start_values(rig) -> dict[str, float]:
@@ -189,6 +198,7 @@ class Identified:
     noise_floor_cost: float = float("nan")  # what a right model's residuals would cost
     segments: int = 0  # the last pass's multiple-shooting segments ...
     segments_left_out: int = 0  # ... and those left out, restarting in a creep (`replay.creeping`)
+    segments_rough: int = 0  # ... and those left out as not smooth in the values (`_rough_segments`)
 
     def determined(self, i: int) -> bool:
         size = abs(self.value[i])
@@ -205,6 +215,7 @@ class Identified:
             "cost_before": self.cost_before, "cost_after": self.cost_after, "noise_floor_cost": self.noise_floor_cost,
             "evaluations": self.evaluations, "segments": self.segments,
             "segments_left_out_creeping": self.segments_left_out,
+            "segments_left_out_rough": self.segments_rough,
             "warnings": self.warnings,
         }
 
@@ -362,6 +373,72 @@ def _pool(problem: _Problem, workers: int, n_samples: int):
                                initializer=_use, initargs=(problem,))
 
 
+def _covariance(result, layout: _Layout, kept, p: int, recordings, channels: int, segment_s):
+    """The plant values' covariance at the optimum (the sandwich on the Jacobian with the restart
+    offsets partialled out), their sigmas (scaled units) and the residuals' degrees of freedom."""
+    r = result.fun
+    jac_p = layout.profile_out(result.jac, p)
+    left_out = int(sum(channels * np.sum(k == 0.0) for k in kept))  # residual rows
+    unused = sum(int(np.sum(k[s] == 0.0)) * q for k, s, (_, q) in zip(kept, layout.restarts, layout.columns))
+    dof = max(len(r) - left_out - (len(result.x) - unused), 1)  # (a left-out segment's offsets fit nothing)
+    blocks = [(len(rec.t_s), channels) for rec in recordings]
+    bandwidth = int(round(segment_s * recordings[0].control_rate_hz)) if segment_s else 1000
+    try:  # residuals are correlated within a segment (the restart breaks them): the bandwidth is one segment
+        cov = sandwich_covariance(jac_p, r, blocks, bandwidth) * (len(r) - left_out) / dof
+    except np.linalg.LinAlgError:
+        cov = np.full((p, p), np.nan)
+    sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    # a value whose effect the restart offsets alone reproduce (a position offset on a held rod)
+    # has nothing left to be determined by: an unbounded interval, not pinv's zero
+    raw = np.linalg.norm(np.asarray(result.jac[:, :p].todense() if hasattr(result.jac, "todense") else result.jac[:, :p]),
+                         axis=0)
+    sigma[np.linalg.norm(jac_p, axis=0) <= UNSEPARATED * raw] = np.inf
+    return cov, sigma, dof
+
+
+def _rough_segments(x: np.ndarray, sigma: np.ndarray, p: int, layout: _Layout, kept, evaluate) -> list[np.ndarray]:
+    """Per log, a sample mask (1: keep) that leaves out the segments whose cost is not smooth in
+    the plant's values within their intervals: each value stepped by ROUGH_STEPS_SIGMA of its sigma
+    alone, a parabola fitted through each segment's cost at the steps and the optimum. A segment
+    that strays from it (a stick-slip decided, a foot chattering on the ground: the replay there
+    jumps, not bends) makes the optimum a matter of which side of a jump it lands on; the intervals
+    assume a cost that bends."""
+    segment_of = np.full(sum(n * c for _, n, c in layout.rows), -1)
+    owner = []  # segment index -> (log, restart)
+    for k in range(len(layout.rows)):
+        for j in range(len(layout.restarts[k])):
+            segment_of[layout.segment_rows(k, j)] = len(owner)
+            owner.append((k, j))
+    used = segment_of >= 0
+    steps = np.array(ROUGH_STEPS_SIGMA)
+    design = np.vstack([np.r_[0.0, steps] ** 2, np.r_[0.0, steps], np.ones(len(steps) + 1)]).T
+    points, which = [], []
+    for i in range(p):
+        if np.isfinite(sigma[i]) and sigma[i] > 0.0:
+            for g in steps:
+                xx = x.copy()
+                xx[i] += g * sigma[i]
+                points.append(xx)
+            which.append(i)
+    if not which:
+        return [np.ones_like(k) for k in kept]
+    costs = [np.bincount(segment_of[used], weights=0.5 * r[used] ** 2, minlength=len(owner))
+             for r in evaluate([x, *points])]
+    at_optimum, stepped = costs[0], np.array(costs[1:]).reshape(len(which), len(steps), len(owner))
+    rough = np.zeros(len(owner))
+    for i in range(len(which)):
+        c = np.vstack([at_optimum, stepped[i]])  # (1 + steps) x segments
+        coef = np.linalg.lstsq(design, c, rcond=None)[0]
+        rough = np.maximum(rough, np.sqrt(np.mean((c - design @ coef) ** 2, axis=0)))
+    masks = [np.ones_like(k) for k in kept]
+    for s_index in np.nonzero(rough > ROUGH_COST)[0]:
+        k, j = owner[s_index]
+        starts = layout.restarts[k]
+        a, b = starts[j], (starts[j + 1] if j + 1 < len(starts) else len(masks[k]))
+        masks[k][a:b] = 0.0
+    return masks
+
+
 def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: float = SEGMENT_S,
              progress=None, max_evaluations: int = 200, workers: int | None = None) -> Identified:
     """Fit the groups' parameters of rig ``rig_name`` (a name or path, with ``base_overrides``,
@@ -467,32 +544,34 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
         theta_full0 = np.concatenate([theta_p, offsets0])
         lo = np.concatenate([lower, np.full(n_states, -np.inf)])
         hi = np.concatenate([upper, np.full(n_states, np.inf)])
-        result = least_squares(_Residuals(segment_s, layout, kept), theta_full0, bounds=(lo, hi), x_scale=1.0,
-                               diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf",
-                               jac_sparsity=layout.sparsity(p, problem.n_rows), tr_options=TIGHT_LSMR,
-                               **TIGHT, **parallel)
+        def joint(start, kept):
+            return least_squares(_Residuals(segment_s, layout, kept), start, bounds=(lo, hi), x_scale=1.0,
+                                 diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf",
+                                 jac_sparsity=layout.sparsity(p, problem.n_rows), tr_options=TIGHT_LSMR,
+                                 **TIGHT, **parallel)
+
+        def evaluate(points):
+            fun = _Residuals(segment_s, layout, kept)
+            return list(parallel["workers"](fun, points)) if parallel else [fun(x) for x in points]
+
+        result = joint(theta_full0, kept)
+        segments_rough = 0
+        for _ in range(ROUGH_ROUNDS):  # leave out the segments that are not smooth in the values, fit again
+            sigma = _covariance(result, layout, kept, p, recordings, channels, segment_s)[1]
+            masks = _rough_segments(result.x, sigma, p, layout, kept, evaluate)
+            rough = sum(int(np.sum((m[s] == 0.0) & (k[s] != 0.0))) for m, k, s in zip(masks, kept, layout.restarts))
+            if not rough:
+                break
+            segments_rough += rough
+            kept = [k * m for k, m in zip(kept, masks)]
+            result = joint(result.x, kept)
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
         _use(None)
     theta, r = result.x[:p], result.fun
-    jac_p = layout.profile_out(result.jac, p)
-    left_out = int(sum(channels * np.sum(k == 0.0) for k in kept))  # residual rows
-    segments_left_out = sum(int(np.sum(k[s] == 0.0)) for k, s in zip(kept, layout.restarts))
-    unused = sum(int(np.sum(k[s] == 0.0)) * q for k, s, (_, q) in zip(kept, layout.restarts, layout.columns))
-    dof = max(len(r) - left_out - (len(result.x) - unused), 1)  # (a left-out segment's offsets fit nothing)
-    blocks = [(len(rec.t_s), channels) for rec in recordings]
-    bandwidth = int(round(segment_s * recordings[0].control_rate_hz)) if segment_s else 1000
-    try:  # residuals are correlated within a segment (the restart breaks them): the bandwidth is one segment
-        cov = sandwich_covariance(jac_p, r, blocks, bandwidth) * (len(r) - left_out) / dof
-    except np.linalg.LinAlgError:
-        cov = np.full((p, p), np.nan)
-    sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    # a value whose effect the restart offsets alone reproduce (a position offset on a held rod)
-    # has nothing left to be determined by: an unbounded interval, not pinv's zero
-    raw = np.linalg.norm(np.asarray(result.jac[:, :p].todense() if hasattr(result.jac, "todense") else result.jac[:, :p]),
-                         axis=0)
-    sigma[np.linalg.norm(jac_p, axis=0) <= UNSEPARATED * raw] = np.inf
+    segments_left_out = sum(int(np.sum(k[s] == 0.0)) for k, s in zip(kept, layout.restarts)) - segments_rough
+    cov, sigma, dof = _covariance(result, layout, kept, p, recordings, channels, segment_s)
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sigma, sigma)
     value = theta * scale
@@ -503,7 +582,8 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     floor = 0.5 * dof  # the cost of white residuals of unit variance: what a right model leaves (the weights)
     out = Identified(names, start, value, half, corr, before, after, float(r0 @ r0) / 2, float(r @ r) / 2,
                      count["n"], warnings=notes, fixed=[*fixed, *tied], noise_floor_cost=floor,
-                     segments=sum(len(s) for s in layout.restarts), segments_left_out=segments_left_out)
+                     segments=sum(len(s) for s in layout.restarts), segments_left_out=segments_left_out,
+                     segments_rough=segments_rough)
     for i, n in enumerate(names):
         if not out.determined(i):
             out.warnings.append(f"simulated_plant.{n}: not determined by these logs (95 % interval "
