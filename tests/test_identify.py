@@ -213,7 +213,7 @@ def test_the_roughness_screen_leaves_out_a_segment_that_jumps_and_keeps_those_th
     function of the two values (a parabola in the cost), except one segment whose residuals jump
     by 5 noise units when value 0 crosses a point inside its interval (as a replay that decides
     a stick-slip or a landing does), and one whose residuals curve smoothly. Only the jumping
-    segment is left out; a value with no interval (sigma inf) is not stepped."""
+    segment is left out."""
     from pneumactl.identify.fit import _Layout, _rough_segments
 
     n, c = 30, 2  # samples and channels per log, three segments of 10 samples each
@@ -238,10 +238,32 @@ def test_the_roughness_screen_leaves_out_a_segment_that_jumps_and_keeps_those_th
         return [residuals(x) for x in points]
 
     kept = [np.ones(n), np.ones(n)]
-    masks = _rough_segments(np.zeros(3), sigma, 3, layout, kept, evaluate)
+    axes = [(i, np.eye(3)[i]) for i in range(2)]  # (each value alone: the test's residuals have no offsets)
+    masks = _rough_segments(np.zeros(3), sigma, axes, layout, kept, evaluate)
     assert masks[1][10:20].tolist() == [0.0] * 10  # the segment that jumps
     assert masks[1][:10].all() and masks[1][20:].all() and masks[0].all()  # the curved one is kept
-    assert len(evaluated) == 1 + 2 * 4  # the optimum, then each value with an interval at 4 steps
+    assert len(evaluated) == 1 + 2 * 4  # the optimum, then each direction at 4 steps
+
+def test_a_valley_direction_raises_the_cost_by_half_a_unit_per_sigma_squared():
+    """`valley_directions` on a linear least-squares problem (J random, 3 values and 20 offsets):
+    value i moves by one, everything else follows to its best, so the residuals' change J d is
+    orthogonal to every other column, and moving by sigma_i (the marginal one, from (J^T J)^-1)
+    raises the cost by exactly 1/2: the interval's own scale, which the roughness screen steps in."""
+    from scipy.sparse import csr_matrix
+
+    from pneumactl.identify.fit import valley_directions
+
+    rng = np.random.default_rng(11)
+    jac = rng.normal(size=(400, 23))
+    jac[:, 1] += 0.95 * jac[:, 0]  # two values badly separated: their valley is long
+    sigma = np.sqrt(np.diag(np.linalg.inv(jac.T @ jac)))
+    for i, d in valley_directions(csr_matrix(jac), 3, sigma):
+        assert d[i] == 1.0
+        change = jac @ d
+        others = np.delete(jac, i, axis=1)
+        assert np.abs(others.T @ change).max() < 1e-6 * np.abs(jac).max() * np.linalg.norm(change)
+        assert 0.5 * np.sum((sigma[i] * change) ** 2) == pytest.approx(0.5, rel=1e-6)
+
 
 def test_bad_input_gets_one_line_and_writes_nothing(truth_logs, runner, app, tmp_path):
     out = tmp_path / "never.toml"

@@ -396,13 +396,47 @@ def _covariance(result, layout: _Layout, kept, p: int, recordings, channels: int
     return cov, sigma, dof
 
 
-def _rough_segments(x: np.ndarray, sigma: np.ndarray, p: int, layout: _Layout, kept, evaluate) -> list[np.ndarray]:
-    """Per log, a sample mask (1: keep) that leaves out the segments whose cost is not smooth in
-    the plant's values within their intervals: each value stepped by ROUGH_STEPS_SIGMA of its sigma
-    alone, a parabola fitted through each segment's cost at the steps and the optimum. A segment
-    that strays from it (a stick-slip decided, a foot chattering on the ground: the replay there
-    jumps, not bends) makes the optimum a matter of which side of a jump it lands on; the intervals
-    assume a cost that bends."""
+def _normal_matrix(jac):
+    """J^T J of the fit's sparse Jacobian (values and restart offsets), with a ridge of 1e-12 of
+    its largest diagonal so that a left-out segment's offsets (columns of zeros) do not make it
+    singular: the valleys and the Gauss-Newton step are direct sparse solves on it (LSQR on J took
+    45 s on the benchmark's 20 s log)."""
+    from scipy.sparse import csr_matrix, identity
+
+    jac = csr_matrix(jac)
+    normal = (jac.T @ jac).tocsr()
+    return (normal + 1e-12 * normal.diagonal().max() * identity(normal.shape[0], format="csr")).tocsr()
+
+
+def valley_directions(jac, p: int, sigma: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """For each plant value with an interval, the direction in the fit's whole vector (values and
+    restart offsets) along which the cost rises least when that value moves by one: the others and
+    every offset follow it to their best (least squares on the Jacobian, d_i = 1). Its cost rises
+    by t^2 / 2 at t sigma along it, if the intervals are right."""
+    from scipy.sparse import csc_matrix
+    from scipy.sparse.linalg import spsolve
+
+    normal = _normal_matrix(jac)
+    out = []
+    for i in range(p):
+        if not (np.isfinite(sigma[i]) and sigma[i] > 0.0):
+            continue
+        rest = np.r_[0:i, i + 1:normal.shape[0]]
+        d = np.zeros(normal.shape[0])
+        d[i] = 1.0
+        d[rest] = spsolve(csc_matrix(normal[rest][:, rest]), -normal[rest][:, [i]].toarray().ravel())
+        out.append((i, d))
+    return out
+
+
+def _rough_segments(x: np.ndarray, sigma: np.ndarray, directions, layout: _Layout, kept, evaluate) -> list[np.ndarray]:
+    """Per log, a sample mask (1: keep) that leaves out the segments whose cost is not smooth
+    within the intervals: along each direction (`valley_directions`: value i and what follows it),
+    steps of ROUGH_STEPS_SIGMA times sigma_i, a parabola fitted through each segment's cost at the
+    steps and at the optimum. A segment that strays from it (a stick-slip decided by a restart
+    state, a foot chattering on the ground: the replay there jumps, not bends) makes the optimum a
+    matter of which side of a jump it lands on; the intervals assume a cost that bends. A step the
+    recipe refuses (every residual at its 1e6) leaves its direction out."""
     segment_of = np.full(sum(n * c for _, n, c in layout.rows), -1)
     owner = []  # segment index -> (log, restart)
     for k in range(len(layout.rows)):
@@ -412,31 +446,43 @@ def _rough_segments(x: np.ndarray, sigma: np.ndarray, p: int, layout: _Layout, k
     used = segment_of >= 0
     steps = np.array(ROUGH_STEPS_SIGMA)
     design = np.vstack([np.r_[0.0, steps] ** 2, np.r_[0.0, steps], np.ones(len(steps) + 1)]).T
-    points, which = [], []
-    for i in range(p):
-        if np.isfinite(sigma[i]) and sigma[i] > 0.0:
-            for g in steps:
-                xx = x.copy()
-                xx[i] += g * sigma[i]
-                points.append(xx)
-            which.append(i)
-    if not which:
-        return [np.ones_like(k) for k in kept]
-    costs = [np.bincount(segment_of[used], weights=0.5 * r[used] ** 2, minlength=len(owner))
-             for r in evaluate([x, *points])]
-    at_optimum, stepped = costs[0], np.array(costs[1:]).reshape(len(which), len(steps), len(owner))
+    points = [x + g * sigma[i] * d for i, d in directions for g in steps]
+    masks = [np.ones_like(k) for k in kept]
+    if not points:
+        return masks
+    evaluated = evaluate([x, *points])
+    refused = [bool(np.all(np.abs(r) >= 1e6)) for r in evaluated[1:]]
+    costs = [np.bincount(segment_of[used], weights=0.5 * r[used] ** 2, minlength=len(owner)) for r in evaluated]
+    at_optimum = costs[0]
     rough = np.zeros(len(owner))
-    for i in range(len(which)):
-        c = np.vstack([at_optimum, stepped[i]])  # (1 + steps) x segments
+    for n in range(len(directions)):
+        if any(refused[n * len(steps):(n + 1) * len(steps)]):
+            continue
+        c = np.vstack([at_optimum, *costs[1 + n * len(steps):1 + (n + 1) * len(steps)]])  # (1 + steps) x segments
         coef = np.linalg.lstsq(design, c, rcond=None)[0]
         rough = np.maximum(rough, np.sqrt(np.mean((c - design @ coef) ** 2, axis=0)))
-    masks = [np.ones_like(k) for k in kept]
     for s_index in np.nonzero(rough > ROUGH_COST)[0]:
         k, j = owner[s_index]
         starts = layout.restarts[k]
         a, b = starts[j], (starts[j + 1] if j + 1 < len(starts) else len(masks[k]))
         masks[k][a:b] = 0.0
     return masks
+
+
+def _gauss_newton_step(result, kept, layout: _Layout, lower, upper, evaluate):
+    """The optimum with some segments left out, from the last pass's: one Gauss-Newton step on its
+    Jacobian, those segments' rows zeroed (the screen has just found the cost there a parabola).
+    A full last pass from there cost 650 more simulations on the benchmark's 20 s log (44 -> 154 s)."""
+    from scipy.sparse import csc_matrix, csr_matrix, diags
+    from scipy.sparse.linalg import spsolve
+
+    rows = np.concatenate([np.tile(k, c) for k, (_, _, c) in zip(kept, layout.rows)])  # (channels one after another)
+    jac = (diags(rows) @ csr_matrix(result.jac)).tocsr()
+    step = spsolve(csc_matrix(_normal_matrix(jac)), -(jac.T @ (result.fun * rows)))
+    result.x = np.clip(result.x + step, lower, upper)
+    result.fun = evaluate([result.x])[0]
+    result.jac = jac
+    return result
 
 
 def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: float = SEGMENT_S,
@@ -558,13 +604,13 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
         segments_rough = 0
         for _ in range(ROUGH_ROUNDS):  # leave out the segments that are not smooth in the values, fit again
             sigma = _covariance(result, layout, kept, p, recordings, channels, segment_s)[1]
-            masks = _rough_segments(result.x, sigma, p, layout, kept, evaluate)
+            masks = _rough_segments(result.x, sigma, valley_directions(result.jac, p, sigma), layout, kept, evaluate)
             rough = sum(int(np.sum((m[s] == 0.0) & (k[s] != 0.0))) for m, k, s in zip(masks, kept, layout.restarts))
             if not rough:
                 break
             segments_rough += rough
             kept = [k * m for k, m in zip(kept, masks)]
-            result = joint(result.x, kept)
+            result = _gauss_newton_step(result, kept, layout, lo, hi, evaluate)
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
