@@ -69,8 +69,9 @@ NOISE_FLOOR_FACTOR = 2.0  # a fitted cost above twice the noise's: the model doe
 UNSEPARATED = 1e-6  # a value's Jacobian column this small once the restart offsets are partialled out
 CORRELATED = 0.9  # |correlation| above which a pair is reported as badly separated
 # The screen for segments whose replay is not smooth in the plant's values (`_rough_segments`): each
-# value is stepped by these multiples of its sigma, and a segment whose cost strays from a parabola
-# through the steps by more than ROUGH_COST (rms) is left out and the last pass repeated. Measured on
+# value is moved along its valley (`valley_directions`) by these multiples of its sigma, and a segment whose
+# cost strays from a parabola through the steps by more than ROUGH_COST (rms) is left out, the optimum
+# moved by one Gauss-Newton step (`_gauss_newton_step`); at most ROUGH_ROUNDS rounds. Measured on
 # the proportional hopper's hop-case-2 log (seed 1): its first segment, the valve opening at 10 V with the
 # foot pressed into the ground, jumped by 220 (the 95 % interval is a rise of 1.92) between two values
 # 0.005 sigma apart; every other segment strayed by under 1.
