@@ -591,20 +591,18 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
         theta_full0 = np.concatenate([theta_p, offsets0])
         lo = np.concatenate([lower, np.full(n_states, -np.inf)])
         hi = np.concatenate([upper, np.full(n_states, np.inf)])
-        def joint(start, kept):
-            return least_squares(_Residuals(segment_s, layout, kept), start, bounds=(lo, hi), x_scale=1.0,
-                                 diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf",
-                                 jac_sparsity=layout.sparsity(p, problem.n_rows), tr_options=TIGHT_LSMR,
-                                 **TIGHT, **parallel)
+        result = least_squares(_Residuals(segment_s, layout, kept), theta_full0, bounds=(lo, hi), x_scale=1.0,
+                               diff_step=DIFF_STEP, max_nfev=max_evaluations, method="trf",
+                               jac_sparsity=layout.sparsity(p, problem.n_rows), tr_options=TIGHT_LSMR,
+                               **TIGHT, **parallel)
 
-        def evaluate(points):
+        def evaluate(points):  # (the residuals with the segments kept so far: `kept` as it is at the call)
             fun = _Residuals(segment_s, layout, kept)
             return list(parallel["workers"](fun, points)) if parallel else [fun(x) for x in points]
 
-        result = joint(theta_full0, kept)
+        cov, sigma, dof = _covariance(result, layout, kept, p, recordings, channels, segment_s)
         segments_rough = 0
-        for _ in range(ROUGH_ROUNDS):  # leave out the segments that are not smooth in the values, fit again
-            sigma = _covariance(result, layout, kept, p, recordings, channels, segment_s)[1]
+        for _ in range(ROUGH_ROUNDS):  # leave out the segments that are not smooth in the values, then step
             masks = _rough_segments(result.x, sigma, valley_directions(result.jac, p, sigma), layout, kept, evaluate)
             rough = sum(int(np.sum((m[s] == 0.0) & (k[s] != 0.0))) for m, k, s in zip(masks, kept, layout.restarts))
             if not rough:
@@ -612,13 +610,13 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
             segments_rough += rough
             kept = [k * m for k, m in zip(kept, masks)]
             result = _gauss_newton_step(result, kept, layout, lo, hi, evaluate)
+            cov, sigma, dof = _covariance(result, layout, kept, p, recordings, channels, segment_s)
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
         _use(None)
     theta, r = result.x[:p], result.fun
     segments_left_out = sum(int(np.sum(k[s] == 0.0)) for k, s in zip(kept, layout.restarts)) - segments_rough
-    cov, sigma, dof = _covariance(result, layout, kept, p, recordings, channels, segment_s)
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sigma, sigma)
     value = theta * scale
