@@ -277,6 +277,8 @@ def test_bad_input_gets_one_line_and_writes_nothing(truth_logs, runner, app, tmp
     log = str(truth_logs[0])
     one_line(runner.invoke(app, ["identify", log, "--rig", "festo-slt20", "--write", str(out)]), 2, "a log of rig")
     one_line(runner.invoke(app, ["identify", log, "--fit", "friction,bogus", "--write", str(out)]), 2, "no such group")
+    r = runner.invoke(app, ["identify", log, "--bootstrap", "-1", "--write", str(out)])
+    assert r.exit_code == 2 and "--bootstrap" in r.output and "Traceback" not in r.output and not out.exists()
     fixed = tmp_path / "fixed-rod.mcap"  # force-1hz: the rod is fixed at mid-stroke, no friction shows
     assert run_simulation(load_scenario("force-1hz", ["scenario.duration_s=0.5"]), None, fixed, keep=False).exit_status == "success"
     one_line(runner.invoke(app, ["identify", str(fixed), "--fit", "friction", "--write", str(out)]), 2, "no motion")
@@ -360,3 +362,51 @@ def test_a_group_the_rig_cannot_have_is_refused():
     with pytest.raises(UsageError, match="no proportional valve"):
         check_groups(load_rig("bimba-hopper"), ["spool"])
     assert check_groups(load_rig("festo-slt16"), ["friction", "stribeck", "friction"]) == ["friction", "stribeck"]
+
+
+def test_a_bootstrap_reading_is_what_the_simulated_rig_reads():
+    """The bootstrap's replicates read the model through the rig's sensors exactly as the sim
+    driver does (rig.scaling.true_to_volts, then the driver's volts_to_si): the same noise draws
+    give the same readings, on the ADC's steps, clipped at the transducer's span."""
+    from pneumactl.identify.bootstrap import sensor_reading
+    from pneumactl.rig.scaling import scaling_table, true_to_volts, volts_to_si
+
+    rig = load_rig("festo-slt16")
+    for field, measures in (("x_m", "x"), ("p_a_pa", "p_a")):
+        name = next(n for n, s in rig.sensors.items() if s.measures == measures)
+        s = rig.sensors[name]
+        table = scaling_table(rig, [name])
+        lo, hi = sorted((s.to_si(s.volts_low_v), s.to_si(s.volts_high_v)))
+        values = np.linspace(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo), 2001)  # beyond both ends of the span
+        got = sensor_reading(rig, field, values, np.random.default_rng(3))
+        normals = np.random.default_rng(3).standard_normal(len(values))
+        want = np.empty_like(values)
+        volts, si = np.empty(1), np.empty(1)
+        for k, v in enumerate(values):
+            true_to_volts(np.array([v]), table, normals[k:k + 1], volts)
+            volts_to_si(volts, table, si)
+            want[k] = si[0]
+        assert np.allclose(got, want, rtol=0, atol=1e-9 * (hi - lo))
+        steps = (s.to_volts(got) - s.adc_low_v) / s.lsb_v
+        assert np.allclose(steps, np.round(steps), atol=1e-6)
+        assert got.min() >= lo - 5 * s.noise_rms_v * abs(s.si_per_volt) - s.lsb_v * abs(s.si_per_volt)
+
+
+def test_identify_bootstrap_refits_spread_as_the_jacobian_says_where_the_model_is_smooth(tmp_path):
+    """The valve's flow and null offset (no friction in them: the model is smooth in both) from a
+    short sine: four refits to the fitted model's replays spread within a factor 4 of the
+    Jacobian's sigma (noise left out of the replicates would give about 0, a unit slip 1000), and
+    each reported interval is 1.96 x the larger of the two."""
+    from pneumactl.identify.fit import identify
+    from pneumactl.identify.replay import load_recording
+
+    truth = load_rig("festo-slt16", ["simulated_plant.valve_flow_scale=0.85", "simulated_plant.valve_null_offset_mv=30"])
+    path = tmp_path / "sine.mcap"
+    run_simulation(load_scenario("sine-1hz", ["scenario.duration_s=1.5"]), truth, path, keep=False)
+    result = identify("festo-slt16", [load_recording(path, load_rig("festo-slt16"))], ["valve"], bootstrap=4)
+    ratio = result.sd_bootstrap / result.sd_jacobian
+    assert np.all((ratio > 0.25) & (ratio < 4.0)), ratio
+    assert np.allclose(result.half_width_95, 1.96 * np.fmax(result.sd_jacobian, result.sd_bootstrap))
+    out = result.to_json()
+    assert out["bootstrap_replicates"] == 4
+    assert all(p["sd_bootstrap"] > 0 and p["sd_jacobian"] > 0 for p in out["parameters"])

@@ -58,7 +58,7 @@ COVERAGE_CASES = {  # rig: (logs as (scenario, seconds), groups, the plant's tru
 }
 
 
-def _case_fit(rig_name: str, folder: Path, seed: int, scenario_overrides=()):
+def _case_fit(rig_name: str, folder: Path, seed: int, scenario_overrides=(), bootstrap: int = 0):
     """One coverage case (COVERAGE_CASES): its logs simulated on the true plant with this noise
     seed, fitted from the recipe (the fit's friction model holding the truth's, so the model class
     contains the truth). Returns the fit and every fitted value as the true rig holds it."""
@@ -79,7 +79,8 @@ def _case_fit(rig_name: str, folder: Path, seed: int, scenario_overrides=()):
         run_simulation(load_scenario(scenario, [f"scenario.duration_s={seconds}", f"scenario.seed={seed}",
                                                 *scenario_overrides]), true_rig, path, keep=False)
         recs.append(load_recording(path, rig))
-    return identify(rig_name, recs, list(groups), base_overrides=base), start_values(true_rig)
+    return (identify(rig_name, recs, list(groups), base_overrides=base, bootstrap=bootstrap, bootstrap_seed=seed),
+            start_values(true_rig))
 
 
 def bias_without_noise() -> None:
@@ -94,26 +95,35 @@ def bias_without_noise() -> None:
                       f"{100 * h / abs(truth[n]):6.3f} %")
 
 
-def coverage(seeds: int) -> None:
+def coverage(seeds: int, bootstrap: int = 0, rigs=None) -> None:
     """How often the truth lies inside the reported 95 % interval, over the cases and noise seeds,
-    and the seed-to-seed spread of each estimate beside the interval's half-width."""
-    inside = total = 0
+    and the seed-to-seed spread of each estimate beside the interval's half-width (``bootstrap``:
+    the intervals of `identify --bootstrap`, and beside them the Jacobian's alone)."""
+    inside = total = inside_jacobian = 0
     with tempfile.TemporaryDirectory() as d:
-        for rig_name in COVERAGE_CASES:
+        for rig_name in rigs or COVERAGE_CASES:
             errors: dict[str, list[float]] = {}
             halves: dict[str, list[float]] = {}
             for seed in range(1, seeds + 1):
-                result, truth = _case_fit(rig_name, Path(d), seed)
-                for n, v, h in zip(result.names, result.value, result.half_width_95):
+                t0 = time.perf_counter()
+                result, truth = _case_fit(rig_name, Path(d), seed, bootstrap=bootstrap)
+                for i, (n, v, h) in enumerate(zip(result.names, result.value, result.half_width_95)):
                     errors.setdefault(n, []).append(v / truth[n] - 1.0)
                     halves.setdefault(n, []).append(h / abs(truth[n]))
                     inside += abs(v - truth[n]) <= h
+                    inside_jacobian += abs(v - truth[n]) <= 1.96 * result.sd_jacobian[i]
                     total += 1
+                if bootstrap:
+                    ratio = result.sd_bootstrap / result.sd_jacobian
+                    print(f"  {rig_name} seed {seed}: {time.perf_counter() - t0:.0f} s; bootstrap sd / Jacobian sd "
+                          + " ".join(f"{x:.2f}" for x in ratio), flush=True)
             print(f"{rig_name} ({seeds} seeds): error of the estimate, its spread over seeds, and the reported 95 % half-width")
             for n, e in errors.items():
                 spread = statistics.stdev(e) if len(e) > 1 else float("nan")
                 print(f"  {n:28s} mean {statistics.mean(e) * 100:+6.2f} %  sd {spread * 100:5.2f} %  "
                       f"half-width {statistics.median(halves[n]) * 100:5.2f} %  inside {sum(abs(a) <= b for a, b in zip(e, halves[n]))}/{len(e)}")
+    if bootstrap:
+        print(f"with the Jacobian's intervals alone: {inside_jacobian}/{total} ({100.0 * inside_jacobian / total:.0f} %)")
     print(f"truth inside its 95 % interval: {inside}/{total} ({100.0 * inside / total:.0f} %; the issue asks for 90 %)")
 
 
@@ -231,6 +241,9 @@ def main(argv=None) -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--coverage", type=int, metavar="SEEDS", default=0,
                         help="Instead: the interval coverage over the test rigs and this many noise seeds.")
+    parser.add_argument("--bootstrap", type=int, metavar="N", default=0,
+                        help="With --coverage: the intervals of identify --bootstrap N.")
+    parser.add_argument("--rigs", default="", help="With --coverage: only these rigs (comma-separated).")
     parser.add_argument("--long-logs", type=int, metavar="SEEDS", default=0,
                         help="Instead: coverage of the 20 s festo-slt16 fit, step and excitation logs, this many seeds.")
     parser.add_argument("--bias", action="store_true",
@@ -245,7 +258,7 @@ def main(argv=None) -> None:
         tune_on_overlay()
         return
     if args.coverage:
-        coverage(args.coverage)
+        coverage(args.coverage, args.bootstrap, [r for r in args.rigs.split(",") if r] or None)
         return
     if args.long_logs:
         coverage_long(args.long_logs)

@@ -39,6 +39,10 @@ def identify(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap ...", 
              write: Annotated[Optional[Path], typer.Option("--write", metavar="OVERLAY.toml", help="Write the identified "
                                                            "values as a recipe overlay.")] = None,
              force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --write file.")] = False,
+             bootstrap: Annotated[int, typer.Option("--bootstrap", metavar="N", min=0, max=100,
+                                                    help="N refits to the fitted model's own replays, read through the "
+                                                         "sensors: intervals that also hold the spread the Jacobian "
+                                                         "misses (each refit costs about the fit's time).")] = 0,
              as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False):
     """Fit the rig's simulated plant to logged runs: grey-box, with 95 % intervals."""
     from ..identify.fit import identify as run_identify
@@ -52,7 +56,8 @@ def identify(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap ...", 
     name, base, r, recordings = _rig_and_recordings(logs, rig, overlay)
     bar = ProgressBar("identify: simulations", 200)
     try:
-        result = run_identify(name, recordings, groups, base_overrides=base, progress=lambda k, n: bar.update(k))
+        result = run_identify(name, recordings, groups, base_overrides=base, bootstrap=bootstrap,
+                              progress=lambda k, n, extra="": bar.update(k, extra))
     finally:
         bar.stop()
     date = datetime.date.today().isoformat()
@@ -65,10 +70,13 @@ def identify(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap ...", 
     t = table(f"identify {r.name} from {len(logs)} log(s): {result.evaluations} simulations, {result.segments} segments "
               f"({result.segments_left_out} left out: they restart while the rod creeps; {result.segments_rough} "
               "left out: their replay jumps, not bends, within the intervals); [simulated_plant] values",
-              ["parameter", "recipe", "identified", "95 % interval", "determined"])
+              ["parameter", "recipe", "identified", "95 % interval", "determined",
+               *(["sd: Jacobian", f"sd: {bootstrap} refits"] if bootstrap else [])])
     for p in result.to_json()["parameters"]:
         lo, hi = p["interval_95"]
-        t.add_row(p["key"].split(".", 1)[1], fmt(p["start"]), fmt(p["value"]), f"{fmt(lo)} ... {fmt(hi)}", "yes" if p["determined"] else "NO")
+        sds = [fmt(p["sd_jacobian"]), fmt(p["sd_bootstrap"])] if bootstrap else []
+        t.add_row(p["key"].split(".", 1)[1], fmt(p["start"]), fmt(p["value"]), f"{fmt(lo)} ... {fmt(hi)}",
+                  "yes" if p["determined"] else "NO", *sds)
     console().print(t)
     _print_fits(recordings, result.fit_before, result.fit_after, "recipe", "identified")
     for w in result.warnings:

@@ -200,6 +200,9 @@ class Identified:
     segments: int = 0  # the last pass's multiple-shooting segments ...
     segments_left_out: int = 0  # ... and those left out, restarting in a creep (`replay.creeping`)
     segments_rough: int = 0  # ... and those left out as not smooth in the values (`_rough_segments`)
+    sd_jacobian: np.ndarray | None = None  # each value's sigma from the Jacobian (the overlay's units)
+    sd_bootstrap: np.ndarray | None = None  # ... and over the bootstrap's refits (`identify.bootstrap`)
+    bootstrap_replicates: int = 0
 
     def determined(self, i: int) -> bool:
         size = abs(self.value[i])
@@ -207,10 +210,15 @@ class Identified:
         return bool(np.isfinite(self.half_width_95[i]) and self.half_width_95[i] <= WELL_DETERMINED * max(size, 1e-12))
 
     def to_json(self) -> dict:
+        def sd(a, i):
+            return None if a is None or not np.isfinite(a[i]) else float(a[i])
+
         return {
             "parameters": [{"key": f"simulated_plant.{n}", "start": float(s), "value": float(v),
-                            "interval_95": [float(v - h), float(v + h)], "determined": self.determined(i)}
+                            "interval_95": [float(v - h), float(v + h)], "determined": self.determined(i),
+                            "sd_jacobian": sd(self.sd_jacobian, i), "sd_bootstrap": sd(self.sd_bootstrap, i)}
                            for i, (n, s, v, h) in enumerate(zip(self.names, self.start, self.value, self.half_width_95))],
+            "bootstrap_replicates": self.bootstrap_replicates,
             "correlated_pairs": self.correlated_pairs(),
             "fit_before": self.fit_before, "fit_after": self.fit_after,
             "cost_before": self.cost_before, "cost_after": self.cost_after, "noise_floor_cost": self.noise_floor_cost,
@@ -487,9 +495,12 @@ def _gauss_newton_step(result, kept, layout: _Layout, lower, upper, evaluate):
 
 
 def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: float = SEGMENT_S,
-             progress=None, max_evaluations: int = 200, workers: int | None = None) -> Identified:
+             progress=None, max_evaluations: int = 200, workers: int | None = None, bootstrap: int = 0,
+             bootstrap_seed: int = 0) -> Identified:
     """Fit the groups' parameters of rig ``rig_name`` (a name or path, with ``base_overrides``,
-    e.g. an earlier overlay) to the recordings (`replay.load_recording`).
+    e.g. an earlier overlay) to the recordings (`replay.load_recording`). ``bootstrap`` > 0:
+    that many refits to the fitted model's own replays, read through the sensors
+    (`identify.bootstrap`), widen each interval to their spread where it is wider.
 
     Passes: the plant's values alone on the CONTINUATION_SEGMENTS_S segments, shortest first
     (short segments keep the cost nearly quadratic far from the optimum, where longer ones have
@@ -616,6 +627,12 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
             pool.shutdown(cancel_futures=True)
         _use(None)
     theta, r = result.x[:p], result.fun
+    sd_jacobian = sigma * scale
+    sd_boot = None
+    if bootstrap > 0:
+        sd_boot = _bootstrap(problem, result, layout, segment_s, rig_name, recordings, groups, base_overrides,
+                             bootstrap, bootstrap_seed, progress, max_evaluations, workers)
+        sigma = np.fmax(sigma, sd_boot / scale)  # (NaN where the refits could not say: the Jacobian's alone)
     segments_left_out = sum(int(np.sum(k[s] == 0.0)) for k, s in zip(kept, layout.restarts)) - segments_rough
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sigma, sigma)
@@ -628,7 +645,8 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     out = Identified(names, start, value, half, corr, before, after, float(r0 @ r0) / 2, float(r @ r) / 2,
                      count["n"], warnings=notes, fixed=[*fixed, *tied], noise_floor_cost=floor,
                      segments=sum(len(s) for s in layout.restarts), segments_left_out=segments_left_out,
-                     segments_rough=segments_rough)
+                     segments_rough=segments_rough, sd_jacobian=sd_jacobian, sd_bootstrap=sd_boot,
+                     bootstrap_replicates=bootstrap)
     for i, n in enumerate(names):
         if not out.determined(i):
             out.warnings.append(f"simulated_plant.{n}: not determined by these logs (95 % interval "
@@ -645,6 +663,30 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     return out
 
 
+def _bootstrap(problem: _Problem, result, layout: _Layout, segment_s, rig_name, recordings, groups, base_overrides,
+               replicates: int, seed: int, progress, max_evaluations: int, workers) -> np.ndarray:
+    """Each fitted value's standard deviation over ``replicates`` refits to the fitted model's
+    replay of the logs (every segment from its fitted restart state) read through the sensors."""
+    from ..rig.recipe import load_rig
+    from .bootstrap import replicate, spread
+    from .replay import simulate
+
+    p = len(problem.names)
+    rig_fit = problem.rig_at(result.x[:p])
+    sensors = load_rig(rig_name, list(base_overrides))
+    predicted = [simulate(rec, rig_fit, segment_s, restart_offsets=layout.offsets(result.x[p:], k))
+                 for k, rec in enumerate(recordings)]
+    rng = np.random.default_rng(seed)
+    values = []
+    for b in range(replicates):
+        logs = [replicate(rec, sensors, y, rng) for rec, y in zip(recordings, predicted)]
+        step = None if progress is None else (lambda k, n, b=b: progress(k, n, f"bootstrap refit {b + 1}/{replicates}"))
+        refit = identify(rig_name, logs, groups, base_overrides=base_overrides, segment_s=segment_s, progress=step,
+                         max_evaluations=max_evaluations, workers=workers)
+        values.append(refit.value)
+    return spread(values)
+
+
 def overlay_text(ident: Identified, rig_name: str, logs: list[str], date: str) -> str:
     """A recipe overlay: only the identified [simulated_plant] values, each with its source."""
     from pathlib import Path
@@ -657,5 +699,6 @@ def overlay_text(ident: Identified, rig_name: str, logs: list[str], date: str) -
         lines.append(f"{key} = {value}  # held or tied: the friction model the fit is in")
     for i, (n, v, h) in enumerate(zip(ident.names, ident.value, ident.half_width_95)):
         note = "" if ident.determined(i) else "; NOT determined by these logs"
-        lines.append(f"{n} = {float(v):.6g}  # identified +-{float(h):.3g} (95 %) from {names} on {date}{note}")
+        how = f"95 %, widened to {ident.bootstrap_replicates} bootstrap refits" if ident.bootstrap_replicates else "95 %"
+        lines.append(f"{n} = {float(v):.6g}  # identified +-{float(h):.3g} ({how}) from {names} on {date}{note}")
     return "\n".join(lines) + "\n"
