@@ -62,7 +62,31 @@ def _cache_dir() -> None:
     os.environ["NUMBA_CACHE_DIR"] = str(home / "pneumactl" / "numba" / cache_key(Path(__file__).resolve().parent))
 
 
+# x86-64-v3 (Haswell's AVX2, FMA, BMI): every x86 machine of the last decade; Linux's /proc/cpuinfo names
+_X86_64_V3 = {"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "abm", "movbe", "xsave"}
+
+
+def _portable_target() -> None:
+    """Compile for x86-64-v3, not for this machine's own CPU, where the machine has it. With
+    fastmath, LLVM's code for the host's CPU (its tuning, AVX-512) rounds differently from
+    another's at 1e-16, and a run whose dynamics amplify that (impact-40n's undamped contact
+    ringing) then ends with another number: its valve swing was 0.857016 on a znver3 host and
+    0.85672 on the machine that made docs/fidelity.md. Pinned, both give 0.85672. Set
+    NUMBA_CPU_NAME yourself to compile for your own CPU."""
+    if os.environ.get("NUMBA_CPU_NAME") or os.environ.get("NUMBA_CPU_FEATURES"):
+        return
+    try:
+        flags = next((line.split(":", 1)[1].split() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                      if line.startswith("flags")), [])
+    except OSError:
+        return  # not Linux: the host's own CPU
+    if _X86_64_V3 <= set(flags):
+        os.environ["NUMBA_CPU_NAME"] = "x86-64-v3"
+        os.environ["NUMBA_CPU_FEATURES"] = ""  # only what the name implies: no AVX-512 from the host
+
+
 _cache_dir()
+_portable_target()
 
 from numba import njit, types  # noqa: E402  (after the cache folder is chosen)
 from numba.core import event  # noqa: E402

@@ -43,6 +43,7 @@ def first_run(cache_dir: str | None = None) -> tuple[float, float]:
 
 def _profile_child() -> None:
     """Run in a process whose NUMBA_CACHE_DIR is empty: print the compile events as JSON."""
+    from .. import _jit  # noqa: F401, I001  (before numba: the compile target the package chooses)
     from numba.core import event
 
     records = []

@@ -81,6 +81,9 @@ def identify(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap ...", 
     _print_fits(recordings, result.fit_before, result.fit_after, "recipe", "identified")
     for w in result.warnings:
         typer.echo(f"warning: {w}", err=True)
+    if not bootstrap and any("coulomb" in n or "stribeck" in n for n in result.names):
+        typer.echo("note: these intervals are the Jacobian's alone, too narrow where Coulomb friction decides sticking "
+                   "(docs/identify.md, Intervals); --bootstrap N widens them to the spread of N refits", err=True)
     if write is not None:
         typer.echo(f"overlay: {write}")
 

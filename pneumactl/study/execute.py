@@ -88,6 +88,13 @@ class LocalExecutor:
                 proc.join(timeout=2.0)
             except (OSError, ValueError, AttributeError, AssertionError):
                 pass
+        # the pool's manager thread closes its wake-up pipe as it ends; the interpreter's exit hook
+        # (concurrent.futures.process._python_exit) writes to that pipe unlocked, so an exit racing
+        # the thread's end printed "OSError: Bad file descriptor" after the one line (seen once
+        # under SIGTERM in the test suite): let the thread end first
+        manager = getattr(pool, "_executor_manager_thread", None)
+        if manager is not None:
+            manager.join(timeout=2.0)
 
     def close(self) -> None:
         if self._pool is not None:
