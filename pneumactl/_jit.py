@@ -71,7 +71,9 @@ def _portable_target() -> None:
     fastmath, LLVM's code for the host's CPU (its tuning, AVX-512) rounds differently from
     another's at 1e-16, and a run whose dynamics amplify that (impact-40n's undamped contact
     ringing) then ends with another number: its valve swing was 0.857016 on a znver3 host and
-    0.85672 on the machine that made docs/fidelity.md. Pinned, both give 0.85672. Set
+    0.85672 on the machine that made docs/fidelity.md. Pinned, both give 0.85672. On that znver3
+    host the pinned code was faster too: the arm 391-393 x real time against 210-221 x, the
+    cylinder 355-365 x against 242-243 x (bench.sim --plants-only, alternated). Set
     NUMBA_CPU_NAME yourself to compile for your own CPU."""
     if os.environ.get("NUMBA_CPU_NAME") or os.environ.get("NUMBA_CPU_FEATURES"):
         return
