@@ -34,6 +34,28 @@ def app():
 FUZZ_CASES: collections.Counter = collections.Counter()
 
 
+def pytest_collection_modifyitems(items):
+    """Under pytest-xdist (`--dist loadgroup`, pyproject.toml) a test that shares a module's fixture
+    (a fit, a cluster, logs made once) goes to one worker with the others that share it, so the
+    fixture is built once; every other test is free to go to whichever worker is idle."""
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        defs = info.name2fixturedefs.values() if info is not None else ()
+        if any(d and d[-1].scope in ("module", "package", "session", "class") and d[-1].baseid
+               and not getattr(d[-1], "_autouse", False) for d in defs):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
+
+
+def pytest_sessionfinish(session):
+    if hasattr(session.config, "workeroutput"):  # an xdist worker: hand the counts to the controller
+        session.config.workeroutput["fuzz_cases"] = dict(FUZZ_CASES)
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error):
+    FUZZ_CASES.update(getattr(node, "workeroutput", {}).get("fuzz_cases", {}))
+
+
 def pytest_terminal_summary(terminalreporter):
     if FUZZ_CASES:
         bad = FUZZ_CASES.get("internal error", 0)
