@@ -1,5 +1,8 @@
 import collections
+import fcntl
 import math
+import os
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -44,6 +47,32 @@ def pytest_collection_modifyitems(items):
         if any(d and d[-1].scope in ("module", "package", "session", "class") and d[-1].baseid
                and not getattr(d[-1], "_autouse", False) for d in defs):
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item):
+    """A test marked `realtime` (a live run paced by the wall clock through a driver that keeps the
+    recipe's late-cycle limit) runs with no other test beside it: under pytest-xdist it takes the
+    run's lock exclusively, every other test takes it shared. The gate lets a waiting realtime test
+    in before the next shared one. (Fixtures are set up inside the protocol, so they are covered.)"""
+    run = os.environ.get("PYTEST_XDIST_TESTRUNUID")
+    if not run:
+        yield
+        return
+    folder = Path(tempfile.gettempdir())
+    with open(folder / f"pneumactl-tests-{run}.gate", "a") as gate, open(folder / f"pneumactl-tests-{run}.lock", "a") as lock:
+        if item.get_closest_marker("realtime"):
+            fcntl.flock(gate, fcntl.LOCK_EX)
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        else:
+            fcntl.flock(gate, fcntl.LOCK_SH)
+            fcntl.flock(lock, fcntl.LOCK_SH)
+            fcntl.flock(gate, fcntl.LOCK_UN)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+            fcntl.flock(gate, fcntl.LOCK_UN)
 
 
 def pytest_sessionfinish(session):

@@ -20,6 +20,8 @@ import pytest
 
 from pneumactl.rig.recipe import recipes_dir
 
+pytestmark = pytest.mark.realtime  # live runs on the wall clock: alone under xdist (conftest.py)
+
 HERE = Path(__file__).resolve().parent
 # the checkout under test, also for the log writer's child process (not an older installed copy)
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(HERE.parent), os.environ.get("PYTHONPATH")]))}

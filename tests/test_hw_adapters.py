@@ -14,6 +14,8 @@ from pneumactl.hw.factory import make_driver
 from pneumactl.physics.valves import SolenoidState
 from pneumactl.rig.recipe import load_rig, recipes_dir
 
+pytestmark = pytest.mark.realtime  # live runs on the wall clock: alone under xdist (conftest.py)
+
 
 @pytest.fixture(autouse=True)
 def _uldaq_imported_over_a_stand_in_is_forgotten():

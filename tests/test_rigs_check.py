@@ -8,6 +8,8 @@ from vendor_devices import NiBoard
 
 from pneumactl.rig.recipe import list_names, load_rig
 
+pytestmark = pytest.mark.realtime  # live runs on the wall clock: alone under xdist (conftest.py)
+
 
 @pytest.mark.parametrize("rig", list_names("rigs"))
 def test_rigs_check_on_the_sim_driver_for_every_shipped_rig(runner, app, rig):

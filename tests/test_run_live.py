@@ -20,6 +20,8 @@ from pneumactl.run.loop import StopRequest, run_live
 from pneumactl.sim.engine import build, simulate
 from pneumactl.sim.scenario import load_scenario
 
+pytestmark = pytest.mark.realtime  # live runs on the wall clock: alone under xdist (conftest.py)
+
 
 def tolerant_rig(tmp_path, text_changes=(), late_limit=1000):
     """festo-slt16 with a high late-cycle limit: a test machine under load (the whole suite on

@@ -18,6 +18,8 @@ from pneumactl.rig.recipe import load_rig
 from pneumactl.run.loop import StopRequest, install_signal_handlers, restore_signal_handlers, run_live
 from pneumactl.sim.scenario import load_scenario
 
+pytestmark = pytest.mark.realtime  # live runs on the wall clock: alone under xdist (conftest.py)
+
 SAFE_V = 5.0  # festo-slt16's MPYE closed (ch. II A1)
 
 
