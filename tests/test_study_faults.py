@@ -75,11 +75,10 @@ def _gone_within(pids: set[int], seconds: float) -> set[int]:
 @pytest.mark.parametrize("sig,code", [(signal.SIGKILL, -9), (signal.SIGTERM, 143), (signal.SIGINT, 130)],
                          ids=["SIGKILL", "SIGTERM", "SIGINT"])
 def test_a_stopped_sweep_leaves_no_process_behind(tmp_path, sig, code):
-    import glob
-
-    before = set(glob.glob("/tmp/pymp-*"))
+    temp = tmp_path / "tmp"  # the sweep's own temporary folder: nothing else (another test beside it) writes there
+    temp.mkdir()
     proc = subprocess.Popen([sys.executable, "-m", "pneumactl", *SWEEP, "--samples", "400", "--workers", "2"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV, cwd=tmp_path)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**ENV, "TMPDIR": str(temp)}, cwd=tmp_path)
     pool = _wait_for_workers(proc)
     t0 = time.monotonic()
     proc.send_signal(sig)
@@ -93,7 +92,7 @@ def test_a_stopped_sweep_leaves_no_process_behind(tmp_path, sig, code):
         assert len(lines) == 1 and "Traceback" not in err.decode()
     assert not _gone_within(pool, 3.0), "processes left behind"
     time.sleep(0.5)
-    assert not set(glob.glob("/tmp/pymp-*")) - before, "multiprocessing's temporary folder left behind"
+    assert not list(temp.glob("pymp-*")), "multiprocessing's temporary folder left behind"
 
 
 def test_a_tune_killed_leaves_no_process_behind(tmp_path):
