@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -470,7 +471,7 @@ def load_valve(name_or_path: str | Path) -> ValveRecipe:
         st = path.stat()
     except OSError:
         return _load_valve(path, None)  # read_toml says why
-    return _load_valve(path, (str(path.resolve()), st.st_size, st.st_mtime_ns))
+    return _load_valve(path, (os.path.abspath(path), st.st_size, st.st_mtime_ns))
 
 
 @functools.lru_cache(maxsize=64)
@@ -674,10 +675,15 @@ def _friction(path, section: str, fr: dict, model: str) -> Friction:
 _PLANT_FRICTION_KEYS = ("viscous", "coulomb_pos", "coulomb_neg", "coulomb", "stribeck", "stribeck_velocity")
 
 
+@functools.lru_cache(maxsize=64)
+def _is_plant(name: str) -> bool:
+    return name.isidentifier() and ((Path(__file__).resolve().parent.parent / "plant" / f"{name}.py").is_file()
+                                    or _plugin_plant(name))
+
+
 def _plant_name(path, r) -> str:
     name = r.get("plant", "cylinder")
-    if not name.isidentifier() or not ((Path(__file__).resolve().parent.parent / "plant" / f"{name}.py").is_file()
-                                       or _plugin_plant(name)):
+    if not _is_plant(name):
         raise RecipeError(path, "rig.plant", f"expected a plant model of pneumactl/plant/ or of an installed "
                           f"package's entry points '{PLANT_ENTRY_POINTS}', got {name!r}")
     return name

@@ -9,6 +9,7 @@ expected.  Nothing here knows about rigs; `rig.recipe` builds parameters from it
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -139,7 +140,7 @@ def read_toml(path: Path):
 
     try:
         st = path.stat()
-        key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+        key = (os.path.abspath(path), st.st_size, st.st_mtime_ns)  # (no realpath: a study reads one file thousands of times)
         if key in _PARSED:
             return pickle.loads(_PARSED[key])
         text = path.read_text(encoding="utf-8")
@@ -199,7 +200,7 @@ def read_plain(path: Path) -> dict:
     the caller may change, as `apply_overrides` does."""
     try:
         st = path.stat()
-        key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+        key = (os.path.abspath(path), st.st_size, st.st_mtime_ns)  # (no realpath: a study reads one file thousands of times)
     except FileNotFoundError:
         raise RecipeError(path, "", "no such file") from None
     except OSError as exc:
@@ -215,6 +216,56 @@ def _tree_copy(node):
     if isinstance(node, list):
         return [_tree_copy(v) for v in node]
     return node
+
+
+_SECTIONS: dict[tuple, list[Entry]] = {}  # validated sections of plain trees, by their content
+_SECTIONS_MAX = 4096
+
+
+def _frozen(node):
+    """A hashable key of a plain tree's content (`read_plain`), exact to the type and the last bit
+    (True is not 1, -0.0 not 0.0); TypeError for anything else (a tomlkit item keeps its comment
+    where this would not see it)."""
+    kind = type(node)
+    if kind is Leaf:
+        return ("leaf", _frozen(node.value), node.trivia.comment)
+    if kind is dict:
+        return ("table", tuple((k, _frozen(v)) for k, v in node.items()))
+    if kind is list:
+        return ("array", tuple(_frozen(v) for v in node))
+    if kind in (bool, int, float):
+        return (kind.__name__, repr(node))
+    if kind is str:
+        return ("str", node)
+    raise TypeError(kind)
+
+
+def _table_key(table):
+    """`_frozen`, but a leaf of the cached plain tree (every value `apply_overrides` did not
+    replace) stands for itself: the key holds it, so it lives, and its identity is its content."""
+    if type(table) is not dict:
+        raise TypeError(type(table))
+    items = tuple(table.items())
+    for _, v in items:
+        if type(v) is not Leaf:
+            return _frozen(table)
+    return items
+
+
+def _read_section_once(path: Path, prefix: str, table, section: Section) -> list[Entry]:
+    """`_read_section`, remembered for a plain table: a study loads one recipe with a few new
+    values thousands of times, and every section it did not change validates as before."""
+    try:
+        key = (str(path), prefix, id(section), _table_key(table))
+    except TypeError:
+        return _read_section(path, prefix, table, section)
+    entries = _SECTIONS.get(key)
+    if entries is None:
+        entries = _read_section(path, prefix, table, section)  # (a refused table raises: nothing kept)
+        if len(_SECTIONS) >= _SECTIONS_MAX:
+            _SECTIONS.clear()
+        _SECTIONS[key] = entries
+    return list(entries)
 
 
 def _read_section(path: Path, prefix: str, table, section: Section) -> list[Entry]:
@@ -317,12 +368,12 @@ def read_recipe(path: Path, schema: dict[str, Section], doc=None) -> tuple[list[
             if not isinstance(node, list):
                 raise RecipeError(path, f"[[{name}]]", "expected an array of tables")
             for i, table in enumerate(node):
-                entries += _read_section(path, f"{name}[{i}]", table, section)
+                entries += _read_section_once(path, f"{name}[{i}]", table, section)
         elif section.many == "named":
             if not hasattr(node, "items"):
                 raise RecipeError(path, f"[{name}]", "expected tables")
             for sub, table in node.items():
-                entries += _read_section(path, f"{name}.{sub}", table, section)
+                entries += _read_section_once(path, f"{name}.{sub}", table, section)
         else:
-            entries += _read_section(path, name, node, section)
+            entries += _read_section_once(path, name, node, section)
     return entries, doc
