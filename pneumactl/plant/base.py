@@ -267,6 +267,11 @@ def range_fault_from(truth_fields, checks):
     cols = [(truth_fields.index(f), lo, hi, text) for f, lo, hi, text in checks]
 
     def check(truth: np.ndarray):
+        # every block of every run passes: first its reductions alone (no temporaries; a NaN or an
+        # infinity anywhere makes the sum, or a column's extreme, fail its test), the rows only then
+        if truth.size == 0 or (math.isfinite(truth.sum()) and all(
+                truth[:, col].min() >= lo and truth[:, col].max() <= hi for col, lo, hi, _ in cols)):
+            return None
         bad = ~np.isfinite(truth).all(axis=1)
         for col, lo, hi, _ in cols:
             bad |= ~((truth[:, col] >= lo) & (truth[:, col] <= hi))

@@ -181,7 +181,9 @@ def run_blocks(setup: SimulationSetup, block_s: float = 1.0, keep: dict[str, np.
             term_rows, truth_rows = keep["terms"][k:k + m], keep[schemas.TRUTH_TOPIC][k:k + m]
         step_args = (valves.params, valves.state, valves.lut_u, valves.lut_a, cin, s_vec, p_vec, scratch, truth_rows,
                      term_rows, ctrl.terms, sources, table)
-        normals = np.ascontiguousarray(rng.standard_normal((m, len(names))) * noise_scale)
+        normals = rng.standard_normal((m, len(names)))  # (drawn with the noise off too: one stream per seed)
+        if not sc.sensor_noise:
+            normals[:] = 0.0
         block_events = []
         j = 0
         while j < m:
