@@ -164,3 +164,18 @@ def test_an_override_into_no_table_is_one_usage_line(item, says):
 
     with pytest.raises(UsageError, match=re.escape(says)):
         load_rig("festo-slt16", [item])
+
+
+def test_a_remembered_section_is_told_apart_from_one_that_differs_only_in_type():
+    """`rig/schema.py` remembers each validated section by its content (a study loads one recipe
+    thousands of times). 40 and 40.0, 1 and true are equal in Python and hash alike: the integer
+    limit takes only the first of each, however often and in whatever order they come."""
+    from pneumactl.errors import UsageError
+
+    key = "limits.max_consecutive_late_cycles"
+    for _ in range(2):
+        assert load_rig("festo-slt16", [f"{key}=40"]).limits.max_consecutive_late_cycles == 40
+        for text in ("40.0", "true"):
+            with pytest.raises(UsageError, match="max_consecutive_late_cycles"):
+                load_rig("festo-slt16", [f"{key}={text}"])
+        assert load_rig("festo-slt16", [f"{key}=1"]).limits.max_consecutive_late_cycles == 1
