@@ -2,7 +2,6 @@ import collections
 import fcntl
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import pytest
@@ -59,7 +58,7 @@ def pytest_runtest_protocol(item):
     if not run:
         yield
         return
-    folder = Path(tempfile.gettempdir())
+    folder = item.config._tmp_path_factory.getbasetemp().parent  # the run's, shared by its workers (xdist's own advice)
     with open(folder / f"pneumactl-tests-{run}.gate", "a") as gate, open(folder / f"pneumactl-tests-{run}.lock", "a") as lock:
         if item.get_closest_marker("realtime"):
             fcntl.flock(gate, fcntl.LOCK_EX)
