@@ -133,3 +133,24 @@ def test_a_chunk_holding_several_blocks_of_a_channel_reads_back_exactly(tmp_path
         assert log.channels[topic].fast and np.array_equal(log.channels[topic].rows, np.vstack(written[topic]))
     part = read_log(path, columns={schemas.STATE_TOPIC: ("x_m", "p_a_pa")})  # adjacent fields, one copy
     assert np.array_equal(part.channels[schemas.STATE_TOPIC].rows, np.vstack(written[schemas.STATE_TOPIC])[:, 1:])
+
+
+@pytest.mark.parametrize("log_times", [True, False])
+def test_rows_written_out_of_time_order_read_back_in_time_order(tmp_path, log_times):
+    """The mcap format lets a writer append blocks (and chunks) in any order: the reader returns each
+    channel in time order, by its log times, or by its `t_s` when no log times are kept (a report's read)."""
+    from pneumactl.log.reader import read_log
+    from pneumactl.log.writer import RunLogWriter
+
+    path = tmp_path / "shuffled.mcap"
+    w = RunLogWriter(path, {"controller": "x", "rig": "none", "scenario": "shuffled", "driver": "test"},
+                     start_time_ns=0, chunk_size=16 * 1024)
+    fields = ("t_s", "x_m")
+    w.add_channel(schemas.STATE_TOPIC, fields, "")
+    rng = np.random.default_rng(1)
+    blocks = [np.column_stack([np.arange(k * 400, (k + 1) * 400) / 1000.0, rng.normal(size=400)]) for k in range(5)]
+    for k in (3, 0, 4, 1, 2):
+        w.append(schemas.STATE_TOPIC, blocks[k])
+    w.close({"exit_status": "success", "reason": "test", "samples": 2000, "late_cycles": 0})
+    log = read_log(path, columns={schemas.STATE_TOPIC: fields}, log_times=log_times)
+    assert np.array_equal(log.channels[schemas.STATE_TOPIC].rows, np.vstack(blocks))

@@ -82,6 +82,14 @@ def _drawn(t_truth: np.ndarray | None, m_supply: np.ndarray | None, t0: float, t
     return float(m1 - m0)
 
 
+def _max_over(v: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """The maximum of v[starts[k]:ends[k]] for each k (ascending, disjoint, non-empty slices)."""
+    bounds = np.column_stack([starts, ends]).ravel()
+    if bounds[-1] >= len(v):  # (reduceat's last slice runs to the end by itself)
+        bounds = bounds[:-1]
+    return np.maximum.reduceat(v, bounds)[0::2]
+
+
 def air_exergy_j_per_kg(air: dict | None) -> float | None:
     """R T ln(P_s / P_atm): the isothermal flow exergy of supply air [J/kg]."""
     if not air:
@@ -104,20 +112,31 @@ def hopping_report(t: np.ndarray, x: np.ndarray, y: np.ndarray, *, t_truth=None,
     if not found:
         return None
     exergy = air_exergy_j_per_kg(air)
+    # every hop's figures at once (an hour's 9000 hops one by one took 0.2 s): lift-offs, first
+    # touchdowns and the next hop's lift-off as index arrays
+    lift = np.array([f["lift"] for f in found])
+    land = np.array([f["land"] for f in found])
+    nxt = np.append(lift[1:], -1)  # -1: the last hop has no next lift-off
+    apex, clearance = (_max_over(v, lift, land + 1) for v in (x, y))
+    drawn = None
+    if t_truth is not None and m_supply is not None and len(t_truth) >= 2:
+        m = np.interp(t[lift], t_truth, m_supply)
+        drawn = (np.append(m[1:], np.nan) - m) * 1e3  # supply mass drawn from lift-off to the next [g]
+    switchings = None
+    if switch_signals:  # changes of each signal, counted between lift-off and the next lift-off
+        changed = sum(np.concatenate(([0], np.cumsum(np.diff(s) != 0))) for s in switch_signals.values())
+        switchings = changed[np.maximum(nxt, 0)] - changed[lift]
     hops = []
     for k, f in enumerate(found):
-        lift, land = f["lift"], f["land"]
-        nxt = found[k + 1]["lift"] if k + 1 < len(found) else None
-        hop = {"t_liftoff_s": float(t[lift]), "t_touchdown_s": float(t[land]), "t_air_s": float(t[land] - t[lift]),
-               "t_hop_s": float(t[nxt] - t[lift]) if nxt is not None else None,
-               "apex_m": float(np.max(x[lift:land + 1])), "foot_clearance_m": float(np.max(y[lift:land + 1])),
+        last = k + 1 == len(found)
+        hop = {"t_liftoff_s": float(t[lift[k]]), "t_touchdown_s": float(t[land[k]]),
+               "t_air_s": float(t[land[k]] - t[lift[k]]),
+               "t_hop_s": None if last else float(t[nxt[k]] - t[lift[k]]),
+               "apex_m": float(apex[k]), "foot_clearance_m": float(clearance[k]),
                "bounces": f["bounces"], "air_g": None, "valve_switchings": None}
-        if nxt is not None:
-            drawn = _drawn(t_truth, m_supply, t[lift], t[nxt])
-            hop["air_g"] = drawn * 1e3 if drawn is not None else None
-            if switch_signals:
-                hop["valve_switchings"] = int(sum(np.count_nonzero(np.diff(s[lift:nxt + 1]))
-                                                  for s in switch_signals.values()))
+        if not last:
+            hop["air_g"] = float(drawn[k]) if drawn is not None else None
+            hop["valve_switchings"] = int(switchings[k]) if switchings is not None else None
         hops.append(hop)
     return hop_summary(hops, exergy)
 

@@ -457,10 +457,11 @@ ANALYZE_MEMORY_BYTES = 384 * 2**20
 
 
 def analyze_file(path, columns: dict[str, tuple[str, ...]], memory_bytes: int | None = None,
-                 log_times: bool = True, max_listed: int | None = None, on_progress=None) -> dict:
+                 log_times: bool = False, max_listed: int | None = None, on_progress=None) -> dict:
     """The report of the log at ``path`` from these columns: read whole when they fit in
     ``memory_bytes`` (default ANALYZE_MEMORY_BYTES), else streamed (read whole after all when it
-    cannot be: a damaged log, or a section without an accumulator, `stream.py`). ``max_listed``:
+    cannot be: a damaged log, or a section without an accumulator, `stream.py`). No report reads
+    the log times (``log_times``: keep them anyway). ``max_listed``:
     see `limit_listed`; ``on_progress(pass, rows read, rows)``: a streamed report's progress."""
     from ..log.reader import channel_plan, read_log
 

@@ -15,14 +15,25 @@ plain mcap library in the tests.
 from __future__ import annotations
 
 import struct
-import zlib
 
 import numpy as np
+
+try:  # ISA-L's CRC-32 (the same polynomial as zlib's, the mcap format's) runs at ~60 GB/s against zlib's ~5:
+    from isal.isal_zlib import crc32  # the chunks' and the data section's CRCs were a quarter of reading an hour
+except ImportError:  # pragma: no cover (isal is a dependency; zlib's gives the same values)
+    from zlib import crc32
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 1, 2, 3, 4, 5, 6, 7
 OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX = 8, 9, 10, 11, 12, 13
 OP_SUMMARY_OFFSET, OP_DATA_END = 14, 15
+
+
+# zstd's first fast level: its literals are stored, not Huffman-coded, so a chunk inflates 2-2.4 x
+# faster than at the default level 3 (2.3-2.5 GB/s against 1.0-1.7 on an hour's `sim` logs of mrac
+# and hop-energetic, whose reading it bounds) and deflates 2.5-4 x faster, in files 1.5-3 % larger.
+# Still plain zstd: every MCAP reader reads it
+ZSTD_LEVEL = -1
 
 
 def _str(s: str) -> bytes:
@@ -51,7 +62,7 @@ class McapFile:
 
         self.f = stream
         self.chunk_size = chunk_size
-        self.zstd = zstandard.ZstdCompressor()
+        self.zstd = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
         self.pos = 0
         self.crc = 0
         self.schemas: list[bytes] = []  # schema records, for the summary
@@ -69,7 +80,7 @@ class McapFile:
 
     def _write(self, data: bytes) -> None:
         self.f.write(data)
-        self.crc = zlib.crc32(data, self.crc)
+        self.crc = crc32(data, self.crc)
         self.pos += len(data)
 
     def _reset_chunk(self) -> None:
@@ -114,7 +125,7 @@ class McapFile:
 
     def add_attachment(self, log_time: int, create_time: int, name: str, media_type: str, data: bytes) -> None:
         body = struct.pack("<QQ", log_time, create_time) + _str(name) + _str(media_type) + struct.pack("<Q", len(data)) + data
-        rec = _record(OP_ATTACHMENT, body + struct.pack("<I", zlib.crc32(body)))
+        rec = _record(OP_ATTACHMENT, body + struct.pack("<I", crc32(body)))
         self.attachment_indexes.append(_record(OP_ATTACHMENT_INDEX, struct.pack("<QQQQQ", self.pos, len(rec), log_time,
                                                                                create_time, len(data))
                                                + _str(name) + _str(media_type)))
@@ -215,7 +226,7 @@ class McapFile:
         records = bytes(self.buf)
         compressed = self.zstd.compress(records)
         chunk_start = self.pos
-        content = (struct.pack("<QQQI", self.c_min, self.c_max, len(records), zlib.crc32(records)) + _str("zstd")
+        content = (struct.pack("<QQQI", self.c_min, self.c_max, len(records), crc32(records)) + _str("zstd")
                    + struct.pack("<Q", len(compressed)) + compressed)
         self._write(_record(OP_CHUNK, content))
         chunk_length = self.pos - chunk_start
@@ -263,6 +274,6 @@ class McapFile:
         for op, start, length in groups:
             self._write(_record(OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, start, length)))
         footer_head = struct.pack("<BQQQ", OP_FOOTER, 8 + 8 + 4, summary_start, summary_offset_start)
-        self.crc = zlib.crc32(footer_head, self.crc)
+        self.crc = crc32(footer_head, self.crc)
         self.f.write(footer_head + struct.pack("<I", self.crc) + MAGIC)
         self.f.flush()
