@@ -254,6 +254,7 @@ def simulate(rec: Recording, rig, segment_s: float | None = None, options: dict 
     offsets, and the trust region crawled: 200 evaluations on two 3 s logs, not converged)."""
     from ..plant import base
     from ..plant.valve_set import ValveSet
+    from ..sim.compose import replay_function
 
     fields_set = restart_fields(rec, rig)
     opts = dict(_plant_options(rec) if options is None else options)
@@ -271,29 +272,36 @@ def simulate(rec: Recording, rig, segment_s: float | None = None, options: dict 
     sensor = {f: rig.simulated_plant.sensor_offset(MEASURES[f]) for f in COMPARED}
     sensor.update({f"d/dt {f}": 0.0 for f in COMPARED})
     read_offset = np.array([sensor[f] for f in fields])
-    t, n = rec.read_s, len(rec.t_s)
-    latency = rec.latency_s
-    out = np.empty((n, len(fields)))
-    starts = restart_samples(rec, segment_s)
-    segment = 0
-    for k in range(n):
-        if segment < len(starts) and k == starts[segment]:
-            for q, (f, i) in enumerate(zip(fields_set, index)):  # multiple shooting: restart at the measured state
-                plant.s[i] = _measured_state(rec, f, k) + (restart_offsets[segment, q] if restart_offsets is not None
-                                                          else -sensor[f])
-            segment += 1
-        out[k] = plant.truth(t[k])[cols] + read_offset
-        if k + 1 < n:
-            dt = t[k + 1] - t[k]
-            if latency is not None and k > 0 and 0.0 < latency[k] < dt:  # live: the old command acts while the law computes
-                valves.actuate(rec.commands[k - 1], latency[k], plant.chamber_in)
-                plant.advance(t[k], latency[k])
-                valves.actuate(rec.commands[k], dt - latency[k], plant.chamber_in)
-                plant.advance(t[k] + latency[k], dt - latency[k])
-            else:
-                valves.actuate(rec.commands[k], dt, plant.chamber_in)
-                plant.advance(t[k], dt)
+    starts, measured = _restart_states(rec, segment_s, tuple(fields_set))
+    restart = measured + (restart_offsets if restart_offsets is not None else -np.array([sensor[f] for f in fields_set]))
+    out = np.empty((len(rec.t_s), len(fields)))
+    steps = replay_function(plant.advance_kernel, plant.truth_kernel)  # the loop below, compiled with the plant's kernels
+    steps(np.ascontiguousarray(rec.commands, dtype=float), np.ascontiguousarray(rec.read_s, dtype=float),
+          np.zeros(0) if rec.latency_s is None else np.ascontiguousarray(rec.latency_s, dtype=float),
+          starts, np.ascontiguousarray(restart, dtype=float), np.array(index, dtype=np.int64),
+          np.array(cols, dtype=np.int64), read_offset, valves.params, valves.state, valves.lut_u, valves.lut_a,
+          plant.chamber_in, plant.s, plant.p, plant.scratch, plant.substeps, np.zeros(len(plant.truth_fields)), out)
+    # which is, step by step (`sim.compose._REPLAY`):
+    #   for k in range(n):
+    #       at a restart (multiple shooting): the plant's state = the measured one + its restart offset
+    #           (or less the sensor's offset without them)
+    #       out[k] = the plant's truth at the measurement's time [cols] + the sensors' offsets
+    #       each valve command is held to the next sample (zero-order hold); a live log's previous
+    #           command acts first, for the cycle's compute latency, while the law computes
     return {f: np.clip(out[:, i], *sensor_span(rig, f)) for i, f in enumerate(fields)}  # what the sensor can show
+
+
+def _restart_states(rec: Recording, segment_s: float | None, fields: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The restart samples and the measured state at each (restarts x fields): the same on every
+    simulation of a fit, so worked out once per recording (a slope's polyfit at each of 200
+    restarts cost as much as a tenth of the replay itself)."""
+    cache = rec.__dict__.setdefault("_restarts", {})
+    key = (segment_s, fields)
+    if key not in cache:
+        starts = restart_samples(rec, segment_s).astype(np.int64)
+        cache[key] = starts, np.array([[_measured_state(rec, f, int(k)) for f in fields] for k in starts]).reshape(
+            len(starts), len(fields))
+    return cache[key]
 
 
 def channel_fit(measured: np.ndarray, simulated: np.ndarray, dt_s: float) -> dict:

@@ -80,6 +80,38 @@ def run_steps(j0, j1, k0, t_ctrl, cprm, cstate, command, area_term, ideal, dt, n
     return t_ctrl
 '''
 
+_REPLAY = '''
+
+@njit(cache=True)
+def replay_steps(commands, t, latency, starts, restart_states, index, cols, read_offset, vprm, vstate, lut_u, lut_a,
+                 cin, s, p, scratch, n_sub, row, out):
+    """The recorded commands through the plant (`identify.replay.simulate`, where each line is
+    explained): at each restart the state's ``index`` entries are set to that restart's row of
+    ``restart_states``; out[k] is the truth's ``cols`` at t[k] plus ``read_offset``; each
+    command is held to the next sample, a live log's previous one first for its ``latency``."""
+    n = t.shape[0]
+    segment = 0
+    for k in range(n):
+        if segment < starts.shape[0] and k == starts[segment]:
+            for q in range(index.shape[0]):
+                s[index[q]] = restart_states[segment, q]
+            segment += 1
+        plant_truth(t[k], s, p, cin, row)
+        for i in range(cols.shape[0]):
+            out[k, i] = row[cols[i]] + read_offset[i]
+        if k + 1 < n:
+            dt = t[k + 1] - t[k]
+            lat = latency[k] if latency.shape[0] > 0 else 0.0
+            if k > 0 and 0.0 < lat < dt:
+                actuate(commands[k - 1], vprm, vstate, lut_u, lut_a, lat, math.nan, cin)
+                plant_advance(t[k], s, p, cin, lat, n_sub, scratch)
+                actuate(commands[k], vprm, vstate, lut_u, lut_a, dt - lat, math.nan, cin)
+                plant_advance(t[k] + lat, s, p, cin, dt - lat, n_sub, scratch)
+            else:
+                actuate(commands[k], vprm, vstate, lut_u, lut_a, dt, math.nan, cin)
+                plant_advance(t[k], s, p, cin, dt, n_sub, scratch)
+'''
+
 _loaded: dict[tuple, object] = {}
 
 
@@ -89,25 +121,44 @@ def _where(fn) -> tuple[str, str]:
     return py.__module__, py.__name__
 
 
-def block_functions(plant_advance, plant_truth, law=None):
-    """The generated module for this plant (and law): ``measure``, ``actuate_and_measure`` and,
-    with a law, ``run_steps``."""
+def _header(plant_advance, plant_truth, what: str) -> tuple[tuple, str]:
+    """The key and the import lines of a generated module for this plant."""
     plant_module, advance = _where(plant_advance)
     truth_module, truth = _where(plant_truth)
-    law_module, law_name = _where(law) if law is not None else ("", "")
-    key = (plant_module, advance, truth_module, truth, law_module, law_name)
-    if key in _loaded:
-        return _loaded[key]
-    text = _HEADER.format(law=f"{law_module}.{law_name}" if law is not None else "a Python-stepped controller",
-                          plant=plant_module.rsplit(".", 1)[-1], plant_module=plant_module, advance=advance,
-                          truth=truth)
+    text = _HEADER.format(law=what, plant=plant_module.rsplit(".", 1)[-1], plant_module=plant_module,
+                          advance=advance, truth=truth)
     if truth_module != plant_module:  # a plant that reuses another's integrator (the wall: the cylinder's)
         text = text.replace(f"from {plant_module} import {advance} as plant_advance, {truth} as plant_truth",
                             f"from {plant_module} import {advance} as plant_advance\n"
                             f"from {truth_module} import {truth} as plant_truth")
+    return (plant_module, advance, truth_module, truth), text
+
+
+def block_functions(plant_advance, plant_truth, law=None):
+    """The generated module for this plant (and law): ``measure``, ``actuate_and_measure`` and,
+    with a law, ``run_steps``."""
+    law_module, law_name = _where(law) if law is not None else ("", "")
+    key, text = _header(plant_advance, plant_truth,
+                        f"{law_module}.{law_name}" if law is not None else "a Python-stepped controller")
+    key = (*key, law_module, law_name)
+    if key in _loaded:
+        return _loaded[key]
     if law is not None:
         text += _LAW_IMPORT.format(law_module=law_module, law_name=law_name)
     text += _MEASURE_AND_STEP + (_RUN_STEPS if law is not None else "")
+    return _load(key, text)
+
+
+def replay_function(plant_advance, plant_truth):
+    """The generated ``replay_steps`` of this plant (`identify.replay.simulate`)."""
+    key, text = _header(plant_advance, plant_truth, "identify's replay of recorded commands")
+    key = (*key, "replay")
+    if key in _loaded:
+        return _loaded[key].replay_steps
+    return _load(key, text + _REPLAY).replay_steps
+
+
+def _load(key: tuple, text: str):
     name = "blocks_" + hashlib.sha1("|".join(key).encode()).hexdigest()[:12]
     folder = Path(os.environ["NUMBA_CACHE_DIR"]) / "composed"
     path = folder / f"{name}.py"
