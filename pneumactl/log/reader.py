@@ -628,7 +628,7 @@ class _Reader:
                 if len(times) > 1 and np.any(times[1:] < times[:-1]):
                     order = np.argsort(times, kind="stable")
                     times, rows = times[order], rows[order]
-                elif False:  # no log times kept: in time order by t_s
+                elif not ch.keep_times and "t_s" in ch.out_fields:  # no log times kept: in time order by t_s
                     t = rows[:, ch.out_fields.index("t_s")]
                     if len(t) > 1 and np.any(t[1:] < t[:-1]):
                         rows = rows[np.argsort(t, kind="stable")]
