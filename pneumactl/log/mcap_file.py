@@ -31,7 +31,7 @@ OP_SUMMARY_OFFSET, OP_DATA_END = 14, 15
 
 # zstd's first fast level: its literals are stored, not Huffman-coded, so a chunk inflates 2-2.4 x
 # faster than at the default level 3 (2.3-2.5 GB/s against 1.0-1.7 on an hour's `sim` logs of mrac
-# and hop-energetic, whose reading it bounds) and deflates 2.5-4 x faster, in files 1.5-3 % larger.
+# and hop-energetic, whose reading it bounds) and deflates 2.5-4 x faster, in files 1-2.3 % larger.
 # Still plain zstd: every MCAP reader reads it
 ZSTD_LEVEL = -1
 

@@ -625,13 +625,13 @@ class _Reader:
             arrays = ch.arrays() if ch.fields is not None else None
             if arrays is not None:
                 times, rows = arrays
-                if len(times) > 1 and np.any(times[1:] < times[:-1]):
-                    order = np.argsort(times, kind="stable")
-                    times, rows = times[order], rows[order]
-                elif not ch.keep_times and "t_s" in ch.out_fields:  # no log times kept: in time order by t_s
+                if not ch.keep_times and "t_s" in ch.out_fields:  # no log times kept: in time order by t_s
                     t = rows[:, ch.out_fields.index("t_s")]
                     if len(t) > 1 and np.any(t[1:] < t[:-1]):
                         rows = rows[np.argsort(t, kind="stable")]
+                elif len(times) > 1 and np.any(times[1:] < times[:-1]):
+                    order = np.argsort(times, kind="stable")
+                    times, rows = times[order], rows[order]
                 out[ch.topic] = ChannelData(ch.topic, ch.out_fields, rows, times, ch.schema_name,
                                             fast=ch.slow_messages == 0, count=ch.count, all_fields=ch.fields)
             elif ch.decoded_dicts:
