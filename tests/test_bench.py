@@ -6,7 +6,10 @@ import math
 import subprocess
 import sys
 
+import pytest
 
+
+@pytest.mark.realtime  # its loop and soak benchmarks run the live 1 kHz loop: alone, or another test's load trips it
 def test_every_benchmark_runs_tiny_and_fills_the_table(tmp_path):
     out = tmp_path / "bench.json"
     result = subprocess.run([sys.executable, "-m", "pneumactl.bench", "--tiny", "--json", str(out),
@@ -18,7 +21,7 @@ def test_every_benchmark_runs_tiny_and_fills_the_table(tmp_path):
 
     assert {r["benchmark"] for r in data["rows"]} == set(BENCHMARKS) and data["tiny"] is True
     for r in data["rows"]:
-        assert math.isfinite(r["value"]), r
+        assert math.isfinite(r["value"]), (r, result.stderr[-2000:])  # (a live run that stopped says why there)
         assert r["ratio"] is None or math.isfinite(r["ratio"]), r
     table = (tmp_path / "bench.md").read_text()
     assert table.count("\n| ") == len(data["rows"]) + 1  # a header and one line per row
