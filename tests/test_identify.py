@@ -277,6 +277,8 @@ def test_bad_input_gets_one_line_and_writes_nothing(truth_logs, runner, app, tmp
     log = str(truth_logs[0])
     one_line(runner.invoke(app, ["identify", log, "--rig", "festo-slt20", "--write", str(out)]), 2, "a log of rig")
     one_line(runner.invoke(app, ["identify", log, "--fit", "friction,bogus", "--write", str(out)]), 2, "no such group")
+    one_line(runner.invoke(app, ["identify", log, "--bootstrap", "2", "--bootstrap-mode", "open", "--write", str(out)]),
+             2, "one of replay, closed, both")
     r = runner.invoke(app, ["identify", log, "--bootstrap", "-1", "--write", str(out)])
     assert r.exit_code == 2 and "--bootstrap" in r.output and "Traceback" not in r.output and not out.exists()
     fixed = tmp_path / "fixed-rod.mcap"  # force-1hz: the rod is fixed at mid-stroke, no friction shows
@@ -392,21 +394,44 @@ def test_a_bootstrap_reading_is_what_the_simulated_rig_reads():
         assert got.min() >= lo - 5 * s.noise_rms_v * abs(s.si_per_volt) - s.lsb_v * abs(s.si_per_volt)
 
 
-def test_identify_bootstrap_refits_spread_as_the_jacobian_says_where_the_model_is_smooth(tmp_path):
+@pytest.mark.parametrize("mode", ["replay", "closed", "both"])
+def test_identify_bootstrap_refits_spread_as_the_jacobian_says_where_the_model_is_smooth(tmp_path, mode):
     """The valve's flow and null offset (no friction in them: the model is smooth in both) from a
-    short sine: four refits to the fitted model's replays spread within a factor 4 of the
-    Jacobian's sigma (noise left out of the replicates would give about 0, a unit slip 1000), and
-    each reported interval is 1.96 x the larger of the two."""
+    short sine: four refits to the fitted model's replays (or to its closed-loop runs) spread within
+    a factor 4 of the Jacobian's sigma (noise left out of the replicates would give about 0, a unit
+    slip 1000), and each reported interval is 1.96 x the larger of the two."""
     from pneumactl.identify.fit import identify
     from pneumactl.identify.replay import load_recording
 
     truth = load_rig("festo-slt16", ["simulated_plant.valve_flow_scale=0.85", "simulated_plant.valve_null_offset_mv=30"])
     path = tmp_path / "sine.mcap"
     run_simulation(load_scenario("sine-1hz", ["scenario.duration_s=1.5"]), truth, path, keep=False)
-    result = identify("festo-slt16", [load_recording(path, load_rig("festo-slt16"))], ["valve"], bootstrap=4)
+    result = identify("festo-slt16", [load_recording(path, load_rig("festo-slt16"))], ["valve"], bootstrap=4,
+                      bootstrap_mode=mode)
     ratio = result.sd_bootstrap / result.sd_jacobian
     assert np.all((ratio > 0.25) & (ratio < 4.0)), ratio
     assert np.allclose(result.half_width_95, 1.96 * np.fmax(result.sd_jacobian, result.sd_bootstrap))
     out = result.to_json()
-    assert out["bootstrap_replicates"] == 4
+    assert out["bootstrap_replicates"] == 4 and out["bootstrap_mode"] == mode
     assert all(p["sd_bootstrap"] > 0 and p["sd_jacobian"] > 0 for p in out["parameters"])
+
+
+def test_a_closed_loop_bootstrap_replicate_is_the_run_made_again_through_fresh_noise(tmp_path):
+    """`--bootstrap-mode closed`: the log's scenario re-run on the model with another noise seed. Its
+    controller then answers that noise, so its commands differ from the log's while the run is the
+    same length; a log without its scenario has none (the replay replicate is used instead)."""
+    import dataclasses
+
+    from pneumactl.identify.bootstrap import closed_loop_replicate
+    from pneumactl.identify.replay import load_recording
+
+    rig = load_rig("festo-slt16")
+    path = tmp_path / "step.mcap"
+    run_simulation(load_scenario("step-60mm", ["scenario.duration_s=0.5"]), rig, path, keep=False)
+    rec = load_recording(path, rig)
+    rng = np.random.default_rng(0)
+    rep = closed_loop_replicate(rec, rig, tmp_path / "replicate.mcap", rng)
+    assert rep is not None and len(rep.t_s) == len(rec.t_s) and np.array_equal(rep.t_s, rec.t_s)
+    assert not np.array_equal(rep.commands, rec.commands)  # the loop closed through other noise
+    assert np.abs(rep.measured["x_m"] - rec.measured["x_m"]).max() < 2e-3  # the same run otherwise
+    assert closed_loop_replicate(dataclasses.replace(rec, scenario_text=None), rig, tmp_path / "none.mcap", rng) is None

@@ -43,6 +43,12 @@ def identify(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap ...", 
                                                     help="N refits to the fitted model's own replays, read through the "
                                                          "sensors: intervals that also hold the spread the Jacobian "
                                                          "misses (each refit costs about the fit's time).")] = 0,
+             bootstrap_mode: Annotated[str, typer.Option("--bootstrap-mode", metavar="replay|closed|both",
+                                                         help="replay: each refit to the model's replay of the "
+                                                              "logged commands; closed: to the logs' runs made "
+                                                              "again on the model, their controllers closing the "
+                                                              "loop through fresh sensor noise; both: N of each, "
+                                                              "each value's larger spread.")] = "replay",
              as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False):
     """Fit the rig's simulated plant to logged runs: grey-box, with 95 % intervals."""
     from ..identify.fit import identify as run_identify
@@ -52,12 +58,16 @@ def identify(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap ...", 
         writable_file(write, "--write")
         if write.exists() and not force:
             raise UsageError(f"--write {write}: exists; give --force to overwrite it")
+    from ..identify.fit import BOOTSTRAP_MODES
+
+    if bootstrap_mode not in BOOTSTRAP_MODES:
+        raise UsageError(f"--bootstrap-mode {bootstrap_mode!r}: one of {', '.join(BOOTSTRAP_MODES)}")
     groups = [g.strip() for g in fit.split(",") if g.strip()]
     name, base, r, recordings = _rig_and_recordings(logs, rig, overlay)
     bar = ProgressBar("identify: simulations", 200)
     try:
         result = run_identify(name, recordings, groups, base_overrides=base, bootstrap=bootstrap,
-                              progress=lambda k, n, extra="": bar.update(k, extra))
+                              bootstrap_mode=bootstrap_mode, progress=lambda k, n, extra="": bar.update(k, extra))
     finally:
         bar.stop()
     date = datetime.date.today().isoformat()

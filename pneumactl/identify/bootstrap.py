@@ -47,6 +47,27 @@ def replicate(rec: Recording, rig, predicted: dict[str, np.ndarray], rng: np.ran
     return dataclasses.replace(rec, measured=measured, path=f"{rec.path} (bootstrap)")
 
 
+def closed_loop_replicate(rec: Recording, rig_fit, path, rng: np.random.Generator) -> Recording | None:
+    """The log's run made again on the fitted model (``rig_fit``): its attached scenario, as long as
+    the run lasted, with a fresh sensor-noise seed, so its controller closes the loop through noise
+    of its own and its commands follow it, as a real log's do (`--bootstrap-mode closed`). None
+    when the log has no readable scenario or the run ends early (the replay replicate then)."""
+    from .replay import load_recording, recorded_scenario
+
+    seed = int(rng.integers(1, 2**31 - 1))
+    sc = recorded_scenario(rec, [f"scenario.duration_s={rec.duration_s + 1.0 / rec.control_rate_hz!r}",
+                                 f"scenario.seed={seed}"])
+    if sc is None:
+        return None
+    from ..sim.run import run_simulation
+
+    outcome = run_simulation(sc, rig_fit, path, keep=False)
+    if outcome.exit_status not in ("success", "completed"):
+        return None
+    out = load_recording(path, rig_fit)
+    return dataclasses.replace(out, path=f"{rec.path} (closed-loop bootstrap)")
+
+
 def spread(values: list[np.ndarray]) -> np.ndarray:
     """Each parameter's standard deviation over the replicates (NaN with fewer than two)."""
     v = np.array(values, dtype=float)

@@ -203,6 +203,7 @@ class Identified:
     sd_jacobian: np.ndarray | None = None  # each value's sigma from the Jacobian (the overlay's units)
     sd_bootstrap: np.ndarray | None = None  # ... and over the bootstrap's refits (`identify.bootstrap`)
     bootstrap_replicates: int = 0
+    bootstrap_mode: str = "replay"  # the refits' replicates (BOOTSTRAP_MODES)
 
     def determined(self, i: int) -> bool:
         size = abs(self.value[i])
@@ -218,7 +219,7 @@ class Identified:
                             "interval_95": [float(v - h), float(v + h)], "determined": self.determined(i),
                             "sd_jacobian": sd(self.sd_jacobian, i), "sd_bootstrap": sd(self.sd_bootstrap, i)}
                            for i, (n, s, v, h) in enumerate(zip(self.names, self.start, self.value, self.half_width_95))],
-            "bootstrap_replicates": self.bootstrap_replicates,
+            "bootstrap_replicates": self.bootstrap_replicates, "bootstrap_mode": self.bootstrap_mode,
             "correlated_pairs": self.correlated_pairs(),
             "fit_before": self.fit_before, "fit_after": self.fit_after,
             "cost_before": self.cost_before, "cost_after": self.cost_after, "noise_floor_cost": self.noise_floor_cost,
@@ -496,11 +497,14 @@ def _gauss_newton_step(result, kept, layout: _Layout, lower, upper, evaluate):
 
 def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: float = SEGMENT_S,
              progress=None, max_evaluations: int = 200, workers: int | None = None, bootstrap: int = 0,
-             bootstrap_seed: int = 0) -> Identified:
+             bootstrap_seed: int = 0, bootstrap_mode: str = "replay") -> Identified:
     """Fit the groups' parameters of rig ``rig_name`` (a name or path, with ``base_overrides``,
     e.g. an earlier overlay) to the recordings (`replay.load_recording`). ``bootstrap`` > 0:
     that many refits to the fitted model's own replays, read through the sensors
-    (`identify.bootstrap`), widen each interval to their spread where it is wider.
+    (`identify.bootstrap`), widen each interval to their spread where it is wider; with
+    ``bootstrap_mode="closed"`` each refit is to the logs' runs made again on the fitted model, their
+    controllers closing the loop through fresh sensor noise (`identify.bootstrap.closed_loop_replicate`);
+    ``"both"``: N refits of each kind, each value's larger spread.
 
     Passes: the plant's values alone on the CONTINUATION_SEGMENTS_S segments, shortest first
     (short segments keep the cost nearly quadratic far from the optimum, where longer ones have
@@ -631,7 +635,7 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     sd_boot = None
     if bootstrap > 0:
         sd_boot = _bootstrap(problem, result, layout, segment_s, rig_name, recordings, groups, base_overrides,
-                             bootstrap, bootstrap_seed, progress, max_evaluations, workers)
+                             bootstrap, bootstrap_seed, progress, max_evaluations, workers, bootstrap_mode)
         sigma = np.fmax(sigma, sd_boot / scale)  # (NaN where the refits could not say: the Jacobian's alone)
     segments_left_out = sum(int(np.sum(k[s] == 0.0)) for k, s in zip(kept, layout.restarts)) - segments_rough
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -646,7 +650,7 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
                      count["n"], warnings=notes, fixed=[*fixed, *tied], noise_floor_cost=floor,
                      segments=sum(len(s) for s in layout.restarts), segments_left_out=segments_left_out,
                      segments_rough=segments_rough, sd_jacobian=sd_jacobian, sd_bootstrap=sd_boot,
-                     bootstrap_replicates=bootstrap)
+                     bootstrap_replicates=bootstrap, bootstrap_mode=bootstrap_mode)
     for i, n in enumerate(names):
         if not out.determined(i):
             out.warnings.append(f"simulated_plant.{n}: not determined by these logs (95 % interval "
@@ -663,14 +667,30 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
     return out
 
 
+# the replicates `identify --bootstrap N` refits to: the fitted model's replays of the logged commands
+# (`replay`), the logs' runs made again on it, closing the loop through fresh sensor noise (`closed`), or
+# N of each with each value's larger spread (`both`; docs/identify.md measures the three)
+BOOTSTRAP_MODES = ("replay", "closed", "both")
+
+
 def _bootstrap(problem: _Problem, result, layout: _Layout, segment_s, rig_name, recordings, groups, base_overrides,
-               replicates: int, seed: int, progress, max_evaluations: int, workers) -> np.ndarray:
+               replicates: int, seed: int, progress, max_evaluations: int, workers, mode: str = "replay") -> np.ndarray:
     """Each fitted value's standard deviation over ``replicates`` refits to the fitted model's
-    replay of the logs (every segment from its fitted restart state) read through the sensors."""
+    replay of the logs (every segment from its fitted restart state) read through the sensors, or
+    (``mode="closed"``) to the logs' runs made again on the fitted model with fresh sensor noise."""
+    import tempfile
+    from pathlib import Path
+
     from ..rig.recipe import load_rig
-    from .bootstrap import replicate, spread
+    from .bootstrap import closed_loop_replicate, replicate, spread
     from .replay import simulate
 
+    if mode not in BOOTSTRAP_MODES:
+        raise UsageError(f"bootstrap mode {mode!r}: {', '.join(BOOTSTRAP_MODES)}")
+    if mode == "both":  # each value's larger spread of the two: what either kind of replicate shows it can do
+        args = (problem, result, layout, segment_s, rig_name, recordings, groups, base_overrides, replicates, seed,
+                progress, max_evaluations, workers)
+        return np.fmax(_bootstrap(*args, "replay"), _bootstrap(*args, "closed"))
     p = len(problem.names)
     rig_fit = problem.rig_at(result.x[:p])
     sensors = load_rig(rig_name, list(base_overrides))
@@ -678,12 +698,18 @@ def _bootstrap(problem: _Problem, result, layout: _Layout, segment_s, rig_name, 
                  for k, rec in enumerate(recordings)]
     rng = np.random.default_rng(seed)
     values = []
+    folder = tempfile.TemporaryDirectory(prefix="pneumactl-bootstrap-")
     for b in range(replicates):
-        logs = [replicate(rec, sensors, y, rng) for rec, y in zip(recordings, predicted)]
+        if mode == "closed":
+            logs = [closed_loop_replicate(rec, rig_fit, Path(folder.name) / f"replicate-{b}-{k}.mcap", rng)
+                    or replicate(rec, sensors, y, rng) for k, (rec, y) in enumerate(zip(recordings, predicted))]
+        else:
+            logs = [replicate(rec, sensors, y, rng) for rec, y in zip(recordings, predicted)]
         step = None if progress is None else (lambda k, n, b=b: progress(k, n, f"bootstrap refit {b + 1}/{replicates}"))
         refit = identify(rig_name, logs, groups, base_overrides=base_overrides, segment_s=segment_s, progress=step,
                          max_evaluations=max_evaluations, workers=workers)
         values.append(refit.value)
+    folder.cleanup()
     return spread(values)
 
 
@@ -699,6 +725,7 @@ def overlay_text(ident: Identified, rig_name: str, logs: list[str], date: str) -
         lines.append(f"{key} = {value}  # held or tied: the friction model the fit is in")
     for i, (n, v, h) in enumerate(zip(ident.names, ident.value, ident.half_width_95)):
         note = "" if ident.determined(i) else "; NOT determined by these logs"
-        how = f"95 %, widened to {ident.bootstrap_replicates} bootstrap refits" if ident.bootstrap_replicates else "95 %"
+        kind = {"closed": " closed-loop", "both": " replay and closed-loop"}.get(ident.bootstrap_mode, "")
+        how = f"95 %, widened to {ident.bootstrap_replicates}{kind} bootstrap refits" if ident.bootstrap_replicates else "95 %"
         lines.append(f"{n} = {float(v):.6g}  # identified +-{float(h):.3g} ({how}) from {names} on {date}{note}")
     return "\n".join(lines) + "\n"
