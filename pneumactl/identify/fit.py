@@ -698,18 +698,17 @@ def _bootstrap(problem: _Problem, result, layout: _Layout, segment_s, rig_name, 
                  for k, rec in enumerate(recordings)]
     rng = np.random.default_rng(seed)
     values = []
-    folder = tempfile.TemporaryDirectory(prefix="pneumactl-bootstrap-")
-    for b in range(replicates):
-        if mode == "closed":
-            logs = [closed_loop_replicate(rec, rig_fit, Path(folder.name) / f"replicate-{b}-{k}.mcap", rng)
-                    or replicate(rec, sensors, y, rng) for k, (rec, y) in enumerate(zip(recordings, predicted))]
-        else:
-            logs = [replicate(rec, sensors, y, rng) for rec, y in zip(recordings, predicted)]
-        step = None if progress is None else (lambda k, n, b=b: progress(k, n, f"bootstrap refit {b + 1}/{replicates}"))
-        refit = identify(rig_name, logs, groups, base_overrides=base_overrides, segment_s=segment_s, progress=step,
-                         max_evaluations=max_evaluations, workers=workers)
-        values.append(refit.value)
-    folder.cleanup()
+    with tempfile.TemporaryDirectory(prefix="pneumactl-bootstrap-") as folder:  # (the closed-loop replicates' logs)
+        for b in range(replicates):
+            if mode == "closed":
+                logs = [closed_loop_replicate(rec, rig_fit, Path(folder) / f"replicate-{b}-{k}.mcap", rng)
+                        or replicate(rec, sensors, y, rng) for k, (rec, y) in enumerate(zip(recordings, predicted))]
+            else:
+                logs = [replicate(rec, sensors, y, rng) for rec, y in zip(recordings, predicted)]
+            step = None if progress is None else (lambda k, n, b=b: progress(k, n, f"bootstrap refit {b + 1}/{replicates}"))
+            refit = identify(rig_name, logs, groups, base_overrides=base_overrides, segment_s=segment_s, progress=step,
+                             max_evaluations=max_evaluations, workers=workers)
+            values.append(refit.value)
     return spread(values)
 
 
