@@ -52,17 +52,10 @@ def closed_loop_replicate(rec: Recording, rig_fit, path, rng: np.random.Generato
     the run lasted, with a fresh sensor-noise seed, so its controller closes the loop through noise
     of its own and its commands follow it, as a real log's do (`--bootstrap-mode closed`). None
     when the log has no readable scenario or the run ends early (the replay replicate then)."""
-    from .replay import load_recording, recorded_scenario
+    from .replay import load_recording, rerun
 
-    seed = int(rng.integers(1, 2**31 - 1))
-    sc = recorded_scenario(rec, [f"scenario.duration_s={rec.duration_s + 1.0 / rec.control_rate_hz!r}",
-                                 f"scenario.seed={seed}"])
-    if sc is None:
-        return None
-    from ..sim.run import run_simulation
-
-    outcome = run_simulation(sc, rig_fit, path, keep=False)
-    if outcome.exit_status not in ("success", "completed"):
+    outcome = rerun(rec, rig_fit, path, [f"scenario.seed={int(rng.integers(1, 2**31 - 1))}"])
+    if outcome is None or outcome.exit_status not in ("success", "completed"):
         return None
     out = load_recording(path, rig_fit)
     return dataclasses.replace(out, path=f"{rec.path} (closed-loop bootstrap)")

@@ -144,16 +144,23 @@ def _plant_options(rec: Recording) -> dict:
     return plant_options(sc, 0.0) if sc is not None else {}
 
 
-def closed_loop(rec: Recording, rig, log_path: Path) -> dict[str, np.ndarray]:
-    """The run's controller, reference, seed and events re-run on the model (its attached
-    scenario, as long as the run lasted), logged to ``log_path``; its measured channels."""
-    from ..log.reader import read_log
+def rerun(rec: Recording, rig, log_path: Path, overrides=()):
+    """The run's controller, reference, seed and events re-run on ``rig`` (its attached scenario,
+    as long as the run lasted, with ``overrides``), logged to ``log_path``: the run's outcome, or
+    None when the log has no scenario this version can read."""
     from ..sim.run import run_simulation
 
-    sc = recorded_scenario(rec, [f"scenario.duration_s={rec.duration_s + 1.0 / rec.control_rate_hz!r}"])
-    if sc is None:
+    sc = recorded_scenario(rec, [f"scenario.duration_s={rec.duration_s + 1.0 / rec.control_rate_hz!r}", *overrides])
+    return None if sc is None else run_simulation(sc, rig, log_path, keep=False)
+
+
+def closed_loop(rec: Recording, rig, log_path: Path) -> dict[str, np.ndarray]:
+    """The run re-run on the model (`rerun`), logged to ``log_path``; its measured channels."""
+    from ..log.reader import read_log
+
+    outcome = rerun(rec, rig, log_path)
+    if outcome is None:
         raise UsageError(f"{rec.path}: its scenario is not attached (or not readable): --mode closed cannot re-run it")
-    outcome = run_simulation(sc, rig, log_path, keep=False)
     if outcome.exit_status not in ("success", "completed"):
         raise UsageError(f"--mode closed: the model's run ended early ({outcome.exit_status}: {outcome.reason})")
     state = read_log(log_path).channels["/rig/state"]

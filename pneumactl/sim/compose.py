@@ -121,28 +121,30 @@ def _where(fn) -> tuple[str, str]:
     return py.__module__, py.__name__
 
 
-def _header(plant_advance, plant_truth, what: str) -> tuple[tuple, str]:
-    """The key and the import lines of a generated module for this plant."""
-    plant_module, advance = _where(plant_advance)
-    truth_module, truth = _where(plant_truth)
+def _header(key: tuple, what: str) -> str:
+    """The import lines of a generated module for the plant of ``key`` (`_plant_key`)."""
+    plant_module, advance, truth_module, truth = key[:4]
     text = _HEADER.format(law=what, plant=plant_module.rsplit(".", 1)[-1], plant_module=plant_module,
                           advance=advance, truth=truth)
     if truth_module != plant_module:  # a plant that reuses another's integrator (the wall: the cylinder's)
         text = text.replace(f"from {plant_module} import {advance} as plant_advance, {truth} as plant_truth",
                             f"from {plant_module} import {advance} as plant_advance\n"
                             f"from {truth_module} import {truth} as plant_truth")
-    return (plant_module, advance, truth_module, truth), text
+    return text
+
+
+def _plant_key(plant_advance, plant_truth) -> tuple[str, str, str, str]:
+    return (*_where(plant_advance), *_where(plant_truth))
 
 
 def block_functions(plant_advance, plant_truth, law=None):
     """The generated module for this plant (and law): ``measure``, ``actuate_and_measure`` and,
     with a law, ``run_steps``."""
     law_module, law_name = _where(law) if law is not None else ("", "")
-    key, text = _header(plant_advance, plant_truth,
-                        f"{law_module}.{law_name}" if law is not None else "a Python-stepped controller")
-    key = (*key, law_module, law_name)
+    key = (*_plant_key(plant_advance, plant_truth), law_module, law_name)
     if key in _loaded:
         return _loaded[key]
+    text = _header(key, f"{law_module}.{law_name}" if law is not None else "a Python-stepped controller")
     if law is not None:
         text += _LAW_IMPORT.format(law_module=law_module, law_name=law_name)
     text += _MEASURE_AND_STEP + (_RUN_STEPS if law is not None else "")
@@ -151,11 +153,10 @@ def block_functions(plant_advance, plant_truth, law=None):
 
 def replay_function(plant_advance, plant_truth):
     """The generated ``replay_steps`` of this plant (`identify.replay.simulate`)."""
-    key, text = _header(plant_advance, plant_truth, "identify's replay of recorded commands")
-    key = (*key, "replay")
-    if key in _loaded:
-        return _loaded[key].replay_steps
-    return _load(key, text + _REPLAY).replay_steps
+    key = (*_plant_key(plant_advance, plant_truth), "replay")
+    if key not in _loaded:
+        _load(key, _header(key, "identify's replay of recorded commands") + _REPLAY)
+    return _loaded[key].replay_steps
 
 
 def _load(key: tuple, text: str):
