@@ -11,7 +11,9 @@ from pneumactl.rig.recipe import list_names, load_rig
 RIGS = list_names("rigs")
 
 
-@pytest.mark.parametrize("mode", ["sim", "run"])
+# `run` is a live run on the wall clock with the recipe's late-cycle limit: alone under xdist (conftest.py); a
+# clean-clone run beside other tests once had its first cycle 850 ms late
+@pytest.mark.parametrize("mode", ["sim", pytest.param("run", marks=pytest.mark.realtime)])
 @pytest.mark.parametrize("rig", RIGS)
 def test_valve_steps_exits_0_on_every_rig(runner, app, tmp_path, rig, mode):
     out = tmp_path / "vs.mcap"
