@@ -20,6 +20,9 @@ from pathlib import Path
 _TOP_LEVEL_IMPORT = re.compile(rb"^from (\.+)([\w.]*) import ([^\n(]*(?:\([^)]*\))?)", re.M)
 
 
+_COMPILED = re.compile(rb"njit|^@kernel\(", re.M)
+
+
 def _imported(root: Path, path: Path, source: bytes) -> list[Path]:
     out = []
     for dots, module, names in _TOP_LEVEL_IMPORT.findall(source):
@@ -37,7 +40,9 @@ def _imported(root: Path, path: Path, source: bytes) -> list[Path]:
 def kernel_sources(root: Path) -> list[Path]:
     """The files a compiled kernel can depend on: each file with a kernel, and the package
     modules they import at module level, transitively."""
-    pending = [p for p in root.rglob("*.py") if b"njit" in p.read_bytes()]
+    # (`@kernel(...)` is njit too: a law's file that has only it must count, or the engine's composed
+    # loop, which inlines the law, would keep running the law as it was compiled before an edit)
+    pending = [p for p in root.rglob("*.py") if _COMPILED.search(p.read_bytes())]
     seen: set[Path] = set()
     while pending:
         path = pending.pop()

@@ -28,3 +28,26 @@ def test_a_cli_change_keeps_the_key_and_a_kernel_change_moves_it(tmp_path):
     constants = copy / "physics" / "constants.py"
     constants.write_text(constants.read_text() + "\nNEW_CONSTANT = 1.0\n")
     assert cache_key(copy) != key
+
+
+def test_every_compiled_function_s_file_is_in_the_key():
+    """A law compiled through `@kernel` alone (no `njit` in its file) is inlined into the engine's
+    composed loop too: its file must move the key, or an edit to it would run the law as it was."""
+    import importlib
+    import inspect
+    import pkgutil
+
+    from numba.core.registry import CPUDispatcher
+
+    sources = set(kernel_sources(ROOT))
+    compiled = set()
+    for info in pkgutil.walk_packages([str(ROOT)], "pneumactl."):
+        if info.name.startswith(("pneumactl.cli", "pneumactl.bench", "pneumactl.hw")) or info.name.endswith("__main__"):
+            continue  # (no kernels there; the vendor drivers import optional packages)
+        module = importlib.import_module(info.name)
+        for value in vars(module).values():
+            if isinstance(value, CPUDispatcher) and value.py_func.__module__ == info.name:
+                compiled.add(Path(inspect.getsourcefile(value.py_func)).resolve())
+    assert {"control/impedance.py", "control/open_loop.py", "plant/wall.py"} <= {
+        p.relative_to(ROOT).as_posix() for p in compiled}
+    assert compiled <= sources, sorted(p.relative_to(ROOT).as_posix() for p in compiled - sources)
