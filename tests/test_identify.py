@@ -244,6 +244,35 @@ def test_the_roughness_screen_leaves_out_a_segment_that_jumps_and_keeps_those_th
     assert masks[1][:10].all() and masks[1][20:].all() and masks[0].all()  # the curved one is kept
     assert len(evaluated) == 1 + 2 * 4  # the optimum, then each direction at 4 steps
 
+def test_the_step_after_the_screen_is_gauss_newton_and_none_when_nothing_is_left():
+    """`_gauss_newton_step` on a linear problem made by the test (r = J x - y): with every segment
+    kept it lands on the least-squares solution in one step; with a segment left out, on the
+    solution of the rows left; with every segment left out (a hopper log whose every segment the
+    screen found rough) it takes no step and says so (None), where it once returned NaN values and
+    the fit crashed on them."""
+    from types import SimpleNamespace
+
+    from pneumactl.identify.fit import _gauss_newton_step, _Layout
+
+    rng = np.random.default_rng(5)
+    n = 20  # one log, one channel, two segments of 10 samples
+    layout = _Layout(rows=[(0, n, 1)], restarts=[np.array([0, 10])], columns=[(0, 0)], scales=[np.zeros(0)])
+    jac, y = rng.normal(size=(n, 2)), rng.normal(size=n)
+
+    def start():
+        return SimpleNamespace(x=np.zeros(2), fun=-y, jac=jac)
+
+    def solve(kept):
+        evaluate = lambda points: [(jac @ x - y) * kept for x in points]  # noqa: E731
+        return _gauss_newton_step(start(), [kept], layout, np.full(2, -np.inf), np.full(2, np.inf), evaluate)
+
+    everything = solve(np.ones(n))
+    assert everything.x == pytest.approx(np.linalg.lstsq(jac, y, rcond=None)[0], rel=1e-9)
+    second = solve(np.r_[np.zeros(10), np.ones(10)])
+    assert second.x == pytest.approx(np.linalg.lstsq(jac[10:], y[10:], rcond=None)[0], rel=1e-9)
+    assert solve(np.zeros(n)) is None
+
+
 def test_a_valley_direction_raises_the_cost_by_half_a_unit_per_sigma_squared():
     """`valley_directions` on a linear least-squares problem (J random, 3 values and 20 offsets):
     value i moves by one, everything else follows to its best, so the residuals' change J d is

@@ -2,6 +2,7 @@
 
     python -m pneumactl.bench.identify [--repeats 3]
     python -m pneumactl.bench.identify --coverage 3   # interval coverage over rigs and noise seeds
+    python -m pneumactl.bench.identify --coverage 3 --first-seed 7 --bootstrap 6 --bootstrap-mode both
     python -m pneumactl.bench.identify --long-logs 3  # the same on 20 s step / excitation logs
     python -m pneumactl.bench.identify --tune         # tune on an identified overlay vs on the recipe
     python -m pneumactl.bench.identify --bias         # the coverage cases without sensor noise
@@ -58,7 +59,8 @@ COVERAGE_CASES = {  # rig: (logs as (scenario, seconds), groups, the plant's tru
 }
 
 
-def _case_fit(rig_name: str, folder: Path, seed: int, scenario_overrides=(), bootstrap: int = 0):
+def _case_fit(rig_name: str, folder: Path, seed: int, scenario_overrides=(), bootstrap: int = 0,
+              bootstrap_mode: str = "replay"):
     """One coverage case (COVERAGE_CASES): its logs simulated on the true plant with this noise
     seed, fitted from the recipe (the fit's friction model holding the truth's, so the model class
     contains the truth). Returns the fit and every fitted value as the true rig holds it."""
@@ -79,7 +81,8 @@ def _case_fit(rig_name: str, folder: Path, seed: int, scenario_overrides=(), boo
         run_simulation(load_scenario(scenario, [f"scenario.duration_s={seconds}", f"scenario.seed={seed}",
                                                 *scenario_overrides]), true_rig, path, keep=False)
         recs.append(load_recording(path, rig))
-    return (identify(rig_name, recs, list(groups), base_overrides=base, bootstrap=bootstrap, bootstrap_seed=seed),
+    return (identify(rig_name, recs, list(groups), base_overrides=base, bootstrap=bootstrap, bootstrap_seed=seed,
+                     bootstrap_mode=bootstrap_mode),
             start_values(true_rig))
 
 
@@ -95,36 +98,55 @@ def bias_without_noise() -> None:
                       f"{100 * h / abs(truth[n]):6.3f} %")
 
 
-def coverage(seeds: int, bootstrap: int = 0, rigs=None) -> None:
-    """How often the truth lies inside the reported 95 % interval, over the cases and noise seeds,
-    and the seed-to-seed spread of each estimate beside the interval's half-width (``bootstrap``:
-    the intervals of `identify --bootstrap`, and beside them the Jacobian's alone)."""
-    inside = total = inside_jacobian = 0
+def coverage(seeds: int, bootstrap: int = 0, rigs=None, bootstrap_mode: str = "replay", first_seed: int = 1) -> None:
+    """How often the truth lies inside the reported 95 % interval, over the cases and noise seeds
+    ``first_seed`` on, and the seed-to-seed spread of each estimate beside the interval's half-width
+    (``bootstrap``: the intervals of `identify --bootstrap`, and beside them the Jacobian's alone;
+    with ``bootstrap_mode="both"`` also each kind of replicate's alone, all from the same fits)."""
+    import numpy as np
+
+    rules = ["jacobian"] + ([*(("replay", "closed") if bootstrap_mode == "both" else ()), bootstrap_mode]
+                            if bootstrap else [])
+    inside = dict.fromkeys(rules, 0)
+    total = 0
     with tempfile.TemporaryDirectory() as d:
         for rig_name in rigs or COVERAGE_CASES:
             errors: dict[str, list[float]] = {}
             halves: dict[str, list[float]] = {}
-            for seed in range(1, seeds + 1):
+            for seed in range(first_seed, first_seed + seeds):
                 t0 = time.perf_counter()
-                result, truth = _case_fit(rig_name, Path(d), seed, bootstrap=bootstrap)
+                result, truth = _case_fit(rig_name, Path(d), seed, bootstrap=bootstrap, bootstrap_mode=bootstrap_mode)
+                sd = {"jacobian": result.sd_jacobian, **result.sd_bootstrap_by_mode}
+                z = []
                 for i, (n, v, h) in enumerate(zip(result.names, result.value, result.half_width_95)):
                     errors.setdefault(n, []).append(v / truth[n] - 1.0)
                     halves.setdefault(n, []).append(h / abs(truth[n]))
-                    inside += abs(v - truth[n]) <= h
-                    inside_jacobian += abs(v - truth[n]) <= 1.96 * result.sd_jacobian[i]
+                    for rule in rules:  # each kind alone as identify would report it: the larger of its and the Jacobian's
+                        if rule == bootstrap_mode and bootstrap:
+                            half = h  # what identify reported
+                        else:
+                            alone = sd.get(rule, sd["jacobian"])[i]
+                            half = 1.96 * (max(sd["jacobian"][i], alone) if np.isfinite(alone) else sd["jacobian"][i])
+                        inside[rule] += abs(v - truth[n]) <= half
+                    z.append((v - truth[n]) / (h / 1.96))
                     total += 1
+                print(f"  {rig_name} seed {seed}: {time.perf_counter() - t0:.0f} s; error / reported sigma "
+                      + " ".join(f"{x:+.2f}" for x in z), flush=True)
                 if bootstrap:
-                    ratio = result.sd_bootstrap / result.sd_jacobian
-                    print(f"  {rig_name} seed {seed}: {time.perf_counter() - t0:.0f} s; bootstrap sd / Jacobian sd "
-                          + " ".join(f"{x:.2f}" for x in ratio), flush=True)
-            print(f"{rig_name} ({seeds} seeds): error of the estimate, its spread over seeds, and the reported 95 % half-width")
+                    for rule in sd:
+                        if rule != "jacobian":
+                            print(f"    {rule} refits' sd / Jacobian sd "
+                                  + " ".join(f"{x:.2f}" for x in sd[rule] / result.sd_jacobian), flush=True)
+            print(f"{rig_name} (seeds {first_seed}-{first_seed + seeds - 1}): error of the estimate, its spread over "
+                  "seeds, and the reported 95 % half-width")
             for n, e in errors.items():
                 spread = statistics.stdev(e) if len(e) > 1 else float("nan")
                 print(f"  {n:28s} mean {statistics.mean(e) * 100:+6.2f} %  sd {spread * 100:5.2f} %  "
                       f"half-width {statistics.median(halves[n]) * 100:5.2f} %  inside {sum(abs(a) <= b for a, b in zip(e, halves[n]))}/{len(e)}")
-    if bootstrap:
-        print(f"with the Jacobian's intervals alone: {inside_jacobian}/{total} ({100.0 * inside_jacobian / total:.0f} %)")
-    print(f"truth inside its 95 % interval: {inside}/{total} ({100.0 * inside / total:.0f} %; the issue asks for 90 %)")
+    for rule in rules:
+        label = "the Jacobian's intervals alone" if rule == "jacobian" else f"--bootstrap {bootstrap} --bootstrap-mode {rule}"
+        print(f"truth inside its 95 % interval, {label}: {inside[rule]}/{total} ({100.0 * inside[rule] / total:.0f} %)")
+    print("(the issue asks for 90 %)")
 
 
 def coverage_long(seeds: int) -> None:
@@ -243,6 +265,9 @@ def main(argv=None) -> None:
                         help="Instead: the interval coverage over the test rigs and this many noise seeds.")
     parser.add_argument("--bootstrap", type=int, metavar="N", default=0,
                         help="With --coverage: the intervals of identify --bootstrap N.")
+    parser.add_argument("--bootstrap-mode", default="replay", choices=("replay", "closed", "both"),
+                        help="With --bootstrap: the refits' replicates (both: each kind's coverage reported too).")
+    parser.add_argument("--first-seed", type=int, default=1, help="With --coverage: the first noise seed.")
     parser.add_argument("--rigs", default="", help="With --coverage: only these rigs (comma-separated).")
     parser.add_argument("--long-logs", type=int, metavar="SEEDS", default=0,
                         help="Instead: coverage of the 20 s festo-slt16 fit, step and excitation logs, this many seeds.")
@@ -258,7 +283,8 @@ def main(argv=None) -> None:
         tune_on_overlay()
         return
     if args.coverage:
-        coverage(args.coverage, args.bootstrap, [r for r in args.rigs.split(",") if r] or None)
+        coverage(args.coverage, args.bootstrap, [r for r in args.rigs.split(",") if r] or None, args.bootstrap_mode,
+                 args.first_seed)
         return
     if args.long_logs:
         coverage_long(args.long_logs)

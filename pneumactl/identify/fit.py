@@ -204,6 +204,7 @@ class Identified:
     sd_bootstrap: np.ndarray | None = None  # ... and over the bootstrap's refits (`identify.bootstrap`)
     bootstrap_replicates: int = 0
     bootstrap_mode: str = "replay"  # the refits' replicates (BOOTSTRAP_MODES)
+    sd_bootstrap_by_mode: dict = field(default_factory=dict)  # with "both": each kind's spread alone
 
     def determined(self, i: int) -> bool:
         size = abs(self.value[i])
@@ -482,13 +483,21 @@ def _rough_segments(x: np.ndarray, sigma: np.ndarray, directions, layout: _Layou
 def _gauss_newton_step(result, kept, layout: _Layout, lower, upper, evaluate):
     """The optimum with some segments left out, from the last pass's: one Gauss-Newton step on its
     Jacobian, those segments' rows zeroed (the screen has just found the cost there a parabola).
-    A full last pass from there cost 650 more simulations on the benchmark's 20 s log (44 -> 154 s)."""
+    A full last pass from there cost 650 more simulations on the benchmark's 20 s log (44 -> 154 s).
+    None, the result untouched, where the segments kept determine no step (every one left out: the
+    normal matrix is zero, and its ridge with it; a NaN step crashed a hopper fit)."""
+    import warnings
+
     from scipy.sparse import csc_matrix, csr_matrix, diags
-    from scipy.sparse.linalg import spsolve
+    from scipy.sparse.linalg import MatrixRankWarning, spsolve
 
     rows = np.concatenate([np.tile(k, c) for k, (_, _, c) in zip(kept, layout.rows)])  # (channels one after another)
     jac = (diags(rows) @ csr_matrix(result.jac)).tocsr()
-    step = spsolve(csc_matrix(_normal_matrix(jac)), -(jac.T @ (result.fun * rows)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MatrixRankWarning)
+        step = spsolve(csc_matrix(_normal_matrix(jac)), -(jac.T @ (result.fun * rows)))
+    if not np.all(np.isfinite(step)):
+        return None
     result.x = np.clip(result.x + step, lower, upper)
     result.fun = evaluate([result.x])[0]
     result.jac = jac
@@ -622,9 +631,16 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
             rough = sum(int(np.sum((m[s] == 0.0) & (k[s] != 0.0))) for m, k, s in zip(masks, kept, layout.restarts))
             if not rough:
                 break
+            previous, kept = kept, [k * m for k, m in zip(kept, masks)]  # (`evaluate` reads `kept`)
+            stepped = _gauss_newton_step(result, kept, layout, lo, hi, evaluate)
+            if stepped is None:  # nothing left without them: keep them and say so
+                kept = previous
+                notes.append(f"{rough} segments are not smooth in the plant's values (the replay jumps there), and "
+                             "without them nothing is left to fit: they were kept, and the intervals, which assume "
+                             "a cost that bends, may be too narrow; excite the rig more")
+                break
             segments_rough += rough
-            kept = [k * m for k, m in zip(kept, masks)]
-            result = _gauss_newton_step(result, kept, layout, lo, hi, evaluate)
+            result = stepped
             cov, sigma, dof = _covariance(result, layout, kept, p, recordings, channels, segment_s)
     finally:
         if pool is not None:
@@ -632,10 +648,10 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
         _use(None)
     theta, r = result.x[:p], result.fun
     sd_jacobian = sigma * scale
-    sd_boot = None
+    sd_boot, by_mode = None, {}
     if bootstrap > 0:
         sd_boot = _bootstrap(problem, result, layout, segment_s, rig_name, recordings, groups, base_overrides,
-                             bootstrap, bootstrap_seed, progress, max_evaluations, workers, bootstrap_mode)
+                             bootstrap, bootstrap_seed, progress, max_evaluations, workers, bootstrap_mode, by_mode)
         sigma = np.fmax(sigma, sd_boot / scale)  # (NaN where the refits could not say: the Jacobian's alone)
     segments_left_out = sum(int(np.sum(k[s] == 0.0)) for k, s in zip(kept, layout.restarts)) - segments_rough
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -650,7 +666,7 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
                      count["n"], warnings=notes, fixed=[*fixed, *tied], noise_floor_cost=floor,
                      segments=sum(len(s) for s in layout.restarts), segments_left_out=segments_left_out,
                      segments_rough=segments_rough, sd_jacobian=sd_jacobian, sd_bootstrap=sd_boot,
-                     bootstrap_replicates=bootstrap, bootstrap_mode=bootstrap_mode)
+                     bootstrap_replicates=bootstrap, bootstrap_mode=bootstrap_mode, sd_bootstrap_by_mode=by_mode)
     for i, n in enumerate(names):
         if not out.determined(i):
             out.warnings.append(f"simulated_plant.{n}: not determined by these logs (95 % interval "
@@ -674,10 +690,12 @@ BOOTSTRAP_MODES = ("replay", "closed", "both")
 
 
 def _bootstrap(problem: _Problem, result, layout: _Layout, segment_s, rig_name, recordings, groups, base_overrides,
-               replicates: int, seed: int, progress, max_evaluations: int, workers, mode: str = "replay") -> np.ndarray:
+               replicates: int, seed: int, progress, max_evaluations: int, workers, mode: str = "replay",
+               by_mode: dict | None = None) -> np.ndarray:
     """Each fitted value's standard deviation over ``replicates`` refits to the fitted model's
     replay of the logs (every segment from its fitted restart state) read through the sensors, or
-    (``mode="closed"``) to the logs' runs made again on the fitted model with fresh sensor noise."""
+    (``mode="closed"``) to the logs' runs made again on the fitted model with fresh sensor noise.
+    ``by_mode`` receives each kind's spread (both kinds with ``mode="both"``)."""
     import tempfile
     from pathlib import Path
 
@@ -690,7 +708,7 @@ def _bootstrap(problem: _Problem, result, layout: _Layout, segment_s, rig_name, 
     if mode == "both":  # each value's larger spread of the two: what either kind of replicate shows it can do
         args = (problem, result, layout, segment_s, rig_name, recordings, groups, base_overrides, replicates, seed,
                 progress, max_evaluations, workers)
-        return np.fmax(_bootstrap(*args, "replay"), _bootstrap(*args, "closed"))
+        return np.fmax(_bootstrap(*args, "replay", by_mode), _bootstrap(*args, "closed", by_mode))
     p = len(problem.names)
     rig_fit = problem.rig_at(result.x[:p])
     sensors = load_rig(rig_name, list(base_overrides))
@@ -709,7 +727,10 @@ def _bootstrap(problem: _Problem, result, layout: _Layout, segment_s, rig_name, 
             refit = identify(rig_name, logs, groups, base_overrides=base_overrides, segment_s=segment_s, progress=step,
                              max_evaluations=max_evaluations, workers=workers)
             values.append(refit.value)
-    return spread(values)
+    sd = spread(values)
+    if by_mode is not None:
+        by_mode[mode] = sd
+    return sd
 
 
 def overlay_text(ident: Identified, rig_name: str, logs: list[str], date: str) -> str:
