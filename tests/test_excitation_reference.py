@@ -148,3 +148,28 @@ def test_identify_valves_rests_at_several_pressures_and_reaches_supply_and_atmos
     at_atm = np.median(p_a[(t > 2.9) & (t < 3.15)])
     assert at_supply == pytest.approx(rig.air.p_supply_pa, rel=0.01)
     assert at_atm == pytest.approx(rig.air.p_atm_pa, rel=0.02)
+
+
+def test_the_hopper_excitation_holds_the_foot_down_and_steps_the_pressure_sum(tmp_path):
+    """identify-excitation-hopper on the recipe's hopper, its whole 20 s: the foot never leaves the
+    ground (the ground force stays positive: no step asks more than the housing's weight), the
+    housing moves over most of the cycle's +-20 mm, and the chambers' pressure sum rests at the
+    scenario's four levels in turn (p_sum 700 kPa, swing 300: 400, 800, 600, 1000 kPa, 2.5 s each),
+    the pressure loops holding each to within 10 kPa over a slot's last half second."""
+    from pneumactl.log.reader import read_log
+    from pneumactl.rig.recipe import load_rig
+    from pneumactl.sim.run import run_simulation
+    from pneumactl.sim.scenario import load_scenario
+
+    path = tmp_path / "excite-hopper.mcap"
+    out = run_simulation(load_scenario("identify-excitation-hopper"), load_rig("bimba-hopper-proportional"), path,
+                         keep=False)
+    assert out.exit_status == "success"
+    truth = read_log(path).channels["/sim/truth"]
+    column = {f: truth.rows[:, i] for i, f in enumerate(truth.fields)}
+    assert column["f_ground_n"].min() > 0.0
+    assert np.ptp(column["x_m"]) > 0.030
+    p_sum = column["p_a_pa"] + column["p_b_pa"]
+    for slot, level_kpa in enumerate((400, 800, 600, 1000) * 2):
+        rest = (column["t_s"] > 2.5 * slot + 2.0) & (column["t_s"] < 2.5 * (slot + 1))
+        assert abs(np.mean(p_sum[rest]) - level_kpa * 1e3) < 10e3, slot
