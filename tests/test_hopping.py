@@ -245,3 +245,33 @@ def test_solenoid_hopper_neither_decays_nor_grows_and_keeps_its_designed_period(
     half = len(apex) // 2
     assert np.median(apex[half:]) == pytest.approx(np.median(apex[:half]), rel=0.10)
     assert rep["steady_t_hop_s"] == pytest.approx(designed_t_hop_s, rel=0.15)
+
+
+@pytest.mark.parametrize("case", [1, 3])
+def test_the_stance_pump_sets_chamber_a_on_eq44_once_a_hop_and_the_hops_are_steady(case):
+    """chamber_a = "stance-pump" (pneumactl's, docs/solenoid-hopper.md) on the leaking, non-model
+    bimba-hopper: a is charged at most by one shot at the bottom of a stance and exhausted only in
+    the upstroke's upper half, never in flight, and the exhaust ends one switching delay early so
+    that the valve, still open for the delay, leaves P_a on Eq. (44)'s P_ad at every lift-off
+    (within 10 kPa; Eq. 66 leaves it 2-91 kPa above, on a five-hop cycle). So each hop starts
+    alike: after the fourth, the issue's targets hold, T_hop spread under 10 % and apex spread
+    under 15 % (Eq. 66: 82 % and 139 % in case I)."""
+    res = simulate(build(load_scenario(f"hop-solenoid-case-{case}",
+                                       ["scenario.duration_s=10", "controller.chamber_a=stance-pump"])))
+    assert res.fault is None and res.setup.controller.settings["chamber_a"] == "stance-pump"
+    contact = res.column("/controller/estimate", "contact") > 0.5
+    pa, p_ad = res.column("/rig/state", "p_a_pa"), res.column("/controller/reference", "p_ad_pa")
+    x, s_a = res.column("/rig/state", "x_m"), res.column("/controller/command", "s_a")
+    assert np.all(s_a[~contact] == 0.0) and np.all(x[s_a == -1.0] > 0.0)
+    lift_offs = np.flatnonzero(contact[:-1] & ~contact[1:])[4:]
+    assert len(lift_offs) >= 15
+    assert np.abs(pa[lift_offs] - p_ad[lift_offs]).max() < 10e3
+    rep = hopping_report(res.column("/rig/state", "t_s"), x, res.column("/rig/state", "y_m"))
+    assert rep["steady_t_hop_spread"] < 0.10 and rep["steady_apex_spread"] < 0.15
+
+
+def test_the_paper_law_keeps_eq66_on_chamber_a():
+    """law = "paper" turns pneumactl's changes off, the stance pump among them."""
+    res = simulate(build(load_scenario("hop-solenoid-case-1", ["scenario.duration_s=0.05", "controller.law=paper",
+                                                               "controller.chamber_a=stance-pump"])))
+    assert res.setup.controller.settings["chamber_a"] == "eq66"
