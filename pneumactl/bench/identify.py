@@ -60,7 +60,7 @@ COVERAGE_CASES = {  # rig: (logs as (scenario, seconds), groups, the plant's tru
 
 
 def _case_fit(rig_name: str, folder: Path, seed: int, scenario_overrides=(), bootstrap: int = 0,
-              bootstrap_mode: str = "replay"):
+              bootstrap_mode: str = "both"):
     """One coverage case (COVERAGE_CASES): its logs simulated on the true plant with this noise
     seed, fitted from the recipe (the fit's friction model holding the truth's, so the model class
     contains the truth). Returns the fit and every fitted value as the true rig holds it."""
@@ -98,7 +98,7 @@ def bias_without_noise() -> None:
                       f"{100 * h / abs(truth[n]):6.3f} %")
 
 
-def coverage(seeds: int, bootstrap: int = 0, rigs=None, bootstrap_mode: str = "replay", first_seed: int = 1) -> None:
+def coverage(seeds: int, bootstrap: int = 0, rigs=None, bootstrap_mode: str = "both", first_seed: int = 1) -> None:
     """How often the truth lies inside the reported 95 % interval, over the cases and noise seeds
     ``first_seed`` on, and the seed-to-seed spread of each estimate beside the interval's half-width
     (``bootstrap``: the intervals of `identify --bootstrap`, and beside them the Jacobian's alone;
@@ -265,7 +265,7 @@ def main(argv=None) -> None:
                         help="Instead: the interval coverage over the test rigs and this many noise seeds.")
     parser.add_argument("--bootstrap", type=int, metavar="N", default=0,
                         help="With --coverage: the intervals of identify --bootstrap N.")
-    parser.add_argument("--bootstrap-mode", default="replay", choices=("replay", "closed", "both"),
+    parser.add_argument("--bootstrap-mode", default="both", choices=("replay", "closed", "both"),
                         help="With --bootstrap: the refits' replicates (both: each kind's coverage reported too).")
     parser.add_argument("--first-seed", type=int, default=1, help="With --coverage: the first noise seed.")
     parser.add_argument("--rigs", default="", help="With --coverage: only these rigs (comma-separated).")

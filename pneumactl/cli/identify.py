@@ -40,15 +40,15 @@ def identify(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap ...", 
                                                            "values as a recipe overlay.")] = None,
              force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --write file.")] = False,
              bootstrap: Annotated[int, typer.Option("--bootstrap", metavar="N", min=0, max=100,
-                                                    help="N refits to the fitted model's own replays, read through the "
-                                                         "sensors: intervals that also hold the spread the Jacobian "
-                                                         "misses (each refit costs about the fit's time).")] = 0,
+                                                    help="N refits of each --bootstrap-mode kind: intervals that "
+                                                         "also hold the spread the Jacobian misses (each refit costs "
+                                                         "about the fit's time).")] = 0,
              bootstrap_mode: Annotated[str, typer.Option("--bootstrap-mode", metavar="replay|closed|both",
                                                          help="replay: each refit to the model's replay of the "
                                                               "logged commands; closed: to the logs' runs made "
                                                               "again on the model, their controllers closing the "
-                                                              "loop through fresh sensor noise; both: N of each, "
-                                                              "each value's larger spread.")] = "replay",
+                                                              "loop through fresh sensor noise; both (the default): "
+                                                              "N of each, each value's larger spread.")] = "both",
              as_json: Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")] = False):
     """Fit the rig's simulated plant to logged runs: grey-box, with 95 % intervals."""
     from ..identify.fit import identify as run_identify
@@ -92,8 +92,9 @@ def identify(logs: Annotated[list[Path], typer.Argument(metavar="LOG.mcap ...", 
     for w in result.warnings:
         typer.echo(f"warning: {w}", err=True)
     if not bootstrap and any("coulomb" in n or "stribeck" in n for n in result.names):
-        typer.echo("note: these intervals are the Jacobian's alone, too narrow where Coulomb friction decides sticking "
-                   "(docs/identify.md, Intervals); --bootstrap N widens them to the spread of N refits", err=True)
+        typer.echo("note: these intervals are the Jacobian's alone, too narrow where Coulomb friction decides sticking: "
+                   "they held the truth for 85 % of the coverage cases' values, --bootstrap 6 for 95 % "
+                   "(docs/identify.md, Intervals); --bootstrap N widens them to the spread of 2 N refits", err=True)
     if write is not None:
         typer.echo(f"overlay: {write}")
 

@@ -203,7 +203,7 @@ class Identified:
     sd_jacobian: np.ndarray | None = None  # each value's sigma from the Jacobian (the overlay's units)
     sd_bootstrap: np.ndarray | None = None  # ... and over the bootstrap's refits (`identify.bootstrap`)
     bootstrap_replicates: int = 0
-    bootstrap_mode: str = "replay"  # the refits' replicates (BOOTSTRAP_MODES)
+    bootstrap_mode: str = "both"  # the refits' replicates (BOOTSTRAP_MODES)
     sd_bootstrap_by_mode: dict = field(default_factory=dict)  # with "both": each kind's spread alone
 
     def determined(self, i: int) -> bool:
@@ -506,14 +506,14 @@ def _gauss_newton_step(result, kept, layout: _Layout, lower, upper, evaluate):
 
 def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: float = SEGMENT_S,
              progress=None, max_evaluations: int = 200, workers: int | None = None, bootstrap: int = 0,
-             bootstrap_seed: int = 0, bootstrap_mode: str = "replay") -> Identified:
+             bootstrap_seed: int = 0, bootstrap_mode: str = "both") -> Identified:
     """Fit the groups' parameters of rig ``rig_name`` (a name or path, with ``base_overrides``,
     e.g. an earlier overlay) to the recordings (`replay.load_recording`). ``bootstrap`` > 0:
+    refits whose spread widens each interval where it is wider. With ``bootstrap_mode="replay"``
     that many refits to the fitted model's own replays, read through the sensors
-    (`identify.bootstrap`), widen each interval to their spread where it is wider; with
-    ``bootstrap_mode="closed"`` each refit is to the logs' runs made again on the fitted model, their
+    (`identify.bootstrap`); with ``"closed"`` to the logs' runs made again on the fitted model, their
     controllers closing the loop through fresh sensor noise (`identify.bootstrap.closed_loop_replicate`);
-    ``"both"``: N refits of each kind, each value's larger spread.
+    ``"both"`` (the default): N refits of each kind, each value's larger spread.
 
     Passes: the plant's values alone on the CONTINUATION_SEGMENTS_S segments, shortest first
     (short segments keep the cost nearly quadratic far from the optimum, where longer ones have
@@ -685,7 +685,8 @@ def identify(rig_name, recordings, groups, *, base_overrides=(), segment_s: floa
 
 # the replicates `identify --bootstrap N` refits to: the fitted model's replays of the logged commands
 # (`replay`), the logs' runs made again on it, closing the loop through fresh sensor noise (`closed`), or
-# N of each with each value's larger spread (`both`; docs/identify.md measures the three)
+# N of each with each value's larger spread (`both`, the default: the one rule that held 90 % on both
+# sets of coverage seeds, 1-3 and 7-9; docs/identify.md measures the three)
 BOOTSTRAP_MODES = ("replay", "closed", "both")
 
 
