@@ -84,7 +84,8 @@ class Impedance(KernelController):
         imp[FC_EST] = 0.5 * (fr.coulomb_pos_n + fr.coulomb_neg_n) if fr.model != "none" else 0.0  # F_f~
         # the weight along x (0 on ch. III's horizontal rig): Eq. (51) on a vertical axis has -M g, which F_d carries
         imp[W_EST] = -rig.load.total_mass_kg * rig.gravity_along_x_m_s2
-        imp[P_SUM_SWING], imp[P_SUM_SLOT] = p_sum_swing_pa, p_sum_slot_s if p_sum_swing_pa > 0.0 else 0.0
+        imp[P_SUM_SWING] = p_sum_swing_pa
+        imp[P_SUM_SLOT] = p_sum_slot_s if p_sum_swing_pa > 0.0 else 0.0  # (0: Eq. 55's constant sum, no staircase)
         imp[P_SUM], imp[A_AA], imp[A_BB], imp[A_R], imp[P_ATM_] = p_sum_pa, c.a_a_m2, c.a_b_m2, c.a_r_m2, rig.air.p_atm_pa
         self._prm = pack(smc, *lookups(rig), imp, reference_params(ref["kind"], ref["offset"], ref["amplitude"],
                                                                    ref["frequency"], ref.get("rate") or 0.0))
