@@ -186,3 +186,30 @@ def test_a_scheduler_killed_mid_sweep_keeps_the_samples_done_marked_partial(tmp_
         for p in procs:
             if p.poll() is None:
                 p.kill()
+
+
+def test_terminate_waits_for_the_pools_manager_thread(monkeypatch):
+    """The exit hook of concurrent.futures writes to the manager thread's wake-up pipe without a
+    lock; terminate() returns only after that thread has closed the pipe, so the hook finds it
+    closed and does nothing (the race printed "Bad file descriptor" under SIGTERM). The thread's
+    cleanup is slowed by 0.5 s to open the window a loaded machine opens by chance."""
+    import concurrent.futures.process as cfp
+
+    from pneumactl.study.execute import LocalExecutor
+
+    cleanup = cfp._ExecutorManagerThread.join_executor_internals
+
+    def slow_cleanup(self):
+        time.sleep(0.5)
+        cleanup(self)
+
+    monkeypatch.setattr(cfp._ExecutorManagerThread, "join_executor_internals", slow_cleanup)
+
+    ex = LocalExecutor(workers=2)
+    pool = ex._executor()
+    futures = [pool.submit(time.sleep, 30.0) for _ in range(2)]
+    manager = pool._executor_manager_thread
+    wakeup = cfp._threads_wakeups[manager]
+    ex.terminate()
+    assert not manager.is_alive() and wakeup._closed
+    assert all(f.done() for f in futures)

@@ -77,6 +77,8 @@ class LocalExecutor:
         if pool is None:
             return
         procs = list(getattr(pool, "_processes", {}).values())  # the pool has no public kill
+        # taken before shutdown(), which sets the pool's reference to it to None
+        manager = getattr(pool, "_executor_manager_thread", None)
         pool.shutdown(wait=False, cancel_futures=True)
         for proc in procs:
             try:
@@ -90,9 +92,9 @@ class LocalExecutor:
                 pass
         # the pool's manager thread closes its wake-up pipe as it ends; the interpreter's exit hook
         # (concurrent.futures.process._python_exit) writes to that pipe unlocked, so an exit racing
-        # the thread's end printed "OSError: Bad file descriptor" after the one line (seen once
-        # under SIGTERM in the test suite): let the thread end first
-        manager = getattr(pool, "_executor_manager_thread", None)
+        # the thread's end printed "OSError: Bad file descriptor" after the one line (seen twice
+        # under SIGTERM in the test suite): let the thread end first. (An earlier version read the
+        # thread after shutdown(), which had set it to None, so it never waited.)
         if manager is not None:
             manager.join(timeout=2.0)
 
