@@ -6,7 +6,8 @@ calls (in another file) does, nor a module constant it froze in. So the folder i
 every file that holds a kernel and every package module those import at their top level
 (where a kernel's globals come from): any change there recompiles everything once, so a
 stale kernel can never run, and a change elsewhere (the CLI, a report) recompiles nothing.
-Set NUMBA_CACHE_DIR to choose the folder yourself.
+Set NUMBA_CACHE_DIR to choose the folder yourself. A folder this module chooses starts with the
+kernels compiled before the install (`_shipped_kernels`), where they are this host's.
 """
 
 from __future__ import annotations
@@ -60,11 +61,14 @@ def cache_key(root: Path) -> str:
     return digest.hexdigest()[:16]
 
 
-def _cache_dir() -> None:
+def _cache_dir() -> str | None:
+    """Choose the kernel cache folder unless the user did; returns its key when this chose it."""
     if os.environ.get("NUMBA_CACHE_DIR"):
-        return
+        return None
     home = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    os.environ["NUMBA_CACHE_DIR"] = str(home / "pneumactl" / "numba" / cache_key(Path(__file__).resolve().parent))
+    key = cache_key(Path(__file__).resolve().parent)
+    os.environ["NUMBA_CACHE_DIR"] = str(home / "pneumactl" / "numba" / key)
+    return key
 
 
 # x86-64-v3 (Haswell's AVX2, FMA, BMI): every x86 machine of the last decade; Linux's /proc/cpuinfo names
@@ -92,8 +96,12 @@ def _portable_target() -> None:
         os.environ["NUMBA_CPU_FEATURES"] = ""  # only what the name implies: no AVX-512 from the host
 
 
-_cache_dir()
+_chosen_key = _cache_dir()
 _portable_target()
+if _chosen_key is not None:  # the kernels built before the install, into the folder chosen for them
+    from ._shipped_kernels import seed
+
+    seed(Path(os.environ["NUMBA_CACHE_DIR"]), _chosen_key)
 
 from numba import njit, types  # noqa: E402  (after the cache folder is chosen)
 from numba.core import event  # noqa: E402
