@@ -20,14 +20,9 @@ says so).
 
 from __future__ import annotations
 
-import io
 import json
 import os
-import platform
-import subprocess
 import sys
-import tarfile
-import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
@@ -44,6 +39,8 @@ COMMANDS = (
 
 def target() -> dict:
     """What must match for a compiled kernel to be this host's (after `_jit` chose the CPU target)."""
+    import platform
+
     import numba
 
     return {"numba": numba.__version__, "python": sys.implementation.cache_tag, "machine": platform.machine(),
@@ -71,6 +68,8 @@ def seed(cache_dir: Path, key: str) -> int:
     marker = cache_dir / SEEDED
     if marker.exists() or not ARCHIVE.is_file():
         return 0
+    import tarfile  # (only here: a seeded folder costs an import one stat)
+
     placed = 0
     try:
         with tarfile.open(ARCHIVE, "r:gz") as tar:
@@ -84,9 +83,9 @@ def seed(cache_dir: Path, key: str) -> int:
     return placed
 
 
-def _unpack(tar: tarfile.TarFile, cache_dir: Path) -> int:
+def _unpack(tar, cache_dir: Path) -> int:
     folders = _folders(cache_dir)
-    groups: dict[tuple[str, str], list[tarfile.TarInfo]] = {}  # (place, index stem) -> the index and its data
+    groups: dict[tuple[str, str], list] = {}  # (place, index stem) -> the index and its data
     for member in tar.getmembers():
         if not member.isfile() or member.name == MANIFEST:
             continue
@@ -112,6 +111,11 @@ def _unpack(tar: tarfile.TarFile, cache_dir: Path) -> int:
 
 def build() -> Path:
     """Compile COMMANDS on an empty cache and write the archive (run from a source checkout)."""
+    import io
+    import subprocess
+    import tarfile
+    import tempfile
+
     from ._jit import cache_key
 
     key = cache_key(ROOT)
@@ -135,7 +139,10 @@ def build() -> Path:
     return ARCHIVE
 
 
-def _add(tar: tarfile.TarFile, name: str, data: bytes) -> None:
+def _add(tar, name: str, data: bytes) -> None:
+    import io
+    import tarfile
+
     info = tarfile.TarInfo(name)
     info.size, info.mtime, info.mode = len(data), 0, 0o644
     tar.addfile(info, io.BytesIO(data))
