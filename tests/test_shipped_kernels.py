@@ -39,7 +39,9 @@ def _fresh_env(home: Path) -> dict:
     return {**env, "XDG_CACHE_HOME": str(home), "PYTHONPATH": str(REPO)}
 
 
-@pytest.mark.parametrize("command", shipped.COMMANDS, ids=["sim", "run"])
+# (the live `run` keeps the recipe's late-cycle limit: it runs with no other test beside it, as the live tests do)
+@pytest.mark.parametrize("command", [shipped.COMMANDS[0], pytest.param(shipped.COMMANDS[1], marks=pytest.mark.realtime)],
+                         ids=["sim", "run"])
 def test_the_first_command_after_an_install_compiles_nothing(tmp_path, command):
     """numba fires its compile event, and pneumactl says "compiling", only for a kernel it really
     compiles (`_jit._SayCompilingOnce`): on a fresh user cache none is."""
