@@ -203,6 +203,9 @@ def test_design_hop_refine_refuses_what_cannot_be_built():
     assert result.exit_code == 2 and "half stroke" in result.output and "Traceback" not in result.output
 
 
+# a live run paced by the wall clock: a stall beside another test's load holds a valve open for it (CI once: a 194 ms
+# cycle charged chamber a past the rig's 8 bar and the interlock, rightly, stopped the run), so it runs alone
+@pytest.mark.realtime
 def test_live_solenoid_hopper_hops_drives_its_lines_and_exhausts_on_stop(tmp_path):
     """`pneumactl run hop-solenoid --rig bimba-hopper --scenario hop-solenoid-case-2` on the
     simulated rig (shortened): it hops, every solenoid line is used (charge, seal, exhaust), no

@@ -44,20 +44,14 @@ def _fresh_env(home: Path) -> dict:
                          ids=["sim", "run"])
 def test_the_first_command_after_an_install_compiles_nothing(tmp_path, command):
     """numba fires its compile event, and pneumactl says "compiling", only for a kernel it really
-    compiles (`_jit._SayCompilingOnce`): on a fresh user cache none is."""
+    compiles (`_jit._SayCompilingOnce`; test_user_output.py holds it to saying so on a compile): on a
+    fresh user cache none is. (Checked to fail: an archive without the block loop compiles it here.)"""
     if not _host_matches():
         pytest.skip(f"the shipped kernels are for {_manifest()['target']}, this host is {shipped.target()}")
     run = subprocess.run([sys.executable, "-m", "pneumactl", *command], capture_output=True, text=True,
                          env=_fresh_env(tmp_path / "home-cache"), cwd=tmp_path, timeout=300)
     assert run.returncode == 0, run.stderr
     assert "compiling the simulation kernels" not in run.stderr, f"a shipped kernel was compiled again: {REBUILD}"
-    if command[0] != "sim":
-        return
-    # and without the archive's kernels the same command does compile (the check above can fail)
-    bare = {**_fresh_env(tmp_path / "other"), "NUMBA_CACHE_DIR": str(tmp_path / "empty")}
-    again = subprocess.run([sys.executable, "-m", "pneumactl", *command[:-1], "second.mcap"], capture_output=True,
-                           text=True, env=bare, cwd=tmp_path, timeout=300)
-    assert again.returncode == 0 and "compiling the simulation kernels" in again.stderr
 
 
 def test_other_sources_get_nothing_from_the_archive(tmp_path):
