@@ -1,21 +1,21 @@
-"""Kernels compiled before the install: the first run after `pip install` does not wait for numba.
+"""Kernels compiled into the wheel: the first run after installing it does not wait for numba.
 
-Compiling the kernels of the first command (`sim mrac`, the README's `run mrac`) takes about 10 s
+Compiling the kernels of the first commands (`sim mrac`, the README's `run mrac`) takes about 10 s
 (docs/benchmarks.md: numba's per-function pipeline over some 40 small kernels, not LLVM's
-optimisation). So the package ships them: `_kernels.tar.gz`, numba's own cache files for those
-commands, built by
+optimisation). A lab that installs pneumactl on several machines of one kind can build them once,
+into the package, before it builds its wheel:
 
-    python -m pneumactl._shipped_kernels
+    python -m pneumactl._shipped_kernels && pip wheel .
 
-and unpacked into the user's kernel cache on the first import (`seed`). numba checks a cached
-kernel against its source file's content (sha256) and its bytecode, never a path or a time, but it
-files the cache under a hash of the source folder's absolute path; so the archive holds each
-folder under its path inside the package, and `seed` files it where numba will look on this
-install. The archive applies only where everything that shapes the machine code is the same: the
-package's kernel sources (`_jit.cache_key`), numba's version, Python's, and the CPU target
-(`_jit._portable_target`). Anything else, and it is ignored: the kernels compile as before.
-A kernel edit changes the key, so the archive must then be rebuilt (tests/test_shipped_kernels.py
-says so).
+That writes `pneumactl/_kernels.tar.gz`, numba's own cache files for those commands (a build
+artifact: ignored by git, taken into the wheel by `pyproject.toml`), and the first import of an
+install that has it unpacks it into the user's kernel cache (`seed`). numba checks a cached kernel
+against its source file's content (sha256) and its bytecode, never a path or a time, but it files
+the cache under a hash of the source folder's absolute path; so the archive holds each folder
+under its path inside the package, and `seed` files it where numba will look on this install. It
+applies only where everything that shapes the machine code is the build's: the package's kernel
+sources (`_jit.cache_key`), numba's version, Python's, and the CPU target (`_jit._portable_target`).
+Anywhere else it is ignored, and the kernels compile as they do without it.
 """
 
 from __future__ import annotations
@@ -62,17 +62,17 @@ def _folders(cache_dir: Path) -> dict[str, Path]:
     return out
 
 
-def seed(cache_dir: Path, key: str) -> int:
-    """Unpack the shipped kernels into ``cache_dir`` (numba's cache folder, keyed to ``key``) once;
+def seed(cache_dir: Path, key: str, archive: Path = ARCHIVE) -> int:
+    """Unpack the archived kernels into ``cache_dir`` (numba's cache folder, keyed to ``key``) once;
     returns how many kernels' indexes were placed. An index already there is kept, with its data."""
     marker = cache_dir / SEEDED
-    if marker.exists() or not ARCHIVE.is_file():
+    if marker.exists() or not archive.is_file():
         return 0
     import tarfile  # (only here: a seeded folder costs an import one stat)
 
     placed = 0
     try:
-        with tarfile.open(ARCHIVE, "r:gz") as tar:
+        with tarfile.open(archive, "r:gz") as tar:
             manifest = json.loads(tar.extractfile(MANIFEST).read())
             if manifest.get("key") == key and manifest.get("target") == target():
                 placed = _unpack(tar, cache_dir)
@@ -110,7 +110,7 @@ def _unpack(tar, cache_dir: Path) -> int:
 
 
 def build() -> Path:
-    """Compile COMMANDS on an empty cache and write the archive (run from a source checkout)."""
+    """Compile COMMANDS on an empty cache and write the archive into this package's folder."""
     import io
     import subprocess
     import tarfile

@@ -1,9 +1,10 @@
-"""Issue 24: the first run after an install does not wait for numba. The package ships the first
-commands' kernels compiled (`pneumactl/_kernels.tar.gz`); a fresh user cache starts with them
-where they are this host's, and never where the sources or the target differ."""
+"""Issue 24: kernels compiled into the wheel (`python -m pneumactl._shipped_kernels`, a packager's
+step): the first run after installing it compiles nothing, where numba, Python, the CPU target and
+the kernel sources are the build's, and the archive is never used where they are not."""
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tarfile
@@ -16,62 +17,80 @@ from pneumactl import _shipped_kernels as shipped
 from pneumactl._jit import cache_key
 
 ROOT = Path(pneumactl.__file__).resolve().parent
-REPO = ROOT.parent
-REBUILD = "rebuild them: python -m pneumactl._shipped_kernels"
+
+# building the archive compiles for about 15 s on both cores, and one case is a live run that keeps the
+# rig's late-cycle limit: the module runs with no other test beside it (tests/conftest.py)
+pytestmark = pytest.mark.realtime
 
 
-def _manifest() -> dict:
-    with tarfile.open(shipped.ARCHIVE, "r:gz") as tar:
+@pytest.fixture(scope="module")
+def built(tmp_path_factory) -> Path:
+    """A copy of the package with its kernels built in, as a packager makes it before `pip wheel`."""
+    site = tmp_path_factory.mktemp("built")
+    shutil.copytree(ROOT, site / "pneumactl", ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc",
+                                                                             shipped.ARCHIVE.name))
+    if not (site / "pneumactl" / "recipes").is_dir():  # a checkout: the wheel takes them in (pyproject.toml)
+        shutil.copytree(ROOT.parent / "recipes", site / "pneumactl" / "recipes")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    subprocess.run([sys.executable, "-m", "pneumactl._shipped_kernels"], env={**env, "PYTHONPATH": str(site)},
+                   cwd=site, check=True, capture_output=True, timeout=600)
+    return site
+
+
+def _manifest(site: Path) -> dict:
+    with tarfile.open(site / "pneumactl" / shipped.ARCHIVE.name, "r:gz") as tar:
         return json.loads(tar.extractfile(shipped.MANIFEST).read())
 
 
-def test_the_shipped_kernels_are_the_current_sources():
-    """A kernel edit moves the cache key; the archive then applies nowhere until rebuilt."""
-    assert _manifest()["key"] == cache_key(ROOT), f"the shipped kernels are of other kernel sources: {REBUILD}"
+def test_the_archive_is_of_these_sources_and_this_host(built):
+    manifest = _manifest(built)
+    assert manifest["key"] == cache_key(ROOT)  # (the copy's sources are these)
+    assert manifest["target"] == shipped.target()
 
 
-def _host_matches() -> bool:
-    return _manifest()["target"] == shipped.target()
-
-
-def _fresh_env(home: Path) -> dict:
+def _fresh(home: Path, site: Path) -> dict:
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    return {**env, "XDG_CACHE_HOME": str(home), "PYTHONPATH": str(REPO)}
+    return {**env, "XDG_CACHE_HOME": str(home), "PYTHONPATH": str(site)}
 
 
-# (the live `run` keeps the recipe's late-cycle limit: it runs with no other test beside it, as the live tests do)
-@pytest.mark.parametrize("command", [shipped.COMMANDS[0], pytest.param(shipped.COMMANDS[1], marks=pytest.mark.realtime)],
-                         ids=["sim", "run"])
-def test_the_first_command_after_an_install_compiles_nothing(tmp_path, command):
+@pytest.mark.parametrize("command", shipped.COMMANDS, ids=["sim", "run"])
+def test_the_first_command_after_installing_it_compiles_nothing(built, tmp_path, command):
     """numba fires its compile event, and pneumactl says "compiling", only for a kernel it really
-    compiles (`_jit._SayCompilingOnce`; test_user_output.py holds it to saying so on a compile): on a
-    fresh user cache none is. (Checked to fail: an archive without the block loop compiles it here.)"""
-    if not _host_matches():
-        pytest.skip(f"the shipped kernels are for {_manifest()['target']}, this host is {shipped.target()}")
+    compiles (`_jit._SayCompilingOnce`): on a fresh user cache of the built package none is, and the
+    same command on an empty cache of the user's choosing does compile (so the check can fail)."""
     run = subprocess.run([sys.executable, "-m", "pneumactl", *command], capture_output=True, text=True,
-                         env=_fresh_env(tmp_path / "home-cache"), cwd=tmp_path, timeout=300)
+                         env=_fresh(tmp_path / "home-cache", built), cwd=tmp_path, timeout=300)
     assert run.returncode == 0, run.stderr
-    assert "compiling the simulation kernels" not in run.stderr, f"a shipped kernel was compiled again: {REBUILD}"
+    assert "compiling the simulation kernels" not in run.stderr
+    if command[0] == "sim":  # (the live run's kernels are a subset's: one compile check is enough)
+        bare = subprocess.run([sys.executable, "-m", "pneumactl", *command[:-1], "bare.mcap"], capture_output=True,
+                              text=True, env={**_fresh(tmp_path / "home", built), "NUMBA_CACHE_DIR": str(tmp_path / "empty")},
+                              cwd=tmp_path, timeout=300)  # (a folder the user chose: never seeded)
+        assert bare.returncode == 0 and "compiling the simulation kernels" in bare.stderr
 
 
-def test_other_sources_get_nothing_from_the_archive(tmp_path):
+def test_other_sources_get_nothing_from_the_archive(built, tmp_path):
+    archive = built / "pneumactl" / shipped.ARCHIVE.name
     cache = tmp_path / "cache"
-    assert shipped.seed(cache, "0123456789abcdef") == 0
+    assert shipped.seed(cache, "0123456789abcdef", archive) == 0
     assert [p.name for p in cache.iterdir()] == [shipped.SEEDED]  # only the note that it was looked at
-    assert shipped.seed(cache, _manifest()["key"]) == 0  # looked at once per folder
+    assert shipped.seed(cache, _manifest(built)["key"], archive) == 0  # looked at once per folder
 
 
-def test_a_kernel_this_install_compiled_is_kept(tmp_path):
-    if not _host_matches():
-        pytest.skip("the shipped kernels are for another host")
-    key = _manifest()["key"]
-    with tarfile.open(shipped.ARCHIVE, "r:gz") as tar:
+def test_a_kernel_this_install_compiled_is_kept(built, tmp_path):
+    archive = built / "pneumactl" / shipped.ARCHIVE.name
+    with tarfile.open(archive, "r:gz") as tar:
         place, name = next(m.name for m in tar.getmembers() if m.name.endswith(".nbi")).rsplit("/", 1)
     cache = tmp_path / "cache"
     where = cache / shipped._subpath(shipped._folders(cache)[place])
     where.mkdir(parents=True)
     (where / name).write_bytes(b"this install's own index")
-    placed = shipped.seed(cache, key)
+    placed = shipped.seed(cache, _manifest(built)["key"], archive)
     assert placed > 0
     assert (where / name).read_bytes() == b"this install's own index"
     assert len(list(cache.rglob("*.nbi"))) == placed + 1
+
+
+def test_without_the_archive_nothing_is_seeded(tmp_path):
+    assert shipped.seed(tmp_path / "cache", cache_key(ROOT), tmp_path / "none.tar.gz") == 0
+    assert not (tmp_path / "cache").exists()

@@ -2,13 +2,13 @@
 
     python -m pneumactl.bench.compile [--kernels 25]
 
-A fresh install has an empty user cache, which starts with the kernels shipped compiled
-(`pneumactl/_shipped_kernels.py`). In new processes:
-* `pneumactl sim mrac --scenario step-60mm` cut to 10 ms on a fresh user cache (XDG_CACHE_HOME):
-  the time a user waits for the first control steps. Beside it the same command again on that
-  cache (the anchor: what is not compiling);
-* the same on an empty NUMBA_CACHE_DIR, which the shipped kernels do not enter: what compiling
-  costs where they do not apply (a kernel edited, another numba or CPU target);
+A fresh install has an empty kernel cache. So, in new processes:
+* `pneumactl sim mrac --scenario step-60mm` cut to 10 ms on a fresh NUMBA_CACHE_DIR: the time a
+  user of `pip install .` waits for the first control steps. Beside it the same command again on
+  the cache that run filled (the anchor: what is not compiling);
+* the same on a fresh user cache (XDG_CACHE_HOME) of a copy of the package with its kernels built
+  in (`python -m pneumactl._shipped_kernels`, what a packager runs before `pip wheel`): the first
+  run after installing such a wheel;
 * the same first run in-process, kernel by kernel, from numba's compile events. Each kernel's
   own time is its compile less its callees' (nested compiles), so the column adds up.
 """
@@ -28,9 +28,11 @@ from .table import Row
 FIRST_RUN = ["sim", "mrac", "--scenario", "step-60mm", "--set", "scenario.duration_s=0.01"]
 
 
-def _cli_seconds(cache_dir: str | None, log: str, home_cache: str | None = None) -> float:
+def _cli_seconds(cache_dir: str | None, log: str, home_cache: str | None = None, site: str | None = None) -> float:
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env.update({"NUMBA_CACHE_DIR": cache_dir} if cache_dir else {"XDG_CACHE_HOME": home_cache})
+    if site:
+        env["PYTHONPATH"] = site
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "pneumactl", *FIRST_RUN, "-o", log, "--force"], env=env, check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tempfile.gettempdir())
@@ -45,11 +47,24 @@ def first_run(cache_dir: str | None = None) -> tuple[float, float]:
         return _cli_seconds(cache, log), _cli_seconds(cache, log)
 
 
-def first_run_after_install() -> tuple[float, float]:
-    """(seconds of the first run on a fresh user cache, with the shipped kernels; the next on it)."""
+def first_run_with_built_kernels() -> tuple[float, float]:
+    """(seconds of the first run on a fresh user cache of a package copy with its kernels built in;
+    the next on that cache)."""
+    import shutil
+    from pathlib import Path
+
+    from .. import _shipped_kernels as shipped
+
     with tempfile.TemporaryDirectory() as d:
+        site, root = Path(d) / "site", shipped.ROOT
+        shutil.copytree(root, site / "pneumactl", ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
+        if not (site / "pneumactl" / "recipes").is_dir():  # a checkout: the wheel takes them in
+            shutil.copytree(root.parent / "recipes", site / "pneumactl" / "recipes")
+        env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+        subprocess.run([sys.executable, "-m", "pneumactl._shipped_kernels"], env={**env, "PYTHONPATH": str(site)},
+                       check=True, capture_output=True, cwd=d)
         home, log = os.path.join(d, "home-cache"), os.path.join(d, "first.mcap")
-        return _cli_seconds(None, log, home), _cli_seconds(None, log, home)
+        return _cli_seconds(None, log, home, str(site)), _cli_seconds(None, log, home, str(site))
 
 
 def _profile_child() -> None:
@@ -104,13 +119,15 @@ def measure(tiny: bool = False) -> list[Row]:
         from .. import _jit  # noqa: F401  (chooses the cache folder)
 
         warm = os.environ["NUMBA_CACHE_DIR"]
-    installed, installed_again = first_run_after_install()
     cold, again = first_run(warm)
-    return [Row("compile", "first `pneumactl sim mrac` after an install (a fresh user cache: the shipped kernels), "
-                "10 ms run", installed, "s", "<= 5", "the same run again, s", round(installed_again, 2)),
-            Row("compile", "the same on an empty kernel cache (no shipped kernels: all compiled)",
-                cold, "s", "", "the same run on the filled cache, s", round(again, 2)),
-            Row("compile", "its kernels' compilation, in-process", kernel_costs(warm)["total_s"], "s")]
+    rows = [Row("compile", "first `pneumactl sim mrac` after an install (empty kernel cache), 10 ms run",
+                cold, "s", "<= 5", "the same run on the filled cache, s", round(again, 2))]
+    if not tiny:  # (building the kernels in takes 15 s; tests/test_shipped_kernels.py runs that path)
+        built, built_again = first_run_with_built_kernels()
+        rows.append(Row("compile", "the same after installing a wheel with its kernels built in "
+                        "(python -m pneumactl._shipped_kernels)", built, "s", "", "the same run again, s",
+                        round(built_again, 2)))
+    return rows + [Row("compile", "its kernels' compilation, in-process", kernel_costs(warm)["total_s"], "s")]
 
 
 def main(argv=None) -> None:
@@ -121,12 +138,12 @@ def main(argv=None) -> None:
     if a.child:
         _profile_child()
         return
-    installed, installed_again = first_run_after_install()
-    print(f"first `pneumactl {' '.join(FIRST_RUN)}` after an install (a fresh user cache, the shipped kernels): "
-          f"{installed:.2f} s; again: {installed_again:.2f} s")
     cold, again = first_run()
-    print(f"the same on an empty kernel cache (everything compiled): {cold:.2f} s; "
+    print(f"first `pneumactl {' '.join(FIRST_RUN)}` on an empty kernel cache: {cold:.2f} s; "
           f"again on the cache it filled: {again:.2f} s")
+    built, built_again = first_run_with_built_kernels()
+    print(f"the same after installing a wheel with its kernels built in (python -m pneumactl._shipped_kernels): "
+          f"{built:.2f} s; again: {built_again:.2f} s")
     costs = kernel_costs()
     total = sum(costs["kernels"].values())
     print(f"in-process, the same first run: {costs['total_s']:.2f} s, of which compiling {total:.2f} s "
