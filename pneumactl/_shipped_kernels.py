@@ -139,6 +139,22 @@ def build() -> Path:
     return ARCHIVE
 
 
+def built_copy(site: Path) -> Path:
+    """A copy of this package under ``site`` (a folder for PYTHONPATH) with its kernels built in, as
+    a wheel built after `build` installs it; for the tests and `bench.compile`."""
+    import shutil
+    import subprocess
+
+    shutil.copytree(ROOT, site / "pneumactl", ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc",
+                                                                             ARCHIVE.name))
+    if not (site / "pneumactl" / "recipes").is_dir():  # a checkout: the wheel takes them in (pyproject.toml)
+        shutil.copytree(ROOT.parent / "recipes", site / "pneumactl" / "recipes")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    subprocess.run([sys.executable, "-m", "pneumactl._shipped_kernels"], env={**env, "PYTHONPATH": str(site)},
+                   cwd=site, check=True, capture_output=True, timeout=600)
+    return site
+
+
 def _add(tar, name: str, data: bytes) -> None:
     import io
     import tarfile

@@ -4,7 +4,6 @@ the kernel sources are the build's, and the archive is never used where they are
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 import tarfile
@@ -26,15 +25,7 @@ pytestmark = pytest.mark.realtime
 @pytest.fixture(scope="module")
 def built(tmp_path_factory) -> Path:
     """A copy of the package with its kernels built in, as a packager makes it before `pip wheel`."""
-    site = tmp_path_factory.mktemp("built")
-    shutil.copytree(ROOT, site / "pneumactl", ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc",
-                                                                             shipped.ARCHIVE.name))
-    if not (site / "pneumactl" / "recipes").is_dir():  # a checkout: the wheel takes them in (pyproject.toml)
-        shutil.copytree(ROOT.parent / "recipes", site / "pneumactl" / "recipes")
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    subprocess.run([sys.executable, "-m", "pneumactl._shipped_kernels"], env={**env, "PYTHONPATH": str(site)},
-                   cwd=site, check=True, capture_output=True, timeout=600)
-    return site
+    return shipped.built_copy(tmp_path_factory.mktemp("built"))
 
 
 def _manifest(site: Path) -> dict:

@@ -50,19 +50,12 @@ def first_run(cache_dir: str | None = None) -> tuple[float, float]:
 def first_run_with_built_kernels() -> tuple[float, float]:
     """(seconds of the first run on a fresh user cache of a package copy with its kernels built in;
     the next on that cache)."""
-    import shutil
     from pathlib import Path
 
-    from .. import _shipped_kernels as shipped
+    from .._shipped_kernels import built_copy
 
     with tempfile.TemporaryDirectory() as d:
-        site, root = Path(d) / "site", shipped.ROOT
-        shutil.copytree(root, site / "pneumactl", ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
-        if not (site / "pneumactl" / "recipes").is_dir():  # a checkout: the wheel takes them in
-            shutil.copytree(root.parent / "recipes", site / "pneumactl" / "recipes")
-        env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-        subprocess.run([sys.executable, "-m", "pneumactl._shipped_kernels"], env={**env, "PYTHONPATH": str(site)},
-                       check=True, capture_output=True, cwd=d)
+        site = built_copy(Path(d) / "site")
         home, log = os.path.join(d, "home-cache"), os.path.join(d, "first.mcap")
         return _cli_seconds(None, log, home, str(site)), _cli_seconds(None, log, home, str(site))
 
