@@ -7,7 +7,8 @@ every file that holds a kernel and every package module those import at their to
 (where a kernel's globals come from): any change there recompiles everything once, so a
 stale kernel can never run, and a change elsewhere (the CLI, a report) recompiles nothing.
 Set NUMBA_CACHE_DIR to choose the folder yourself. A folder this module chooses starts with the
-kernels compiled before the install (`_shipped_kernels`), where they are this host's.
+kernels a packager built into the wheel (`_shipped_kernels`), where there are any and they are this
+host's.
 """
 
 from __future__ import annotations
@@ -98,7 +99,7 @@ def _portable_target() -> None:
 
 _chosen_key = _cache_dir()
 _portable_target()
-if _chosen_key is not None:  # the kernels built before the install, into the folder chosen for them
+if _chosen_key is not None:  # the kernels built into the wheel, if any, into the folder chosen for them
     from ._shipped_kernels import seed
 
     seed(Path(os.environ["NUMBA_CACHE_DIR"]), _chosen_key)
