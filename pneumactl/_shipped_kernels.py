@@ -68,7 +68,7 @@ def seed(cache_dir: Path, key: str, archive: Path = ARCHIVE) -> int:
     marker = cache_dir / SEEDED
     if marker.exists() or not archive.is_file():
         return 0
-    import tarfile  # (only here: a seeded folder costs an import one stat)
+    import tarfile  # (here, not at the top: an install without the archive, or seeded, pays one stat)
 
     placed = 0
     try:

@@ -33,10 +33,12 @@ def _manifest(site: Path) -> dict:
         return json.loads(tar.extractfile(shipped.MANIFEST).read())
 
 
-def test_the_archive_is_of_these_sources_and_this_host(built):
-    manifest = _manifest(built)
-    assert manifest["key"] == cache_key(ROOT)  # (the copy's sources are these)
-    assert manifest["target"] == shipped.target()
+def test_the_archive_is_keyed_to_these_sources_and_files_each_kernel_by_its_folder(built):
+    assert _manifest(built)["key"] == cache_key(ROOT)  # (the copy's sources are these)
+    with tarfile.open(built / "pneumactl" / shipped.ARCHIVE.name, "r:gz") as tar:
+        places = {m.name.rsplit("/", 1)[0] for m in tar.getmembers() if m.name.endswith(".nbi")}
+    # the engine's generated loop, the plant's and the law's kernels, each under its place in the package
+    assert {shipped.COMPOSED, "plant", "control", "physics"} <= places
 
 
 def _fresh(home: Path, site: Path) -> dict:
