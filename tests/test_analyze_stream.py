@@ -98,6 +98,24 @@ def _peak_bytes(fn) -> int:
         tracemalloc.stop()
 
 
+def test_a_clipped_apex_is_flagged_alike_streamed_and_read_whole(tmp_path, monkeypatch):
+    """The proportional hopper's housing sensor cut to a 60 mm top end (its apex is about 65 mm): the
+    housing flies past it in every steady hop, and the streamed report flags the same hops (a flight's repeated top reading counted across
+    blocks cut at every size) as the whole one."""
+    from pneumactl.rig.recipe import load_rig
+
+    rig = load_rig("bimba-hopper-proportional", ["sensors.housing.value_high_mm=60"])
+    path = run_simulation(load_scenario("hop-case-2", ["scenario.duration_s=3"]), rig, tmp_path / "clipped.mcap",
+                          keep=False).log_path
+    cols = columns(path)
+    whole = as_json(analyze(read_log(path, columns=cols)))
+    hops = whole["hopping"]
+    assert hops["steady_apex_at_sensor_end"] == hops["steady_hops"] > 0 and hops["steady_apex_spread"] is None
+    for split in (None, 1, 997):
+        monkeypatch.setattr(stream, "SPLIT_ROWS", split)
+        assert differences(whole, as_json(stream_report(path, cols))) == [], split
+
+
 def test_streamed_memory_does_not_grow_with_the_log(tmp_path):
     """A run four times as long: the whole read holds some 25 MB more (its columns), the streamed
     one about the same (a chunk, and the steps found; measured 8.6 MB at 240 s, 8.9 MB at 960 s)."""

@@ -137,6 +137,37 @@ def test_oscillation_report_reads_amplitude_and_period():
     assert rep["steady_period_spread"] < 0.01
 
 
+def _hops_seen(ceiling_m: float, noise_m: float, lsb_m: float = 0.0):
+    """Ten 0.20 s flights from x = 30 mm at 1.0 m/s (apex 81 mm) every 0.4 s, read through a sensor with
+    this rms noise, ADC step and top end."""
+    from pneumactl.analyze.hopping import hopping_report
+
+    t = np.arange(0.0, 4.0, 1e-3)
+    phase = np.mod(t, 0.4)
+    flying = (phase >= 0.1) & (phase < 0.3)
+    tf = phase - 0.1
+    x = np.where(flying, 0.03 + 1.0 * tf - 0.5 * 9.81 * tf**2, 0.03 * np.cos(np.pi * (phase - 0.3) / 0.2))
+    y = np.where(flying, 1.0 * tf - 0.5 * 9.81 * tf**2, 0.0)
+    x = x + np.random.default_rng(3).normal(0.0, noise_m, len(t))
+    if lsb_m:
+        x = np.round(x / lsb_m) * lsb_m
+    return hopping_report(t, np.minimum(x, ceiling_m), y)
+
+
+def test_a_housing_past_its_sensors_end_has_no_apex_spread():
+    """A reading clipped at the sensor's end is not a consistent hopping height (Fig. 4-14's claim): the
+    hops past it are flagged, the apex is the sensor's end, and the steady spread is not measured. A
+    noisy reading, or a noise-free one on a 16-bit ADC (its apex within one step for about 2 ms), is not."""
+    apex = 0.03 + 1.0**2 / (2 * 9.81)
+    clipped = _hops_seen(0.075, 1e-5)
+    assert clipped["steady_hops"] >= 5 and all(h["apex_at_sensor_end"] for h in clipped["hops"])
+    assert clipped["steady_apex_at_sensor_end"] == clipped["steady_hops"] and clipped["steady_apex_spread"] is None
+    assert clipped["steady_apex_m"] == pytest.approx(0.075, abs=1e-9)
+    for seen in (_hops_seen(1.0, 1e-5), _hops_seen(1.0, 0.0, lsb_m=0.25 / 2**16)):
+        assert not any(h["apex_at_sensor_end"] for h in seen["hops"]) and seen["steady_apex_at_sensor_end"] == 0
+        assert seen["steady_apex_m"] == pytest.approx(apex, abs=2e-4) and seen["steady_apex_spread"] < 0.01
+
+
 def test_hop_raibert_thrusts_from_the_bottom_exhausts_in_flight_and_servos_the_height():
     """The baseline's sequence: chamber a charged only in stance after the bottom (x' >= 0), only
     exhausted in flight, b never moved; its height loop brings the housing apex to the asked 70 mm

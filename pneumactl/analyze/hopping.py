@@ -24,6 +24,10 @@ LIFT_M = 0.2e-3  # the foot 0.2 mm off the ground (20x the LP-100F's noise) is i
 MIN_FLIGHT_S = 0.01  # shorter excursions above LIFT_M are noise
 MIN_STANCE_S = 0.03  # a lift-off sooner after a touchdown is the foot bouncing (ground spring: a few ms)
 STEADY_AFTER = 3  # the first hops (or cycles) build up the motion: the steady values are over the rest
+# a flight whose highest housing reading repeats this often sat at the sensor's end: a moving housing's noisy
+# (or, noise-free, 16-bit) reading repeats for a sample or two at its apex; one past the sensor's travel reads
+# its end for as long as it is out of sight. Its apex is then a lower bound and its spread is not measured.
+PINNED_SAMPLES = 5
 
 
 def _excursions(t: np.ndarray, up: np.ndarray) -> list[tuple[int, int]]:
@@ -90,6 +94,14 @@ def _max_over(v: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray
     return np.maximum.reduceat(v, bounds)[0::2]
 
 
+def _count_at(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, level: np.ndarray) -> np.ndarray:
+    """How many samples of v[starts[k]:ends[k]] equal level[k], for each k (the slices as `_max_over`'s)."""
+    lengths = ends - starts
+    owner = np.repeat(np.arange(len(starts)), lengths)
+    index = np.arange(int(lengths.sum())) + np.repeat(starts - np.cumsum(lengths) + lengths, lengths)
+    return np.bincount(owner, weights=v[index] == level[owner], minlength=len(starts)).astype(np.int64)
+
+
 def air_exergy_j_per_kg(air: dict | None) -> float | None:
     """R T ln(P_s / P_atm): the isothermal flow exergy of supply air [J/kg]."""
     if not air:
@@ -118,6 +130,7 @@ def hopping_report(t: np.ndarray, x: np.ndarray, y: np.ndarray, *, t_truth=None,
     land = np.array([f["land"] for f in found])
     nxt = np.append(lift[1:], -1)  # -1: the last hop has no next lift-off
     apex, clearance = (_max_over(v, lift, land + 1) for v in (x, y))
+    pinned = _count_at(x, lift, land + 1, apex) >= PINNED_SAMPLES
     drawn = None
     if t_truth is not None and m_supply is not None and len(t_truth) >= 2:
         m = np.interp(t[lift], t_truth, m_supply)
@@ -132,7 +145,7 @@ def hopping_report(t: np.ndarray, x: np.ndarray, y: np.ndarray, *, t_truth=None,
         hop = {"t_liftoff_s": float(t[lift[k]]), "t_touchdown_s": float(t[land[k]]),
                "t_air_s": float(t[land[k]] - t[lift[k]]),
                "t_hop_s": None if last else float(t[nxt[k]] - t[lift[k]]),
-               "apex_m": float(apex[k]), "foot_clearance_m": float(clearance[k]),
+               "apex_m": float(apex[k]), "apex_at_sensor_end": bool(pinned[k]), "foot_clearance_m": float(clearance[k]),
                "bounces": f["bounces"], "air_g": None, "valve_switchings": None}
         if not last:
             hop["air_g"] = float(drawn[k]) if drawn is not None else None
@@ -148,6 +161,7 @@ def hop_summary(hops: list[dict], exergy: float | None) -> dict:
     steady = [h for h in hops[STEADY_AFTER:] if h["t_hop_s"] is not None]
     if steady:
         columns = {k: _column(steady, k) for k in HOP_STEADY_KEYS}
+        columns["apex_at_sensor_end"] = [h["apex_at_sensor_end"] for h in steady]
         columns["air_g"] = [h["air_g"] for h in steady if h["air_g"] is not None]
         columns["valve_switchings"] = [h["valve_switchings"] for h in steady if h["valve_switchings"] is not None]
         out.update(steady_hop_values(columns, exergy))
@@ -162,6 +176,9 @@ def steady_hop_values(columns: dict, exergy: float | None) -> dict:
     known): shared with the streamed report, which keeps columns, not a dict per hop."""
     out = _steady(columns, HOP_STEADY_KEYS)
     out["steady_hops"] = len(columns["t_hop_s"])
+    out["steady_apex_at_sensor_end"] = int(np.sum(columns["apex_at_sensor_end"]))
+    if out["steady_apex_at_sensor_end"]:  # the housing flew past its sensor: a clipped reading has no spread
+        out["steady_apex_spread"] = None
     air_g = columns["air_g"]
     out["air_per_hop_g"] = float(np.median(air_g)) if len(air_g) else None
     out["air_per_hop_spread"] = _spread(np.asarray(air_g, dtype=float)) if len(air_g) else None

@@ -26,6 +26,7 @@ from .hopping import (
     LIFT_M,
     MIN_FLIGHT_S,
     MIN_STANCE_S,
+    PINNED_SAMPLES,
     STEADY_AFTER,
     air_exergy_j_per_kg,
     cycle,
@@ -478,6 +479,14 @@ def _truth_rows(names: tuple[str, ...], rows: np.ndarray) -> tuple[np.ndarray, n
     return rows[:, names.index("t_s")], rows[:, names.index("m_supply_kg")]
 
 
+def _max_and_count(best: float, n_best: int, v: np.ndarray) -> tuple[float, int]:
+    """A running maximum of a flight's housing readings and how many samples hold it, with block v added."""
+    m = float(v.max())
+    if m > best:
+        return m, int(np.count_nonzero(v == m))
+    return best, n_best + (int(np.count_nonzero(v == m)) if m == best else 0)
+
+
 class HoppingStream(_Section):
     """hopping.hopping_report, streamed: pass 1 the foot's flights (hopping.flights), each hop's
     housing apex, foot clearance and the valve switch counts at its lift-off, kept as columns (a day
@@ -492,9 +501,12 @@ class HoppingStream(_Section):
         self.switch_last: dict[str, float] = {}
         self.n, self.nonzero = 0, False
         self.prev_up: bool | None = None
-        self.open = None  # an excursion still up at the end of a block: [start, t_start, max x, max y, counts]
-        self.hop: list | None = None  # the hop being built: [t_lift, t_land, t_last_land, bounces, apex, clearance, counts]
+        # an excursion still up at the end of a block: [start, t_start, max x, max y, counts, samples at max x]
+        self.open = None
+        # the hop being built: [t_lift, t_land, t_last_land, bounces, apex, clearance, counts, samples at the apex]
+        self.hop: list | None = None
         self.columns = {k: array("d") for k in ("t_lift", "t_land", "apex", "clearance")}  # of the hops found
+        self.apex_samples = array("q")
         self.bounce_counts = array("q")
         self.switch_counts = {f: array("q") for f in self.switch_fields}  # at each hop's lift-off
         self.max_listed = max_listed
@@ -525,41 +537,44 @@ class HoppingStream(_Section):
         g0 = blk.start
         if self.open is not None:
             if not len(falling):
-                self.open[2], self.open[3] = max(self.open[2], float(x.max())), max(self.open[3], float(y.max()))
+                self.open[2], self.open[5] = _max_and_count(self.open[2], self.open[5], x)
+                self.open[3] = max(self.open[3], float(y.max()))
                 return
             f = int(falling[0])
-            s, t_s, mx, my, counts = self.open
+            s, t_s, mx, my, counts, n_mx = self.open
             self.open = None
             if float(t[f]) - t_s >= MIN_FLIGHT_S:
-                self._excursion(t_s, float(t[f]), max(mx, float(x[:f + 1].max())), max(my, float(y[:f + 1].max())),
-                                counts)
+                mx, n_mx = _max_and_count(mx, n_mx, x[:f + 1])
+                self._excursion(t_s, float(t[f]), mx, max(my, float(y[:f + 1].max())), counts, n_mx)
         following = np.searchsorted(falling, rising, side="right")
         closed = following < len(falling)
         r_closed, f_closed = rising[closed], falling[following[closed]]
         for r, f in zip(r_closed[t[f_closed] - t[r_closed] >= MIN_FLIGHT_S].tolist(),
                         f_closed[t[f_closed] - t[r_closed] >= MIN_FLIGHT_S].tolist()):
-            self._excursion(float(t[r]), float(t[f]), float(x[r:f + 1].max()), float(y[r:f + 1].max()),
-                            {k: int(c[r]) for k, c in cum.items()})
+            mx, n_mx = _max_and_count(-math.inf, 0, x[r:f + 1])
+            self._excursion(float(t[r]), float(t[f]), mx, float(y[r:f + 1].max()),
+                            {k: int(c[r]) for k, c in cum.items()}, n_mx)
         if len(rising) and not closed[-1]:
             r = int(rising[-1])
-            self.open = [g0 + r, float(t[r]), float(x[r:].max()), float(y[r:].max()),
-                         {k: int(c[r]) for k, c in cum.items()}]
+            mx, n_mx = _max_and_count(-math.inf, 0, x[r:])
+            self.open = [g0 + r, float(t[r]), mx, float(y[r:].max()), {k: int(c[r]) for k, c in cum.items()}, n_mx]
 
-    def _excursion(self, t_s: float, t_e: float, apex: float, clearance: float, counts: dict) -> None:
+    def _excursion(self, t_s: float, t_e: float, apex: float, clearance: float, counts: dict, at_apex: int) -> None:
         """A flight (hopping.flights): a bounce of the hop before it, or the next hop."""
         if self.hop is not None and t_s - self.hop[2] < MIN_STANCE_S:
             self.hop[3] += 1  # the foot sprang off the ground on landing
             self.hop[2] = t_e
             return
         self._close_hop()
-        self.hop = [t_s, t_e, t_e, 0, apex, clearance, counts]
+        self.hop = [t_s, t_e, t_e, 0, apex, clearance, counts, at_apex]
 
     def _close_hop(self) -> None:
         if self.hop is None:
             return
-        t_lift, t_land, _, bounces, apex, clearance, counts = self.hop
+        t_lift, t_land, _, bounces, apex, clearance, counts, at_apex = self.hop
         for key, v in (("t_lift", t_lift), ("t_land", t_land), ("apex", apex), ("clearance", clearance)):
             self.columns[key].append(v)
+        self.apex_samples.append(at_apex)
         self.bounce_counts.append(bounces)
         for f, c in self.switch_counts.items():
             c.append(counts[f])
@@ -593,6 +608,7 @@ class HoppingStream(_Section):
         t_lift, t_land = np.frombuffer(self.columns["t_lift"]), np.frombuffer(self.columns["t_land"])
         apex, clearance = np.frombuffer(self.columns["apex"]), np.frombuffer(self.columns["clearance"])
         bounces = np.frombuffer(self.bounce_counts, dtype=np.int64)
+        pinned = np.frombuffer(self.apex_samples, dtype=np.int64) >= PINNED_SAMPLES
         t_hop, t_air = t_lift[1:] - t_lift[:-1], t_land - t_lift
         air_g = self.truth.drawn_g() if self.truth is not None else None
         switchings = None
@@ -605,13 +621,14 @@ class HoppingStream(_Section):
             last = k == n - 1
             hops.append({"t_liftoff_s": float(t_lift[k]), "t_touchdown_s": float(t_land[k]), "t_air_s": float(t_air[k]),
                          "t_hop_s": None if last else float(t_hop[k]), "apex_m": float(apex[k]),
-                         "foot_clearance_m": float(clearance[k]), "bounces": int(bounces[k]),
+                         "apex_at_sensor_end": bool(pinned[k]), "foot_clearance_m": float(clearance[k]), "bounces": int(bounces[k]),
                          "air_g": None if last or air_g is None else float(air_g[k]),
                          "valve_switchings": None if last or switchings is None else int(switchings[k])})
         out: dict = {"hops": hops, "count": n, "bounces": int(bounces.sum())}
         steady = slice(STEADY_AFTER, n - 1)  # (the last hop has no period)
         if n - 1 > STEADY_AFTER:
             columns = dict(zip(HOP_STEADY_KEYS, (t_hop[steady], t_air[steady], apex[steady], clearance[steady])))
+            columns["apex_at_sensor_end"] = pinned[steady]
             columns["air_g"] = air_g[steady] if air_g is not None else []
             columns["valve_switchings"] = switchings[steady] if switchings is not None else []
             out.update(steady_hop_values(columns, air_exergy_j_per_kg(_air(log))))

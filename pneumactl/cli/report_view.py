@@ -59,6 +59,9 @@ def print_hopping(con, hop: dict | None) -> None:
                   f"(spread {hop['steady_t_hop_spread'] * 100:.1f} %), T_air {hop['steady_t_air_s']:.3f} s "
                   f"(spread {hop['steady_t_air_spread'] * 100:.1f} %), apex {hop['steady_apex_m'] * 1e3:.1f} mm, "
                   f"foot clearance {hop['steady_foot_clearance_m'] * 1e3:.1f} mm, bounces {hop['bounces']}")
+        if hop.get("steady_apex_at_sensor_end"):
+            con.print(f"  the housing was past its sensor's end at the apex of {hop['steady_apex_at_sensor_end']} of "
+                      f"{hop['steady_hops']} steady hops: the apex is a lower bound, its spread not measured")
         if hop.get("air_per_hop_g") is not None:
             energy = hop.get("air_energy_per_hop_j")
             con.print(f"  air per hop {hop['air_per_hop_g'] * 1e3:.1f} mg"
@@ -69,7 +72,9 @@ def print_hopping(con, hop: dict | None) -> None:
               ["lift-off [s]", "T_hop [s]", "T_air [s]", "apex [mm]", "foot clearance [mm]", "bounces", "air [mg]",
                "switchings"])
     for h in hop["hops"]:
-        t.add_row(fmt(h["t_liftoff_s"], 4), fmt(h["t_hop_s"], 3), fmt(h["t_air_s"], 3), fmt(h["apex_m"] * 1e3, 3),
+        apex = fmt(h["apex_m"] * 1e3, 3)
+        t.add_row(fmt(h["t_liftoff_s"], 4), fmt(h["t_hop_s"], 3), fmt(h["t_air_s"], 3),
+                  f"≥ {apex}" if h.get("apex_at_sensor_end") else apex,
                   fmt(h["foot_clearance_m"] * 1e3, 3), str(h["bounces"]),
                   fmt(h["air_g"] * 1e3 if h["air_g"] is not None else None, 3),
                   str(h["valve_switchings"]) if h["valve_switchings"] is not None else "-")
