@@ -225,6 +225,31 @@ def test_design_hop_refine_meets_the_asked_periods_and_flies(tmp_path):
     assert rep["steady_t_air_s"] == pytest.approx(0.1, rel=0.02)
 
 
+def test_design_hop_refine_flies_the_controller_settings_it_is_given(runner, app):
+    """`design hop --refine --set controller.KEY=VALUE`: every simulation of the refinement flies that setting.
+    Its first iteration is the template scenario with the setting at the analytic request, simulated here the
+    same way, and it differs from the refinement without it (the stance pump changes case II's hops)."""
+    import json
+
+    from pneumactl.rig.recipe import load_rig
+
+    def first(*sets):
+        result = runner.invoke(app, ["design", "hop", "--refine", "--controller", "hop-solenoid", "--max-iterations",
+                                     "1", "--json", *sets])
+        assert result.exit_code in (0, 1), result.output  # (1: not converged in one iteration)
+        return json.loads(result.stdout)
+
+    pumped, plain = first("--set", "controller.chamber_a=stance-pump"), first()
+    assert pumped["settings"] == ["controller.chamber_a=stance-pump"] and plain["settings"] == []
+    sc = load_scenario("hop-solenoid-case-2", ["controller.chamber_a=stance-pump", "controller.t_hop_s=0.4",
+                                               "controller.t_air_s=0.2", "scenario.duration_s=3.6"])
+    res = simulate(build(sc, load_rig("bimba-hopper")))
+    rep = hopping_report(res.column("/rig/state", "t_s"), res.column("/rig/state", "x_m"), res.column("/rig/state", "y_m"))
+    assert pumped["steps"][0]["t_hop_s"] == rep["steady_t_hop_s"] and pumped["steps"][0]["t_air_s"] == rep["steady_t_air_s"]
+    assert (pumped["steps"][0]["t_hop_s"], pumped["steps"][0]["t_air_s"]) != (plain["steps"][0]["t_hop_s"],
+                                                                            plain["steps"][0]["t_air_s"])
+
+
 def test_design_hop_refine_refuses_what_cannot_be_built():
     from typer.testing import CliRunner
 

@@ -95,6 +95,11 @@ def test_a_controller_without_a_named_scenario_simulates_its_default(runner, app
     (["--refine", "--rig", "bimba-oscillator"], "rig bimba-oscillator has no load.foot_mass: it is not a hopper"),
     (["--controller", "hop-solenoid"], "it needs --refine"),
     (["--refine", "--tair", "0.0001"], "the design cannot be flown"),
+    (["--set", "controller.chamber_a=stance-pump"], "it needs --refine"),
+    (["--refine", "--controller", "hop-solenoid", "--set", "controller.t_air_ms=300"], "refine sets controller.t_air_ms"),
+    (["--refine", "--controller", "hop-solenoid", "--set", "simulated_plant.leak_a_l_s_bar=0"], "the rig's plant is --overlay's"),
+    (["--refine", "--controller", "hop-solenoid", "--set", "controller.chamber_a=nonsense"], "expected one of"),
+    (["--refine", "--set", "controller.no_such_gain=1"], "unknown key"),
 ])
 def test_a_hop_design_that_cannot_be_refined_is_refused_before_any_simulation(runner, app, args, says):
     result = runner.invoke(app, ["design", "hop", *args])

@@ -64,6 +64,9 @@ def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping
         max_iterations: Annotated[int, typer.Option(help="With --refine: simulations at most.")] = 8,
         overlay: Annotated[Optional[Path], typer.Option("--overlay", metavar="OVERLAY.toml", help="With --refine: "
                                                         "a recipe overlay (identify --write) for the simulated hopper.")] = None,
+        set_: Annotated[Optional[list[str]], typer.Option("--set", metavar="controller.KEY=VALUE", help="With --refine: "
+                                                          "a setting of the controller that flies it, e.g. "
+                                                          "controller.chamber_a=stance-pump; repeatable.")] = None,
         as_json: JSON_OPT = False):
     """Hopper parameters from a desired hop period and flight time (ch. IV, Eq. 15-35)."""
     from ..design.hopper import HopperInputs, design_hopper
@@ -71,8 +74,10 @@ def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping
 
     _require_finite(thop=thop, tair=tair)
     if refine:
-        _refine(thop, tair, rig, controller or "hop-energetic", tolerance, max_iterations, as_json, overlay)
+        _refine(thop, tair, rig, controller or "hop-energetic", tolerance, max_iterations, as_json, overlay, set_)
         return
+    if set_:
+        raise UsageError("--set sets the controller that flies the design in a simulation: it needs --refine")
     if overlay is not None:
         raise UsageError("--overlay sets the simulated plant: it needs --refine (the analytic design uses the recipe)")
     if controller is not None:
@@ -116,9 +121,9 @@ def hop(thop: Annotated[float, typer.Option("--thop", help="Desired full hopping
 
 
 def _refine(thop: float, tair: float, rig: str | None, controller: str, tolerance: float, max_iterations: int,
-            as_json: bool, overlay: "Path | None" = None) -> None:
+            as_json: bool, overlay: "Path | None" = None, settings=None) -> None:
     from ..rig.recipe import load_rig
-    from ..study.refine import TEMPLATES, refine_hop, refined_json
+    from ..study.refine import TEMPLATES, check_settings, refine_hop, refined_json
 
     if controller not in TEMPLATES:
         raise UsageError(f"--controller {controller}: refine flies {' or '.join(TEMPLATES)}")
@@ -128,6 +133,7 @@ def _refine(thop: float, tair: float, rig: str | None, controller: str, toleranc
         raise UsageError("--max-iterations must be 1 ... 50")
     if not 0.0 < tair < thop:
         raise UsageError(f"--tair ({tair:g} s) must be positive and shorter than --thop ({thop:g} s)")
+    settings = check_settings(controller, settings)
     r = load_rig(rig or {"hop-energetic": "bimba-hopper-proportional", "hop-solenoid": "bimba-hopper"}[controller],
                  overlay_sets(overlay))
     if r.load.foot_mass_kg is None:
@@ -145,7 +151,7 @@ def _refine(thop: float, tair: float, rig: str | None, controller: str, toleranc
 
     try:
         result = refine_hop(controller, r, thop, tair, tolerance=tolerance, max_iterations=max_iterations,
-                            progress=show)
+                            progress=show, settings=settings)
     finally:
         bar.stop()
     out = refined_json(result)

@@ -36,7 +36,7 @@ class RefineStep:
         return (self.t_hop_s - t_hop_s) / t_hop_s, (self.t_air_s - t_air_s) / t_air_s
 
 
-def _simulate(controller: str, rig, request: np.ndarray, template: str):
+def _simulate(controller: str, rig, request: np.ndarray, template: str, settings=()):
     from ..analyze.hopping import hopping_report
     from ..control.hop_energetic import design_for
     from ..errors import PneumactlError
@@ -45,8 +45,8 @@ def _simulate(controller: str, rig, request: np.ndarray, template: str):
 
     design = design_for(controller, rig, float(request[0]), float(request[1]))
     duration = max(3.0, 9.0 * float(request[0]))  # three hops to settle, then about six steady ones
-    sc = load_scenario(template, [f"controller.t_hop_s={float(request[0])!r}", f"controller.t_air_s={float(request[1])!r}",
-                                  f"scenario.duration_s={duration!r}"])
+    sc = load_scenario(template, [*settings, f"controller.t_hop_s={float(request[0])!r}",
+                                  f"controller.t_air_s={float(request[1])!r}", f"scenario.duration_s={duration!r}"])
     res = simulate(build(sc, rig))
     if res.fault is not None:
         raise PneumactlError(f"the simulated hopper faulted at T_hop' = {request[0]:.4g} s, T_air' = {request[1]:.4g} s: "
@@ -59,8 +59,32 @@ def _simulate(controller: str, rig, request: np.ndarray, template: str):
     return design, rep["steady_t_hop_s"], rep["steady_t_air_s"]
 
 
+# what refine sets itself on every simulation (the controller's keys, in any unit): a --set of these would fight it
+REFINE_SETS = ("t_hop", "t_air", "p_a0", "e_d")
+
+
+def check_settings(controller: str, settings) -> tuple[str, ...]:
+    """The controller's settings for every simulation of a refinement (`design hop --set`), checked
+    on its template scenario before any simulation: only controller.KEY=VALUE, not what refine sets."""
+    from ..errors import UsageError
+    from ..sim.scenario import load_scenario
+
+    settings = tuple(settings or ())
+    for item in settings:
+        key = item.split("=", 1)[0].strip()
+        if not key.startswith("controller."):
+            raise UsageError(f"--set {item}: refine takes the controller's settings (controller.KEY=VALUE); "
+                             "the rig's plant is --overlay's")
+        name = key[len("controller."):]
+        if any(name == k or name.startswith(k + "_") for k in REFINE_SETS):
+            raise UsageError(f"--set {item}: refine sets {key} itself on every simulation (it is what it corrects)")
+    load_scenario(TEMPLATES[controller], list(settings))  # an unknown key or a bad value: one line, exit 2
+    return settings
+
+
 def refine_hop(controller: str, rig, t_hop_s: float, t_air_s: float, *, tolerance: float = 0.01,
-               max_iterations: int = 8, progress: Callable[[RefineStep], None] | None = None) -> dict:
+               max_iterations: int = 8, progress: Callable[[RefineStep], None] | None = None,
+               settings: tuple[str, ...] = ()) -> dict:
     """Iterate until both steady periods are within `tolerance` (relative) of the asked ones or
     `max_iterations` simulations were run. Returns the analytic design, each step and the
     refined one (the last step's, or the best when it did not converge)."""
@@ -84,7 +108,7 @@ def refine_hop(controller: str, rig, t_hop_s: float, t_air_s: float, *, toleranc
     steps: list[RefineStep] = []
     prev = None
     for k in range(1, max_iterations + 1):
-        design, t_hop, t_air = _simulate(controller, rig, q, TEMPLATES[controller])
+        design, t_hop, t_air = _simulate(controller, rig, q, TEMPLATES[controller], settings)
         step = RefineStep(k, float(q[0]), float(q[1]), design.pa0_pa, design.pb0_pa, design.e_d_j, t_hop, t_air)
         steps.append(step)
         if progress is not None:
@@ -113,7 +137,7 @@ def refine_hop(controller: str, rig, t_hop_s: float, t_air_s: float, *, toleranc
     converged = max(abs(e) for e in best.error(t_hop_s, t_air_s)) <= tolerance
     return {"controller": controller, "rig": rig.name, "t_hop_s": t_hop_s, "t_air_s": t_air_s,
             "tolerance": tolerance, "analytic": analytic, "steps": steps, "refined": best, "converged": converged,
-            "iterations": len(steps)}
+            "iterations": len(steps), "settings": list(settings)}
 
 
 def refined_json(result: dict) -> dict:
@@ -122,7 +146,7 @@ def refined_json(result: dict) -> dict:
     return {
         "controller": result["controller"], "rig": result["rig"], "t_hop_s": result["t_hop_s"],
         "t_air_s": result["t_air_s"], "tolerance": result["tolerance"], "converged": result["converged"],
-        "iterations": result["iterations"],
+        "iterations": result["iterations"], "settings": result.get("settings", []),
         "analytic": {"p_a0_pa": a.pa0_pa, "p_b0_pa": a.pb0_pa, "e_d_j": a.e_d_j,
                      "simulated_t_hop_s": result["steps"][0].t_hop_s, "simulated_t_air_s": result["steps"][0].t_air_s},
         "refined": {"p_a0_pa": best.p_a0_pa, "p_b0_pa": best.p_b0_pa, "e_d_j": best.e_d_j,
