@@ -97,7 +97,7 @@ def test_a_controller_without_a_named_scenario_simulates_its_default(runner, app
     (["--refine", "--tair", "0.0001"], "the design cannot be flown"),
     (["--set", "controller.chamber_a=stance-pump"], "it needs --refine"),
     (["--refine", "--controller", "hop-solenoid", "--set", "controller.t_air_ms=300"], "refine sets controller.t_air_ms"),
-    (["--refine", "--controller", "hop-solenoid", "--set", "simulated_plant.leak_a_l_s_bar=0"], "the rig's plant is --overlay's"),
+    (["--refine", "--controller", "hop-solenoid", "--set", "simulated_plant.leak_a_l_s_bar=0"], "the simulated plant's come from --overlay"),
     (["--refine", "--controller", "hop-solenoid", "--set", "controller.chamber_a=nonsense"], "expected one of"),
     (["--refine", "--set", "controller.no_such_gain=1"], "unknown key"),
 ])

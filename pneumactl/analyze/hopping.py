@@ -94,6 +94,15 @@ def _max_over(v: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray
     return np.maximum.reduceat(v, bounds)[0::2]
 
 
+def apex_at_sensor_end_note(report: dict) -> str | None:
+    """What a hop report says of steady apexes read at the housing sensor's end (None: none were)."""
+    n = report.get("steady_apex_at_sensor_end")
+    if not n:
+        return None
+    return (f"the housing was past its sensor's end at the apex of {n} of {report['steady_hops']} steady hops: "
+            "the apex is a lower bound, its spread not measured")
+
+
 def _count_at(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, level: np.ndarray) -> np.ndarray:
     """How many samples of v[starts[k]:ends[k]] equal level[k], for each k (the slices as `_max_over`'s)."""
     lengths = ends - starts

@@ -49,6 +49,8 @@ def print_chapter2(con, c2: dict) -> None:
 
 def print_hopping(con, hop: dict | None) -> None:
     """Ch. IV: the steady hop (after the first three) and its spread, then each hop."""
+    from ..analyze.hopping import apex_at_sensor_end_note
+
     if not hop:
         return
     if hop.get("note"):
@@ -59,9 +61,9 @@ def print_hopping(con, hop: dict | None) -> None:
                   f"(spread {hop['steady_t_hop_spread'] * 100:.1f} %), T_air {hop['steady_t_air_s']:.3f} s "
                   f"(spread {hop['steady_t_air_spread'] * 100:.1f} %), apex {hop['steady_apex_m'] * 1e3:.1f} mm, "
                   f"foot clearance {hop['steady_foot_clearance_m'] * 1e3:.1f} mm, bounces {hop['bounces']}")
-        if hop.get("steady_apex_at_sensor_end"):
-            con.print(f"  the housing was past its sensor's end at the apex of {hop['steady_apex_at_sensor_end']} of "
-                      f"{hop['steady_hops']} steady hops: the apex is a lower bound, its spread not measured")
+        clipped = apex_at_sensor_end_note(hop)
+        if clipped:
+            con.print(f"  {clipped}")
         if hop.get("air_per_hop_g") is not None:
             energy = hop.get("air_energy_per_hop_j")
             con.print(f"  air per hop {hop['air_per_hop_g'] * 1e3:.1f} mg"

@@ -226,13 +226,12 @@ def two_port_supply_ratio(res) -> float:
 def hop_value(key: str, scale: float = 1.0) -> Callable:
     """A steady hop value of the run's hopping report (analyze.hopping), in the claim's unit."""
     def measure(res) -> float:
+        from ..analyze.hopping import apex_at_sensor_end_note
+
         rep = _hops(res)
         v = rep.get(key)
-        if v is None and key == "steady_apex_spread" and rep.get("steady_apex_at_sensor_end"):
-            raise ValueError(f"the housing was past its sensor's end at the apex of {rep['steady_apex_at_sensor_end']} of "
-                             f"{rep['steady_hops']} steady hops: its apex spread is not measured")
         if v is None:
-            raise ValueError(f"no {key}")
+            raise ValueError((key == "steady_apex_spread" and apex_at_sensor_end_note(rep)) or f"no {key}")
         return float(v) * scale
     return measure
 

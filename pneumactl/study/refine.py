@@ -73,8 +73,8 @@ def check_settings(controller: str, settings) -> tuple[str, ...]:
     for item in settings:
         key = item.split("=", 1)[0].strip()
         if not key.startswith("controller."):
-            raise UsageError(f"--set {item}: refine takes the controller's settings (controller.KEY=VALUE); "
-                             "the rig's plant is --overlay's")
+            raise UsageError(f"--set {item}: refine takes only the controller's settings (controller.KEY=VALUE); "
+                             "the simulated plant's come from --overlay")
         name = key[len("controller."):]
         if any(name == k or name.startswith(k + "_") for k in REFINE_SETS):
             raise UsageError(f"--set {item}: refine sets {key} itself on every simulation (it is what it corrects)")
